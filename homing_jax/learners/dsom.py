@@ -1,0 +1,374 @@
+"""Dynamic Self-Organizing Map (DSOM, Rougier & Boniface 2011), pure JAX.
+
+One online step for an input ``x`` (shape ``[dim]``) and unit weights ``w`` (shape ``[n, dim]``)::
+
+    s      = argmin_i ||x - w_i||
+    h_i    = exp(-(1 / eta^2) * d(p_i, p_s)^2 / ||x - w_s||^2)      (h = 0 when x == w_s)
+    w_i   += eps * ||x - w_i|| * h_i * (x - w_i)
+
+Unlike the Kohonen SOM there is no decaying schedule: the update is proportional to how far each
+unit is from the input, so the map keeps tracking a changing input distribution (life-long
+learning, which is what the developmental learner needs when its perception grows).
+
+Normalisation (as in Rougier's DSOM): ``d(p_i, p_s)`` is measured in the *neuron position space*
+normalised so that the map spans [0, 1]: grid positions are divided by the number of steps along
+the longest side, and graph (hop) distances by the graph diameter. Input distances
+``||x - w_i||`` are plain Euclidean distances, which is the intended scale for inputs in the unit
+cube [0, 1]^dim (retina ratios are in [0, 1]); inputs on another scale should be rescaled first,
+since ``eps * ||x - w_i||`` must stay well below 1 for the step not to overshoot.
+
+Topologies (``DSOMStatic.topology``), built once in numpy and embedded as constants:
+
+* ``"grid1d"``: a chain, ``p_i = i / (n - 1)``.
+* ``"grid2d"``: the most square ``rows x cols`` factorisation of ``n`` (``rows <= cols``), unit
+  spacing ``1 / (cols - 1)`` so the long side spans [0, 1]; adjacency is the 4-neighbourhood.
+* ``"small_world"``: a Newman-Watts small world. Start from a ring lattice where every unit is
+  linked to its ``k = ceil(nb_link / 2)`` nearest units on each side (degree ``2k >= nb_link``,
+  connected), then *add* ``round(shortcut_prob * n * k)`` random shortcuts between unlinked pairs,
+  drawn with ``numpy.random.default_rng(graph_seed)``. Shortcuts are only added, never rewired,
+  so the degree bound and connectedness are guaranteed for every seed. Distances are all-pairs
+  shortest-path hop counts (BFS) divided by the diameter.
+
+Activity (``dsom_activity``): a normalised Gaussian of the input distance,
+``phi_i = exp(-||x - w_i||^2 / (2 sigma^2)) / sum_j exp(-||x - w_j||^2 / (2 sigma^2))``. It is the
+feature vector of the linear Q layer. The normalisation (a partition of unity) keeps
+``||phi||_2 <= ||phi||_1 = 1`` whatever the map or the input, so a TD step with rate ``eps_L`` never
+moves Q(s, a) by more than ``eps_L * |delta|`` (stable for ``eps_L < 1``), and an input far from
+every unit (e.g. right after perceptual growth) still has features instead of all-zero ones.
+``sigma`` sets the smoothness: small sigma gives the winner's one-hot (state aggregation), a
+larger one interpolates between neighbouring prototypes. It is computed as a softmax, so it
+never underflows to 0/0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+Array = jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class DSOMStatic:
+    """Shape and topology of a DSOM (closed over by jit; changing it recompiles).
+
+    Attributes:
+        n_units: number of units (neurons) of the map.
+        dim: input dimension.
+        topology: ``"grid1d"``, ``"grid2d"`` or ``"small_world"``.
+        nb_link: small world only: every unit has at least this many neighbours.
+        graph_seed: small world only: numpy seed of the random shortcuts.
+        shortcut_prob: small world only: shortcuts added per ring-lattice edge.
+    """
+
+    n_units: int = 16
+    dim: int = 2
+    topology: str = "grid2d"
+    nb_link: int = 1
+    graph_seed: int = 0
+    shortcut_prob: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.topology not in _TOPOLOGIES:
+            raise ValueError(f"unknown topology {self.topology!r}; known: {sorted(_TOPOLOGIES)}")
+        if self.n_units < 1 or self.dim < 1 or self.nb_link < 1:
+            raise ValueError(f"n_units, dim and nb_link must be >= 1, got {self}")
+        if self.topology == "small_world" and self.nb_link > self.n_units - 1:
+            raise ValueError(f"nb_link={self.nb_link} needs more than {self.n_units} units")
+
+
+@struct.dataclass
+class DSOMHyper:
+    """Traced DSOM parameters (vmappable).
+
+    Attributes:
+        eps: learning rate of the elastic update (paper's eps_D = 0.5).
+        eta: elasticity (paper: 1.0); larger is stiffer. Must be > 0.
+        sigma: width of the Gaussian activity (input-space units). Must be > 0.
+    """
+
+    eps: Array | float = 0.5
+    eta: Array | float = 1.0
+    sigma: Array | float = 0.15
+
+
+@struct.dataclass
+class DSOMState:
+    """Learned DSOM parameters: ``weights`` [n_units, dim]."""
+
+    weights: Array
+
+
+@dataclasses.dataclass(frozen=True)
+class Topology:
+    """Numpy description of a map topology (read-only arrays).
+
+    Attributes:
+        dist: [n, n] position distances, normalised to span [0, 1].
+        adjacency: [n, n] bool, direct neighbours (used by the topographic error).
+    """
+
+    dist: np.ndarray
+    adjacency: np.ndarray
+
+
+def _grid1d(static: DSOMStatic) -> tuple[np.ndarray, np.ndarray]:
+    idx = np.arange(static.n_units)
+    pos = idx / max(static.n_units - 1, 1)
+    return np.abs(pos[:, None] - pos[None, :]), np.abs(idx[:, None] - idx[None, :]) == 1
+
+
+def _grid2d(static: DSOMStatic) -> tuple[np.ndarray, np.ndarray]:
+    n = static.n_units
+    rows = max(r for r in range(1, math.isqrt(n) + 1) if n % r == 0)
+    cols = n // rows
+    rr, cc = np.divmod(np.arange(n), cols)
+    pos = np.stack([rr, cc], axis=-1) / max(cols - 1, 1)
+    dist = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
+    manhattan = np.abs(rr[:, None] - rr[None, :]) + np.abs(cc[:, None] - cc[None, :])
+    return dist, manhattan == 1
+
+
+def small_world_adjacency(static: DSOMStatic) -> np.ndarray:
+    """Newman-Watts small-world graph of ``static.n_units`` units (see module docstring).
+
+    Returns:
+        [n, n] symmetric bool adjacency matrix without self-loops.
+    """
+    n = static.n_units
+    k = min(math.ceil(static.nb_link / 2), (n - 1) // 2) if n > 2 else 1
+    adj = np.zeros((n, n), dtype=bool)
+    idx = np.arange(n)
+    for j in range(1, k + 1):
+        adj[idx, (idx + j) % n] = True
+    # An even n with nb_link = n - 1 needs the antipodal links on top of the k-ring.
+    if 2 * k < static.nb_link:
+        adj[idx, (idx + n // 2) % n] = True
+    adj |= adj.T
+    np.fill_diagonal(adj, False)
+    rng = np.random.default_rng(static.graph_seed)
+    n_short = round(static.shortcut_prob * n * k)
+    free = np.argwhere(np.triu(~adj, 1))
+    if n_short > 0 and len(free) > 0:
+        pick = rng.choice(len(free), size=min(n_short, len(free)), replace=False)
+        i, j = free[pick].T
+        adj[i, j] = adj[j, i] = True
+    return adj
+
+
+def hop_distances(adj: np.ndarray) -> np.ndarray:
+    """All-pairs shortest-path hop counts by breadth-first search from every node at once.
+
+    Args:
+        adj: [n, n] symmetric bool adjacency.
+
+    Returns:
+        [n, n] float hop counts, ``inf`` between disconnected nodes.
+    """
+    n = adj.shape[0]
+    hops = np.full((n, n), np.inf)
+    reached = np.eye(n, dtype=bool)
+    frontier = reached.copy()
+    hops[reached] = 0.0
+    a = adj.astype(np.float32)
+    depth = 0
+    while frontier.any():
+        depth += 1
+        frontier = ((frontier.astype(np.float32) @ a) > 0) & ~reached
+        hops[frontier] = depth
+        reached |= frontier
+    return hops
+
+
+def _small_world(static: DSOMStatic) -> tuple[np.ndarray, np.ndarray]:
+    adj = small_world_adjacency(static)
+    hops = hop_distances(adj)
+    if not np.isfinite(hops).all():  # cannot happen: the ring is connected
+        raise RuntimeError("small-world graph is disconnected")
+    return hops / max(hops.max(), 1.0), adj
+
+
+_TOPOLOGIES: dict[str, Callable[[DSOMStatic], tuple[np.ndarray, np.ndarray]]] = {
+    "grid1d": _grid1d,
+    "grid2d": _grid2d,
+    "small_world": _small_world,
+}
+
+
+@functools.lru_cache(maxsize=64)
+def topology(static: DSOMStatic) -> Topology:
+    """Build (once per static config) the normalised distance and adjacency matrices."""
+    dist, adj = _TOPOLOGIES[static.topology](static)
+    dist = np.asarray(dist, dtype=np.float32)
+    adj = np.asarray(adj, dtype=bool)
+    dist.setflags(write=False)
+    adj.setflags(write=False)
+    return Topology(dist=dist, adjacency=adj)
+
+
+def dsom_init(key: Array, static: DSOMStatic, dtype: jnp.dtype = jnp.float32) -> DSOMState:
+    """Uniform random weights in [0, 1]^dim.
+
+    Args:
+        key: PRNG key.
+        static: map configuration.
+        dtype: weight dtype.
+
+    Returns:
+        The initial ``DSOMState``.
+    """
+    return DSOMState(weights=jax.random.uniform(key, (static.n_units, static.dim), dtype))
+
+
+def _safe_sqrt(sq: Array) -> Array:
+    """Square root whose value *and gradient* are finite at 0."""
+    pos = sq > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+
+
+def _safe_norm(v: Array) -> Array:
+    """Euclidean norm over the last axis, NaN-free (value and gradient) at 0."""
+    return _safe_sqrt(jnp.sum(v * v, axis=-1))
+
+
+def dsom_winner(state: DSOMState, x: Array) -> Array:
+    """Index (int32) of the unit closest to ``x``."""
+    return jnp.argmin(jnp.sum((state.weights - x) ** 2, axis=-1)).astype(jnp.int32)
+
+
+def dsom_update(
+    static: DSOMStatic, state: DSOMState, x: Array, hyper: DSOMHyper
+) -> tuple[DSOMState, Array]:
+    """One online DSOM step on input ``x`` [dim].
+
+    Args:
+        static: map configuration (gives the position distances).
+        state: current weights.
+        x: input, ideally in [0, 1]^dim.
+        hyper: ``eps`` and ``eta`` are used.
+
+    Returns:
+        ``(new_state, winner)``; when ``x`` equals the winner's weights nothing moves (h = 0).
+    """
+    w = state.weights
+    x = x.astype(w.dtype)
+    diff = x - w  # [n, dim]
+    dist = _safe_norm(diff)  # [n]
+    winner = jnp.argmin(dist).astype(jnp.int32)
+    d_win = dist[winner]
+    pos_d2 = jnp.asarray(topology(static).dist, w.dtype)[winner] ** 2  # [n]
+    exact = d_win <= 0
+    # The double where keeps both the value and its gradient NaN-free when x == w_s.
+    denom = jnp.maximum(hyper.eta**2 * jnp.where(exact, 1.0, d_win**2), jnp.finfo(w.dtype).tiny)
+    h = jnp.where(exact, 0.0, jnp.exp(-pos_d2 / denom))
+    new_w = w + hyper.eps * (dist * h)[:, None] * diff
+    return state.replace(weights=new_w), winner
+
+
+def dsom_fit(
+    static: DSOMStatic, state: DSOMState, xs: Array, hyper: DSOMHyper
+) -> tuple[DSOMState, Array]:
+    """Present the inputs ``xs`` [T, dim] in order, one DSOM step each (``lax.scan``).
+
+    Returns:
+        ``(final_state, winners [T])``.
+    """
+
+    def dsom_fit_step(s: DSOMState, x: Array) -> tuple[DSOMState, Array]:
+        return dsom_update(static, s, x, hyper)
+
+    return jax.lax.scan(dsom_fit_step, state, xs)
+
+
+def dsom_activity(static: DSOMStatic, state: DSOMState, x: Array, hyper: DSOMHyper) -> Array:
+    """Normalised Gaussian activity of the units for input ``x`` (see module docstring).
+
+    Args:
+        static: map configuration (unused; kept so every DSOM function has one signature).
+        state: current weights.
+        x: input [dim].
+        hyper: ``sigma`` is used.
+
+    Returns:
+        [n_units] non-negative features that sum to 1; the winner has the largest.
+    """
+    del static
+    w = state.weights
+    d2 = jnp.sum((x.astype(w.dtype) - w) ** 2, axis=-1)
+    two_s2 = jnp.maximum(2.0 * hyper.sigma**2, jnp.finfo(w.dtype).tiny)
+    return jax.nn.softmax(-d2 / two_s2)
+
+
+def quantization_error(state: DSOMState, xs: Array) -> Array:
+    """Mean Euclidean distance from each input of ``xs`` [N, dim] to its winner's weights."""
+    d2 = jnp.sum((xs[:, None, :] - state.weights[None]) ** 2, axis=-1)
+    return jnp.mean(_safe_sqrt(jnp.min(d2, axis=-1)))
+
+
+def distortion(state: DSOMState, xs: Array) -> Array:
+    """Mean squared distance from each input of ``xs`` [N, dim] to its winner's weights."""
+    d2 = jnp.sum((xs[:, None, :] - state.weights[None]) ** 2, axis=-1)
+    return jnp.mean(jnp.min(d2, axis=-1))
+
+
+def topographic_error(static: DSOMStatic, state: DSOMState, xs: Array) -> Array:
+    """Fraction of inputs whose best and second-best units are not map neighbours.
+
+    Neighbours are lattice neighbours (grids: chain / 4-neighbourhood) or graph edges (small
+    world). 0 means the map folds without tearing on this data.
+    """
+    d2 = jnp.sum((xs[:, None, :] - state.weights[None]) ** 2, axis=-1)
+    _, best2 = jax.lax.top_k(-d2, 2)  # [N, 2]
+    adj = jnp.asarray(topology(static).adjacency)
+    return jnp.mean(1.0 - adj[best2[:, 0], best2[:, 1]].astype(jnp.float32))
+
+
+def extend_input_dim(
+    static: DSOMStatic, state: DSOMState, new_columns: Array
+) -> tuple[DSOMStatic, DSOMState]:
+    """Perceptual growth by extension: append input dimensions to every weight vector.
+
+    The old columns are kept bit for bit, so each unit's projection on the previous perceptual
+    space is unchanged (paper, Section 3, first solution).
+
+    Args:
+        static: old configuration.
+        state: old weights [n, dim].
+        new_columns: [n, extra] values of the new coordinates (e.g. a constant, or uniform noise).
+
+    Returns:
+        ``(static with dim + extra, state with weights [n, dim + extra])``.
+    """
+    w = state.weights
+    extra = jnp.asarray(new_columns, w.dtype)
+    if extra.ndim != 2 or extra.shape[0] != w.shape[0]:
+        raise ValueError(f"new_columns must be [{w.shape[0]}, extra], got {extra.shape}")
+    new_static = dataclasses.replace(static, dim=static.dim + extra.shape[1])
+    return new_static, state.replace(weights=jnp.concatenate([w, extra], axis=1))
+
+
+def clone_input_dims(
+    static: DSOMStatic, state: DSOMState, sources: tuple[int, ...]
+) -> tuple[DSOMStatic, DSOMState]:
+    """Perceptual growth by cloning: new coordinate ``j`` copies old coordinate ``sources[j]``.
+
+    Old coordinates are unchanged (so is the old projection). Pair it with ``clone_obs`` using the
+    same ``sources`` to feed small perceptions to a map of the larger size: an input equal to a
+    unit's old weights then stays at distance 0 from that unit (paper, Section 3, second solution).
+    """
+    idx = np.asarray(sources, dtype=np.int32)
+    if idx.size and (idx.min() < 0 or idx.max() >= static.dim):
+        raise ValueError(f"sources {sources} out of range for dim={static.dim}")
+    return extend_input_dim(static, state, state.weights[:, idx])
+
+
+def clone_obs(x: Array, sources: tuple[int, ...]) -> Array:
+    """Pad a perception ``x`` [..., dim] with the clones ``x[..., sources]`` (see above)."""
+    return jnp.concatenate([x, x[..., np.asarray(sources, dtype=np.int32)]], axis=-1)
