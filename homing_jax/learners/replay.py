@@ -1,0 +1,309 @@
+"""Device-resident replay ring for N parallel env streams, storing single frames.
+
+Each call to ``replay_add`` writes one *slot* per stream at the shared write pointer. Slot ``t``
+holds the newest frame ``f_t`` of the observation the action was taken on, the action, the
+reward, ``terminated`` and ``truncated``, and an ``start`` flag (``f_t`` is the first frame of an
+episode). k-frame stacks are rebuilt at sample time, Atari style: a stack never reaches back past
+its episode's first frame, which is repeated instead. The next observation of slot ``t`` is the
+stack of ``t`` shifted by one frame plus ``f_{t+1}`` (the frame of slot ``t+1``).
+
+Contract for the training loop (same-step autoreset env, frames ``[n, *frame_shape]``)::
+
+    rb = replay_init(static)
+    stack = framestack_init(frame, k)                      # for acting
+    loop:
+        a = act(stack)
+        r, term, trunc, next_frame[, final_frame] = env.step(a)   # next_frame: reset frame if done
+        rb = replay_add(static, rb, frame, a, r, term, trunc[, final_frame=final_frame])
+        frame = next_frame
+        stack = framestack_push(stack, frame, is_start=term | trunc)
+
+``start`` flags are derived (a slot starts an episode when the previous slot of its stream was
+done, and the very first slot always does); pass ``is_start`` only to force extra starts.
+
+Truncation: the frame after a truncated step is the reset frame, not the episode's true last
+frame, so a truncated transition can bootstrap only if that last frame is kept. With
+``final_capacity > 0`` the loop passes ``final_frame`` (the pre-reset frame ``f_{t+1}``) and
+truncated steps store it in a small per-stream side ring; otherwise (or once that side ring has
+overwritten it) a truncated transition is *not sampled* rather than given a wrong target.
+Terminated transitions need no next frame (their target does not bootstrap).
+
+Sampling is uniform over valid (slot, stream) pairs: the newest slot (its next frame is not
+written yet) and, once the ring has wrapped, the oldest ``k - 1`` slots (their stacks may reach
+overwritten frames) are excluded by the index range; unavailable truncated transitions are
+rejected and redrawn up to ``sample_tries`` times (with rejected fraction p the leftover chance
+of keeping one is p**sample_tries; it then bootstraps from the reset frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from homing_jax.learners.base import Transition
+
+Array = jax.Array
+
+
+@dataclass(frozen=True)
+class ReplayStatic:
+    """Shapes of the replay ring (static: changing any of them recompiles).
+
+    Attributes:
+        capacity: time steps (slots) kept *per stream*; the ring holds ``capacity * n_streams``
+            transitions in total.
+        n_streams: number of parallel env streams written by each ``replay_add``.
+        frame_shape: shape of one frame, e.g. ``(85, 84)``; stacks are ``[*frame_shape, k]``.
+        frame_dtype: dtype name of stored frames.
+        stack: frames per observation (k).
+        batch_size: transitions per ``replay_sample``.
+        final_capacity: true last frames of truncated episodes kept per stream (0: none kept,
+            truncated transitions are never sampled).
+        sample_tries: draws per batch element when rejecting unavailable truncated transitions.
+    """
+
+    capacity: int
+    n_streams: int
+    frame_shape: tuple[int, ...]
+    frame_dtype: str = "uint8"
+    stack: int = 4
+    batch_size: int = 32
+    final_capacity: int = 0
+    sample_tries: int = 8
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "frame_shape", tuple(int(d) for d in self.frame_shape))
+        if self.stack < 1:
+            raise ValueError(f"stack must be >= 1, got {self.stack}")
+        if self.n_streams < 1 or self.batch_size < 1 or self.sample_tries < 1:
+            raise ValueError(
+                "n_streams, batch_size and sample_tries must be >= 1, got "
+                f"{self.n_streams}, {self.batch_size}, {self.sample_tries}"
+            )
+        if self.capacity < self.stack + 1:
+            raise ValueError(
+                f"capacity ({self.capacity} steps per stream) must be >= stack + 1 "
+                f"({self.stack + 1}) so a full stack and its next frame fit"
+            )
+        stored = (self.capacity - self.stack) * self.n_streams
+        if self.batch_size > stored:
+            raise ValueError(
+                f"batch_size {self.batch_size} exceeds the transitions a full ring can serve: "
+                f"(capacity {self.capacity} - stack {self.stack}) * n_streams {self.n_streams} "
+                f"= {stored}"
+            )
+        if self.final_capacity < 0:
+            raise ValueError(f"final_capacity must be >= 0, got {self.final_capacity}")
+        jnp.dtype(self.frame_dtype)  # fails early on a bad dtype name
+
+
+@struct.dataclass
+class ReplayState:
+    """Ring contents; slot axis first, stream axis second."""
+
+    frames: Array  # [cap, n, *frame_shape]
+    action: Array  # [cap, n] int32
+    reward: Array  # [cap, n] float32
+    terminated: Array  # [cap, n] bool
+    truncated: Array  # [cap, n] bool
+    start: Array  # [cap, n] bool, frame is an episode's first
+    final_frames: Array  # [final_cap, n, *frame_shape]
+    final_ref: Array  # [cap, n] int32, index of the slot's final frame write (per stream)
+    final_count: Array  # [n] int32, final frames written per stream
+    ptr: Array  # int32, next slot to write
+    count: Array  # int32, slots written so far, saturating at capacity
+
+
+def replay_init(static: ReplayStatic) -> ReplayState:
+    """Return an empty ring (all zeros)."""
+    cap, n, fcap = static.capacity, static.n_streams, static.final_capacity
+    dtype = jnp.dtype(static.frame_dtype)
+    return ReplayState(
+        frames=jnp.zeros((cap, n, *static.frame_shape), dtype),
+        action=jnp.zeros((cap, n), jnp.int32),
+        reward=jnp.zeros((cap, n), jnp.float32),
+        terminated=jnp.zeros((cap, n), bool),
+        truncated=jnp.zeros((cap, n), bool),
+        start=jnp.zeros((cap, n), bool),
+        final_frames=jnp.zeros((fcap, n, *static.frame_shape), dtype),
+        final_ref=jnp.zeros((cap, n), jnp.int32),
+        final_count=jnp.zeros((n,), jnp.int32),
+        ptr=jnp.zeros((), jnp.int32),
+        count=jnp.zeros((), jnp.int32),
+    )
+
+
+def replay_add(
+    static: ReplayStatic,
+    state: ReplayState,
+    frame: Array,
+    action: Array,
+    reward: Array,
+    terminated: Array,
+    truncated: Array,
+    *,
+    is_start: Array | None = None,
+    final_frame: Array | None = None,
+) -> ReplayState:
+    """Write one step of every stream (see the module docstring for the loop contract).
+
+    Args:
+        static: ring shapes.
+        state: current ring.
+        frame: ``[n, *frame_shape]`` newest frame of the observation that was acted on.
+        action: ``[n]`` actions taken.
+        reward: ``[n]`` rewards received.
+        terminated: ``[n]`` episode ended in a terminal state (no bootstrap).
+        truncated: ``[n]`` episode was cut (time limit); bootstraps from the true last frame.
+        is_start: optional ``[n]`` extra episode-start marks for ``frame`` (e.g. after a manual
+            reset); starts after done steps are derived automatically.
+        final_frame: ``[n, *frame_shape]`` pre-reset next frame; required iff
+            ``static.final_capacity > 0`` (only its truncated rows are stored).
+
+    Returns:
+        The new ring; pure ``.at[].set`` updates, so the caller may donate ``state``.
+    """
+    n, cap = static.n_streams, static.capacity
+    if frame.shape != (n, *static.frame_shape):
+        raise ValueError(f"frame shape {frame.shape} != {(n, *static.frame_shape)}")
+    if (final_frame is None) != (static.final_capacity == 0):
+        raise ValueError("pass final_frame exactly when static.final_capacity > 0")
+    ptr = state.ptr
+    prev = (ptr - 1) % cap
+    # A frame starts an episode when its stream's previous step ended one; the first slot always.
+    start = (state.terminated[prev] | state.truncated[prev]) | (state.count == 0)
+    if is_start is not None:
+        start = start | is_start
+    truncated = jnp.asarray(truncated, bool)
+    new = state.replace(
+        frames=state.frames.at[ptr].set(frame.astype(state.frames.dtype)),
+        action=state.action.at[ptr].set(jnp.asarray(action, jnp.int32)),
+        reward=state.reward.at[ptr].set(jnp.asarray(reward, jnp.float32)),
+        terminated=state.terminated.at[ptr].set(jnp.asarray(terminated, bool)),
+        truncated=state.truncated.at[ptr].set(truncated),
+        start=state.start.at[ptr].set(start),
+        final_ref=state.final_ref.at[ptr].set(state.final_count),
+        ptr=(ptr + 1) % cap,
+        count=jnp.minimum(state.count + 1, cap),
+    )
+    if final_frame is not None:
+        streams = jnp.arange(n)
+        pos = state.final_count % static.final_capacity
+        old = state.final_frames[pos, streams]
+        keep = truncated.reshape((n,) + (1,) * len(static.frame_shape))
+        written = jnp.where(keep, final_frame.astype(old.dtype), old)
+        new = new.replace(
+            final_frames=state.final_frames.at[pos, streams].set(written),
+            final_count=state.final_count + truncated.astype(jnp.int32),
+        )
+    return new
+
+
+def replay_can_sample(static: ReplayStatic, state: ReplayState, min_steps: int = 2) -> Array:
+    """True once at least ``max(min_steps, 2)`` steps are stored (sampling needs two)."""
+    del static
+    return state.count >= max(min_steps, 2)
+
+
+def _slot_of_age(static: ReplayStatic, state: ReplayState, age: Array) -> Array:
+    """Slot index of the entry written ``age`` adds ago (age 0 = newest)."""
+    return (state.ptr - 1 - age) % static.capacity
+
+
+def _final_available(static: ReplayStatic, state: ReplayState, slot: Array, stream: Array):
+    """Whether a (slot, stream) truncated transition still has its true last frame."""
+    if static.final_capacity == 0:
+        return jnp.zeros(slot.shape, bool)
+    age = state.final_count[stream] - state.final_ref[slot, stream]
+    return age <= static.final_capacity
+
+
+def _uniform_below(bits: Array, n: Array) -> Array:
+    """Map uint32 random bits to integers in [0, n); modulo bias <= n / 2**32 (negligible).
+
+    One ``bits`` draw replaces ``randint``'s two, which matters for compile time on CPU.
+    """
+    return (bits % jnp.asarray(n, jnp.uint32)).astype(jnp.int32)
+
+
+def _draw(static: ReplayStatic, state: ReplayState, key: Array) -> tuple[Array, Array]:
+    """Uniform (age, stream) draws over valid transitions, by bounded rejection."""
+    bits = jax.random.bits(key, (2, static.sample_tries, static.batch_size), jnp.uint32)
+    full = state.count >= static.capacity
+    # Age >= 1: the next frame exists. Once wrapped, the oldest k-1 slots may need lost frames.
+    max_age = jnp.where(full, static.capacity - static.stack, state.count - 1)
+    age = 1 + _uniform_below(bits[0], jnp.maximum(max_age, 1))
+    stream = _uniform_below(bits[1], static.n_streams)
+    slot = _slot_of_age(static, state, age)
+    ok = ~state.truncated[slot, stream] | _final_available(static, state, slot, stream)
+    pick = jnp.where(ok.any(0), jnp.argmax(ok, 0), static.sample_tries - 1)
+    cols = jnp.arange(static.batch_size)
+    return age[pick, cols], stream[pick, cols]
+
+
+def _gather_stack(static: ReplayStatic, state: ReplayState, age: Array, stream: Array):
+    """``[B, *frame_shape, k]`` stacks ending at ``age``, padded by each episode's first frame."""
+    k = static.stack
+    back = jnp.arange(k)  # 0 = newest frame of the stack
+    if k > 1:
+        # First episode start at or before the newest frame, searching backwards k-1 slots.
+        starts = state.start[
+            _slot_of_age(static, state, age[:, None] + back[None, :-1]), stream[:, None]
+        ]
+        first = jnp.where(starts.any(1), jnp.argmax(starts, 1), k - 1)
+        back = jnp.minimum(back[None, :], first[:, None])  # [B, k]
+    else:
+        back = jnp.zeros((age.shape[0], 1), jnp.int32)
+    slots = _slot_of_age(static, state, age[:, None] + back)
+    frames = state.frames[slots, stream[:, None]]  # [B, k, *frame_shape]
+    return jnp.moveaxis(frames[:, ::-1], 1, -1)  # oldest first along the last axis
+
+
+def replay_sample(static: ReplayStatic, state: ReplayState, key: Array) -> Transition:
+    """Sample ``batch_size`` transitions with rebuilt stacks.
+
+    Returns:
+        ``Transition`` with ``obs`` and ``next_obs`` ``[B, *frame_shape, k]`` (frame dtype),
+        ``action`` int32 ``[B]``, ``reward`` float32 ``[B]``, ``terminated``/``truncated``
+        bool ``[B]``. Meaningful only when ``replay_can_sample`` holds.
+    """
+    age, stream = _draw(static, state, key)
+    slot = _slot_of_age(static, state, age)
+    obs = _gather_stack(static, state, age, stream)
+    truncated = state.truncated[slot, stream]
+    next_frame = state.frames[_slot_of_age(static, state, age - 1), stream]
+    if static.final_capacity > 0:
+        fpos = state.final_ref[slot, stream] % static.final_capacity
+        use = truncated.reshape(truncated.shape + (1,) * len(static.frame_shape))
+        next_frame = jnp.where(use, state.final_frames[fpos, stream], next_frame)
+    next_obs = jnp.concatenate([obs[..., 1:], next_frame[..., None]], axis=-1)
+    return Transition(
+        obs=obs,
+        action=state.action[slot, stream],
+        reward=state.reward[slot, stream],
+        next_obs=next_obs,
+        terminated=state.terminated[slot, stream],
+        truncated=truncated,
+    )
+
+
+def framestack_init(frame: Array, stack: int) -> Array:
+    """``[..., *frame_shape] -> [..., *frame_shape, k]`` filled with ``frame`` (episode start)."""
+    return jnp.repeat(frame[..., None], stack, axis=-1)
+
+
+def framestack_push(stack: Array, frame: Array, is_start: Array) -> Array:
+    """Append ``frame`` to an acting stack, refilling it where ``is_start`` (matches sampling).
+
+    Args:
+        stack: ``[n, *frame_shape, k]`` current stacks (oldest first).
+        frame: ``[n, *frame_shape]`` newest frames.
+        is_start: ``[n]`` bool, ``frame`` begins a new episode.
+    """
+    pushed = jnp.concatenate([stack[..., 1:], frame[..., None]], axis=-1)
+    fresh = framestack_init(frame, stack.shape[-1])
+    mask = jnp.reshape(is_start, is_start.shape + (1,) * (stack.ndim - is_start.ndim))
+    return jnp.where(mask, fresh, pushed)

@@ -1,0 +1,164 @@
+"""Replay ring: wrap-around, episode-boundary stacking, truncation handling, loop contract.
+
+Frames encode (time, stream) in their pixels, so every sampled stack can be checked exactly
+against a reference built in numpy from the same episode schedule.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from homing_jax.learners.replay import (
+    ReplayStatic,
+    framestack_init,
+    framestack_push,
+    replay_add,
+    replay_can_sample,
+    replay_init,
+    replay_sample,
+)
+
+T, N, K = 15, 2, 3
+FINAL_OFFSET = 100  # final (pre-reset) frames carry time + 100 so they are recognisable
+
+
+def _schedule():
+    """Hand-made episodes; with capacity 6 and k=3 the sampleable times are 11..13.
+
+    Stream 0: terminated at 8 (episode 9..12), truncated at 12 (start at 13).
+    Stream 1: truncated at 10, 11, 13, 14 and terminated at 12, so t=11's final frame is lost
+    once a side ring of 2 has taken the truncations at 13 and 14.
+    """
+    term = np.zeros((T, N), bool)
+    trunc = np.zeros((T, N), bool)
+    term[[1, 8], 0] = True
+    trunc[[3, 12], 0] = True
+    term[[5, 12], 1] = True
+    trunc[[10, 11, 13, 14], 1] = True
+    action = (np.arange(T)[:, None] * 3 + np.arange(N)[None, :]) % 5
+    reward = np.arange(T)[:, None] + 0.1 * np.arange(N)[None, :]
+    return term, trunc, action.astype(np.int32), reward.astype(np.float32)
+
+
+def _frame(t, j, final=False):
+    return np.array([t + (FINAL_OFFSET if final else 0), j], np.uint8)
+
+
+def _ref_stack(t, j, term, trunc):
+    start = t
+    while start > 0 and not (term[start - 1, j] or trunc[start - 1, j]):
+        start -= 1
+    return np.stack([_frame(max(t - (K - 1 - i), start), j) for i in range(K)], axis=-1)
+
+
+def _available(t, j, trunc, final_capacity):
+    """A truncated step keeps its final frame until ``final_capacity`` later truncations."""
+    later = trunc[t:, j].sum()  # this truncation and those after it
+    return final_capacity > 0 and later <= final_capacity
+
+
+def _fill(static: ReplayStatic, term, trunc, action, reward):
+    """Run the documented loop contract inside a jitted lax.scan; also return acting stacks."""
+    frames0 = jnp.asarray(np.stack([_frame(0, j) for j in range(N)]))
+
+    def body(carry, xs):
+        rb, frame, stack = carry
+        t, te, tr, a, r = xs
+        next_frame = jnp.stack(
+            [jnp.full((N,), t + 1, jnp.uint8), jnp.arange(N, dtype=jnp.uint8)], 1
+        )
+        final = next_frame.at[:, 0].add(FINAL_OFFSET) if static.final_capacity else None
+        rb = replay_add(static, rb, frame, a, r, te, tr, final_frame=final)
+        new_stack = framestack_push(stack, next_frame, te | tr)
+        return (rb, next_frame, new_stack), stack
+
+    xs = (jnp.arange(T, dtype=jnp.uint8), term, trunc, action, reward)
+    carry0 = (replay_init(static), frames0, framestack_init(frames0, K))
+    (rb, _, _), stacks = jax.jit(lambda c, x: jax.lax.scan(body, c, x))(carry0, xs)
+    return rb, np.asarray(stacks)
+
+
+@pytest.mark.parametrize("final_capacity", [0, 2])
+def test_wraparound_and_episode_boundaries(final_capacity):
+    term, trunc, action, reward = _schedule()
+    cap = 6
+    static = ReplayStatic(
+        capacity=cap,
+        n_streams=N,
+        frame_shape=(2,),
+        stack=K,
+        batch_size=6,
+        final_capacity=final_capacity,
+        sample_tries=32,  # half the window is truncated here; real runs reject ~1/episode_len
+    )
+    rb, acting_stacks = _fill(static, term, trunc, action, reward)
+    stored_t = set(np.asarray(rb.frames)[:, :, 0].ravel().tolist())
+    assert stored_t == set(range(T - cap, T)), "oldest entries must be overwritten"
+
+    # batch_size <= (capacity - stack) * n_streams is enforced; draw many batches at once
+    sample = jax.jit(lambda rb, k: replay_sample(static, rb, k))
+    batches = [sample(rb, k) for k in jax.random.split(jax.random.key(0), 64)]
+    b = jax.tree.map(lambda *x: np.concatenate(x), *batches)
+    seen = set()
+    for row in range(b.obs.shape[0]):
+        t, j = int(b.obs[row, 0, -1]), int(b.obs[row, 1, -1])
+        seen.add((t, j))
+        # newest slot lacks its next frame; the oldest k-1 may reach overwritten frames
+        assert T - 1 - (cap - K) <= t <= T - 2
+        np.testing.assert_array_equal(b.obs[row], _ref_stack(t, j, term, trunc))
+        np.testing.assert_array_equal(b.obs[row], acting_stacks[t, j])
+        assert b.action[row] == action[t, j] and b.reward[row] == reward[t, j]
+        assert b.terminated[row] == term[t, j] and b.truncated[row] == trunc[t, j]
+        if trunc[t, j]:
+            assert _available(t, j, trunc, final_capacity), "sampled a lost final frame"
+            want = np.concatenate([b.obs[row][:, 1:], _frame(t + 1, j, True)[:, None]], 1)
+            np.testing.assert_array_equal(b.next_obs[row], want)
+        elif not term[t, j]:
+            np.testing.assert_array_equal(b.next_obs[row], _ref_stack(t + 1, j, term, trunc))
+    valid = {
+        (t, j)
+        for t in range(T - 1 - (cap - K), T - 1)
+        for j in range(N)
+        if not trunc[t, j] or _available(t, j, trunc, final_capacity)
+    }
+    assert seen == valid, "sampling must cover exactly the valid (time, stream) pairs"
+
+
+def test_before_wrap_first_slot_starts_episode():
+    static = ReplayStatic(capacity=8, n_streams=1, frame_shape=(2,), stack=4, batch_size=4)
+    rb = replay_init(static)
+    assert not bool(replay_can_sample(static, rb))
+    add = jax.jit(lambda rb, f, z, b: replay_add(static, rb, f, z, z, b, b))
+    for t in range(3):
+        rb = add(rb, jnp.asarray(_frame(t, 0))[None], jnp.zeros(1), jnp.zeros(1, bool))
+    assert bool(replay_can_sample(static, rb))
+    b = jax.jit(lambda rb, k: replay_sample(static, rb, k))(rb, jax.random.key(0))
+    times = np.asarray(b.obs)[:, 0, :]
+    for row in times:  # stacks at t=0 or t=1, padded with the first frame
+        assert row.tolist() in ([0, 0, 0, 0], [0, 0, 0, 1])
+
+
+def test_static_validation():
+    with pytest.raises(ValueError, match="capacity"):
+        ReplayStatic(capacity=4, n_streams=1, frame_shape=(2,), stack=4, batch_size=1)
+    with pytest.raises(ValueError, match="batch_size 100 exceeds"):
+        ReplayStatic(capacity=10, n_streams=2, frame_shape=(2,), stack=4, batch_size=100)
+    static = ReplayStatic(capacity=10, n_streams=2, frame_shape=(2,), stack=2, batch_size=4)
+    rb = replay_init(static)
+    zeros = jnp.zeros(2)
+    with pytest.raises(ValueError, match="frame shape"):
+        replay_add(static, rb, jnp.zeros((2, 3), jnp.uint8), zeros, zeros, zeros, zeros)
+    with pytest.raises(ValueError, match="final_frame"):
+        replay_add(
+            static,
+            rb,
+            jnp.zeros((2, 2), jnp.uint8),
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+            final_frame=jnp.zeros((2, 2), jnp.uint8),
+        )
