@@ -1,0 +1,43 @@
+"""What a reward function may look at: one flat, documented pytree per transition."""
+
+from __future__ import annotations
+
+import jax
+from flax import struct
+
+Array = jax.Array
+
+
+@struct.dataclass
+class RewardInputs:
+    """Everything a reward system sees about one transition (one robot, unbatched).
+
+    Attributes:
+        pose: ``[x_m, y_m, yaw_rad]`` of the robot after the move.
+        velocity: ``[v_m_s, w_rad_s]`` body speeds after the move.
+        target_xy: ``[x_m, y_m]`` of the target.
+        target_distance_m: distance from the robot centre to the target centre after the move.
+        prev_target_distance_m: the same before the move.
+        target_bearing_rad: angle of the target relative to the heading, in (-pi, pi].
+        in_sight: the target is visible (camera target mask non-empty when the task renders
+            a camera; otherwise inside the camera's horizontal field of view).
+        lidar: lidar ranges in m after the move, ``[n_beams]`` (beam 0 straight ahead,
+            counter-clockwise); empty when the task has no lidar.
+        collision: the bumper touched an obstacle during the move.
+        reached: the robot came within the target radius (the success condition).
+        step: index of the move in the episode (0 for the first move).
+        action: the discrete action taken.
+    """
+
+    pose: Array
+    velocity: Array
+    target_xy: Array
+    target_distance_m: Array
+    prev_target_distance_m: Array
+    target_bearing_rad: Array
+    in_sight: Array
+    lidar: Array
+    collision: Array
+    reached: Array
+    step: Array
+    action: Array

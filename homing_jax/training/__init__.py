@@ -1,0 +1,1 @@
+"""homing_jax.training."""
