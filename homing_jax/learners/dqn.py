@@ -1,0 +1,292 @@
+"""DQN learner (Mnih et al.; the report's section 2.2), pure JAX, fitting ``Learner``.
+
+Targets are ``r + gamma * (1 - terminated) * Q_target(s', a*)`` with ``a* = argmax Q_target(s')``
+(or ``argmax Q_online(s')`` for double DQN); truncated transitions bootstrap. The optimiser is
+Adam whose step is scaled by the traced ``hyper.lr`` *outside* optax (identical to
+``optax.adam(lr)``), so an adaptive learning rate changes every update without recompiling::
+
+    hyper = hyper.replace(lr=adaptive_learning_rate(...))
+    state, metrics = learner.update(key, state, batch, hyper)
+
+``act`` accepts any leading batch axes (one robot or ``[n]`` robots in one network call), with a
+scalar or per-row epsilon; it is also safe to ``jax.vmap``.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+from flax import serialization, struct
+
+from homing_jax.learners.base import Transition
+from homing_jax.learners.networks import make_network
+
+Array = jax.Array
+Params = Any
+
+LOSSES = ("mse", "huber")
+TARGET_UPDATES = ("hard", "polyak")
+
+
+@dataclass(frozen=True)
+class DQNStatic:
+    """Static DQN configuration (changing any field recompiles).
+
+    Attributes:
+        obs_shape: one unbatched observation, e.g. ``(85, 84, 4)``.
+        num_actions: number of discrete actions.
+        network: registered network name ('nature_cnn', 'mlp', ...).
+        network_kwargs: module fields as ``(name, value)`` pairs (a dict is accepted and frozen),
+            e.g. ``{"hidden_sizes": (32,), "weight_init": "uniform"}``.
+        obs_dtype: dtype name of observations (for the init dummy).
+        loss: 'mse' (mean squared TD error, PyTorch MSELoss) or 'huber' (optax.huber_loss).
+        double_dqn: select the bootstrap action with the online network.
+        target_update: 'hard' (copy every ``target_period`` updates) or 'polyak' (every update).
+        max_grad_norm: global-norm gradient clip before Adam, or None for no clip.
+        adam_b1, adam_b2, adam_eps: Adam moments (PyTorch defaults).
+    """
+
+    obs_shape: tuple[int, ...]
+    num_actions: int
+    network: str = "nature_cnn"
+    network_kwargs: Any = ()
+    obs_dtype: str = "uint8"
+    loss: str = "huber"
+    double_dqn: bool = False
+    target_update: str = "hard"
+    max_grad_norm: float | None = 10.0
+    adam_b1: float = 0.9
+    adam_b2: float = 0.999
+    adam_eps: float = 1e-8
+
+    def __post_init__(self) -> None:
+        kwargs = self.network_kwargs
+        items = sorted(kwargs.items()) if isinstance(kwargs, dict) else list(kwargs)
+        # Lists become tuples so the config stays hashable (it keys jit caches).
+        frozen = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in items)
+        object.__setattr__(self, "network_kwargs", frozen)
+        object.__setattr__(self, "obs_shape", tuple(int(d) for d in self.obs_shape))
+        if self.loss not in LOSSES:
+            raise ValueError(f"unknown loss {self.loss!r}; known: {list(LOSSES)}")
+        if self.target_update not in TARGET_UPDATES:
+            raise ValueError(
+                f"unknown target_update {self.target_update!r}; known: {list(TARGET_UPDATES)}"
+            )
+        _network(self)  # validate network name and image size now, before any tracing
+
+
+@struct.dataclass
+class DQNHyper:
+    """Traced DQN hyper-parameters (vmap a sweep over any leaf).
+
+    Attributes:
+        lr: Adam step size (3.125e-5 .. 3.125e-4 in the report's adaptive scheme).
+        gamma: discount.
+        epsilon: exploration epsilon used by ``act`` when none is passed.
+        tau: Polyak rate for ``target_update='polyak'``.
+        target_period: updates between hard target copies (an integer).
+        huber_delta: Huber loss threshold.
+    """
+
+    lr: Any = 3.125e-4
+    gamma: Any = 0.99
+    epsilon: Any = 0.05
+    tau: Any = 0.005
+    target_period: Any = 1000
+    huber_delta: Any = 1.0
+
+
+@struct.dataclass
+class DQNState:
+    """Learner state."""
+
+    params: Params
+    target_params: Params
+    opt_state: optax.OptState
+    step: Array  # int32, updates applied
+
+
+@functools.cache
+def _network(static: DQNStatic) -> nn.Module:
+    return make_network(
+        static.network, static.obs_shape, static.num_actions, **dict(static.network_kwargs)
+    )
+
+
+def _optimizer(static: DQNStatic) -> optax.GradientTransformation:
+    """Adam without the learning rate (it is applied from the traced hyper in ``update``)."""
+    adam = optax.scale_by_adam(b1=static.adam_b1, b2=static.adam_b2, eps=static.adam_eps)
+    if static.max_grad_norm is None:
+        return adam
+    return optax.chain(optax.clip_by_global_norm(static.max_grad_norm), adam)
+
+
+def q_values(static: DQNStatic, params: Params, obs: Array) -> Array:
+    """``[..., *obs_shape] -> [..., num_actions]`` Q-values."""
+    return _network(static).apply(params, obs)
+
+
+def compute_targets(
+    static: DQNStatic, params: Params, target_params: Params, batch: Transition, gamma: Array
+) -> Array:
+    """Bootstrapped targets ``[B]``; terminated rows do not bootstrap, truncated rows do."""
+    q_next_target = q_values(static, target_params, batch.next_obs)
+    if static.double_dqn:
+        a_star = jnp.argmax(q_values(static, params, batch.next_obs), axis=-1)
+    else:
+        a_star = jnp.argmax(q_next_target, axis=-1)
+    v_next = jnp.take_along_axis(q_next_target, a_star[..., None], axis=-1)[..., 0]
+    not_terminal = 1.0 - jnp.asarray(batch.terminated, jnp.float32)
+    reward = jnp.asarray(batch.reward, jnp.float32)
+    return jax.lax.stop_gradient(reward + gamma * not_terminal * v_next)
+
+
+def _loss(
+    static: DQNStatic, params: Params, batch: Transition, target: Array, hyper: DQNHyper
+) -> tuple[Array, tuple[Array, Array]]:
+    q = q_values(static, params, batch.obs)
+    action = jnp.asarray(batch.action, jnp.int32)
+    q_sa = jnp.take_along_axis(q, action[..., None], axis=-1)[..., 0]
+    td = q_sa - target
+    if static.loss == "mse":
+        loss = jnp.mean(td**2)
+    else:
+        loss = jnp.mean(optax.huber_loss(q_sa, target, delta=hyper.huber_delta))
+    return loss, (q, td)
+
+
+def _update_target(
+    static: DQNStatic, state: DQNState, params: Params, step: Array, hyper: DQNHyper
+) -> Params:
+    """New target params after update number ``step`` (1-based)."""
+    if static.target_update == "polyak":
+        return optax.incremental_update(params, state.target_params, hyper.tau)
+    copy = step % jnp.maximum(jnp.asarray(hyper.target_period, jnp.int32), 1) == 0
+    return jax.tree.map(lambda p, t: jnp.where(copy, p, t), params, state.target_params)
+
+
+def load_params_bytes(template: Params, data: bytes) -> Params:
+    """Restore a params pytree saved by ``params_to_bytes`` (msgpack, no pickle).
+
+    Raises:
+        ValueError: if the saved tree's structure or leaf shapes differ from ``template``.
+    """
+    restored = serialization.from_bytes(template, data)
+    t_leaves, t_def = jax.tree.flatten(template)
+    r_leaves, r_def = jax.tree.flatten(restored)
+    if t_def != r_def:
+        raise ValueError(f"saved params structure differs: {r_def} vs {t_def}")
+    for t, r in zip(t_leaves, r_leaves, strict=True):
+        if jnp.shape(t) != jnp.shape(r):
+            raise ValueError(f"saved params leaf shape {jnp.shape(r)} != {jnp.shape(t)}")
+    return jax.tree.map(jnp.asarray, restored)
+
+
+def params_to_bytes(params: Params) -> bytes:
+    """Serialise a params pytree with flax msgpack (for transfer learning)."""
+    return serialization.to_bytes(params)
+
+
+@dataclass(frozen=True)
+class DQN:
+    """DQN bound to its static config; hashable, so it can be closed over by ``jax.jit``."""
+
+    static: DQNStatic
+
+    @property
+    def num_actions(self) -> int:
+        """Number of discrete actions."""
+        return self.static.num_actions
+
+    def init(self, key: Array, hyper: DQNHyper, params: Params | None = None) -> DQNState:
+        """Initial state: fresh params from ``key``, or ``params`` (e.g. a loaded model).
+
+        The target network starts equal to the online one; Adam moments start at zero.
+        """
+        del hyper
+        if params is None:
+            dummy = jnp.zeros(self.static.obs_shape, jnp.dtype(self.static.obs_dtype))
+            params = _network(self.static).init(key, dummy)
+        return DQNState(
+            params=params,
+            target_params=params,
+            opt_state=_optimizer(self.static).init(params),
+            step=jnp.zeros((), jnp.int32),
+        )
+
+    def reset_optimizer(self, state: DQNState, reset: Array | bool = True) -> DQNState:
+        """Zero the Adam moments where ``reset`` (the report re-creates Adam per episode)."""
+        fresh = _optimizer(self.static).init(state.params)
+        opt_state = jax.tree.map(lambda f, o: jnp.where(reset, f, o), fresh, state.opt_state)
+        return state.replace(opt_state=opt_state)
+
+    def act(
+        self,
+        key: Array,
+        state: DQNState,
+        obs: Array,
+        hyper: DQNHyper,
+        explore: bool,
+        epsilon: Array | None = None,
+    ) -> Array:
+        """Epsilon-greedy int32 actions for ``obs`` ``[..., *obs_shape]`` -> ``[...]``.
+
+        Args:
+            key: PRNG key (one for the whole batch).
+            state: learner state.
+            obs: one observation or a batch with any leading axes.
+            hyper: hyper-parameters; ``hyper.epsilon`` is used when ``epsilon`` is None.
+            explore: static; False gives greedy actions.
+            epsilon: scalar or per-row epsilon broadcastable to the batch shape.
+        """
+        q = q_values(self.static, state.params, obs)
+        greedy = jnp.argmax(q, axis=-1).astype(jnp.int32)
+        if not explore:
+            return greedy
+        eps = hyper.epsilon if epsilon is None else epsilon
+        # One bits draw for coin and action (randint costs a second one); the modulo bias is
+        # at most num_actions / 2**32.
+        bits = jax.random.bits(key, (2, *greedy.shape), jnp.uint32)
+        coin = (bits[0] >> 8).astype(jnp.float32) * (2.0**-24)  # uniform in [0, 1)
+        random = (bits[1] % jnp.uint32(self.num_actions)).astype(jnp.int32)
+        return jnp.where(coin < eps, random, greedy)
+
+    def update(
+        self, key: Array, state: DQNState, batch: Transition, hyper: DQNHyper
+    ) -> tuple[DQNState, dict[str, Array]]:
+        """One gradient step on ``batch`` (leading axis B); returns the state and metrics.
+
+        Metrics: ``loss``, ``q_mean`` (mean Q over the batch's actions), ``q_taken_mean``,
+        ``target_mean``, ``td_abs_mean``, ``grad_norm`` (before clipping), ``lr``.
+        """
+        del key  # DQN's update is deterministic
+        target = compute_targets(self.static, state.params, state.target_params, batch, hyper.gamma)
+        grad_fn = jax.value_and_grad(
+            lambda p: _loss(self.static, p, batch, target, hyper), has_aux=True
+        )
+        (loss, (q, td)), grads = grad_fn(state.params)
+        updates, opt_state = _optimizer(self.static).update(grads, state.opt_state, state.params)
+        params = jax.tree.map(lambda p, u: p - hyper.lr * u, state.params, updates)
+        step = state.step + 1
+        new_state = DQNState(
+            params=params,
+            target_params=_update_target(self.static, state, params, step, hyper),
+            opt_state=opt_state,
+            step=step,
+        )
+        metrics = {
+            "loss": loss,
+            "q_mean": jnp.mean(q),
+            "q_taken_mean": jnp.mean(td + target),
+            "target_mean": jnp.mean(target),
+            "td_abs_mean": jnp.mean(jnp.abs(td)),
+            "grad_norm": optax.tree.norm(grads),
+            "lr": jnp.asarray(hyper.lr, jnp.float32),
+        }
+        return new_state, metrics

@@ -1,0 +1,195 @@
+"""Q-networks for the DQN learner, selected by name from a registry.
+
+``nature_cnn`` is the report's network (Mnih et al. 2013/2015 layout): a uint8 frame stack
+``[H, W, C]`` scaled to ``[0, 1]``, conv 16@8x8/4, conv 32@4x4/2, conv 64@3x3/1 (VALID, ReLU),
+flatten, dense 512 (ReLU), dense ``num_actions``. For the 84x84 image the flattened size is
+7*7*64 = 3136. For the report's 85x84 input (84 image rows + 1 lidar row) it is *also* 3136: with
+VALID padding and stride 4 the first conv's windows start at rows 0, 4, ..., 76 and cover rows
+0..83 only, so row 84 never reaches the network. The report's PyTorch model (padding 0) therefore
+ignored a lidar row appended at the bottom; put the lidar row first (row 0) if it must be seen.
+
+``mlp`` is a small head for low-dimensional float inputs (lidar-only, state vectors). Inputs of
+any rank are flattened over their observation axes.
+
+Every network accepts leading batch axes: ``apply(params, obs[..., *obs_shape]) -> q[..., A]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+Initializer = Callable[..., jax.Array]
+NetworkBuilder = Callable[..., nn.Module]
+
+INIT_NAMES = ("flax", "uniform")
+
+
+def symmetric_uniform(scale: float) -> Initializer:
+    """Return an initialiser drawing from U[-scale, scale] (the report uses scale 0.01).
+
+    ``jax.nn.initializers.uniform`` draws from [0, scale), which is not what the report did.
+    """
+
+    def init(key: jax.Array, shape: Sequence[int], dtype: Any = jnp.float32) -> jax.Array:
+        return jax.random.uniform(key, shape, dtype, minval=-scale, maxval=scale)
+
+    return init
+
+
+def _initializers(weight_init: str, init_scale: float) -> dict[str, Initializer]:
+    """Kernel and bias initialisers: 'flax' (its defaults) or the report's 'uniform'."""
+    if weight_init == "flax":
+        return {}
+    if weight_init == "uniform":
+        # The report initialises all weights (biases included) uniformly in [-0.01, 0.01].
+        fn = symmetric_uniform(init_scale)
+        return {"kernel_init": fn, "bias_init": fn}
+    raise ValueError(f"unknown weight_init {weight_init!r}; known: {list(INIT_NAMES)}")
+
+
+def _to_float(x: jax.Array) -> jax.Array:
+    """uint8 images are scaled to [0, 1]; float inputs pass through unchanged."""
+    if jnp.issubdtype(x.dtype, jnp.integer):
+        return x.astype(jnp.float32) / 255.0
+    return x.astype(jnp.float32)
+
+
+class NatureCNN(nn.Module):
+    """Three VALID convs + two dense layers over a ``[..., H, W, C]`` frame stack."""
+
+    num_actions: int
+    features: tuple[int, ...] = (16, 32, 64)
+    kernels: tuple[int, ...] = (8, 4, 3)
+    strides: tuple[int, ...] = (4, 2, 1)
+    hidden: int = 512
+    weight_init: str = "flax"
+    init_scale: float = 0.01
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        inits = _initializers(self.weight_init, self.init_scale)
+        batch_shape = obs.shape[:-3]
+        x = _to_float(obs).reshape((-1, *obs.shape[-3:]))  # flax conv wants one batch axis
+        for feat, k, s in zip(self.features, self.kernels, self.strides, strict=True):
+            x = nn.Conv(feat, (k, k), strides=(s, s), padding="VALID", **inits)(x)
+            x = nn.relu(x)
+        x = x.reshape((x.shape[0], -1))
+        x = nn.relu(nn.Dense(self.hidden, **inits)(x))
+        q = nn.Dense(self.num_actions, **inits)(x)
+        return q.reshape((*batch_shape, self.num_actions))
+
+
+class MLP(nn.Module):
+    """Dense ReLU layers over the flattened last ``obs_ndim`` axes of the input."""
+
+    num_actions: int
+    obs_ndim: int = 1
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    weight_init: str = "flax"
+    init_scale: float = 0.01
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        inits = _initializers(self.weight_init, self.init_scale)
+        batch_shape = obs.shape[: obs.ndim - self.obs_ndim]
+        x = _to_float(obs).reshape((*batch_shape, -1))
+        for size in self.hidden_sizes:
+            x = nn.relu(nn.Dense(size, **inits)(x))
+        return nn.Dense(self.num_actions, **inits)(x)
+
+
+def conv_output_hw(
+    height: int, width: int, kernels: Sequence[int], strides: Sequence[int]
+) -> list[tuple[int, int]]:
+    """Spatial sizes after each VALID conv; raises ValueError when the image is too small.
+
+    Args:
+        height: input rows.
+        width: input columns.
+        kernels: square kernel size per conv layer.
+        strides: stride per conv layer.
+
+    Returns:
+        ``[(h1, w1), (h2, w2), ...]``, one entry per layer.
+    """
+    sizes = []
+    h, w = height, width
+    for i, (k, s) in enumerate(zip(kernels, strides, strict=True)):
+        if h < k or w < k:
+            raise ValueError(
+                f"image {height}x{width} is too small for the conv stack: layer {i} gets "
+                f"{h}x{w} but its kernel is {k}x{k} (kernels={tuple(kernels)}, "
+                f"strides={tuple(strides)})"
+            )
+        h, w = (h - k) // s + 1, (w - k) // s + 1
+        sizes.append((h, w))
+    return sizes
+
+
+def _build_nature_cnn(obs_shape: tuple[int, ...], num_actions: int, **kwargs: Any) -> nn.Module:
+    if len(obs_shape) != 3:
+        raise ValueError(f"nature_cnn wants an [H, W, C] observation, got shape {obs_shape}")
+    net = NatureCNN(num_actions=num_actions, **kwargs)
+    if not len(net.features) == len(net.kernels) == len(net.strides):
+        raise ValueError("nature_cnn: features, kernels and strides must have equal lengths")
+    conv_output_hw(obs_shape[0], obs_shape[1], net.kernels, net.strides)
+    return net
+
+
+def _build_mlp(obs_shape: tuple[int, ...], num_actions: int, **kwargs: Any) -> nn.Module:
+    if len(obs_shape) == 0:
+        raise ValueError("mlp wants an observation with at least one axis")
+    return MLP(num_actions=num_actions, obs_ndim=len(obs_shape), **kwargs)
+
+
+_NETWORKS: dict[str, NetworkBuilder] = {
+    "nature_cnn": _build_nature_cnn,
+    "mlp": _build_mlp,
+}
+
+
+def register_network(name: str, builder: NetworkBuilder) -> None:
+    """Add ``builder(obs_shape, num_actions, **kwargs) -> nn.Module`` under ``name``.
+
+    Raises:
+        ValueError: if ``name`` is already registered.
+    """
+    if name in _NETWORKS:
+        raise ValueError(f"network {name!r} is already registered; known: {sorted(_NETWORKS)}")
+    _NETWORKS[name] = builder
+
+
+def network_names() -> list[str]:
+    """Return the registered network names."""
+    return sorted(_NETWORKS)
+
+
+def make_network(name: str, obs_shape: Sequence[int], num_actions: int, **kwargs: Any) -> nn.Module:
+    """Build and validate the network ``name`` for one observation of ``obs_shape``.
+
+    Validation (names, image size against the conv stack) happens here, in Python, so a bad
+    configuration fails before anything is traced or compiled.
+
+    Args:
+        name: a registered network name (see ``network_names()``).
+        obs_shape: shape of one unbatched observation, e.g. ``(85, 84, 4)``.
+        num_actions: size of the Q-value output.
+        **kwargs: module fields, e.g. ``hidden_sizes=(32,)``, ``weight_init='uniform'``
+            (report init, U[-init_scale, init_scale] with ``init_scale=0.01``) or 'flax'.
+
+    Returns:
+        A flax linen module mapping ``[..., *obs_shape] -> [..., num_actions]``.
+    """
+    if name not in _NETWORKS:
+        raise KeyError(f"unknown network {name!r}; known: {sorted(_NETWORKS)}")
+    if num_actions < 1:
+        raise ValueError(f"num_actions must be >= 1, got {num_actions}")
+    weight_init = kwargs.get("weight_init", "flax")
+    if weight_init not in INIT_NAMES:
+        raise ValueError(f"unknown weight_init {weight_init!r}; known: {list(INIT_NAMES)}")
+    return _NETWORKS[name](tuple(int(d) for d in obs_shape), num_actions, **kwargs)
