@@ -200,7 +200,9 @@ def test_nature_cnn_never_sees_row_85():
     # VALID stride-4 8x8 windows cover rows 0..83 of 85: a bottom lidar row is invisible.
     net = make_network("nature_cnn", (85, 84, 4), 5, features=(2, 2, 2), hidden=4)
     x = jnp.asarray(np.random.default_rng(2).integers(0, 255, (2, 85, 84, 4)), jnp.uint8)
-    params = jax.jit(net.init)(jax.random.key(0), x)
+    # constant weights: no random init to compile, and every visible pixel moves the output
+    shapes = jax.eval_shape(net.init, jax.random.key(0), x)
+    params = jax.tree.map(lambda s: jnp.full(s.shape, 0.01, s.dtype), shapes)
     apply = jax.jit(net.apply)
     np.testing.assert_array_equal(apply(params, x), apply(params, x.at[:, 84].set(0)))
     assert not np.array_equal(apply(params, x), apply(params, x.at[:, 0].set(0)))

@@ -45,10 +45,11 @@ class DQNStatic:
         network_kwargs: module fields as ``(name, value)`` pairs (a dict is accepted and frozen),
             e.g. ``{"hidden_sizes": (32,), "weight_init": "uniform"}``.
         obs_dtype: dtype name of observations (for the init dummy).
-        loss: 'mse' (mean squared TD error, PyTorch MSELoss) or 'huber' (optax.huber_loss).
+        loss: 'mse' (mean squared TD error, PyTorch MSELoss) or 'huber' (optax.huber_loss,
+            0.5 td^2 inside ``huber_delta``, PyTorch SmoothL1Loss for delta 1).
         double_dqn: select the bootstrap action with the online network.
         target_update: 'hard' (copy every ``target_period`` updates) or 'polyak' (every update).
-        max_grad_norm: global-norm gradient clip before Adam, or None for no clip.
+        max_grad_norm: global-norm gradient clip before Adam, or None (the report: plain Adam).
         adam_b1, adam_b2, adam_eps: Adam moments (PyTorch defaults).
     """
 
@@ -60,7 +61,7 @@ class DQNStatic:
     loss: str = "huber"
     double_dqn: bool = False
     target_update: str = "hard"
-    max_grad_norm: float | None = 10.0
+    max_grad_norm: float | None = None
     adam_b1: float = 0.9
     adam_b2: float = 0.999
     adam_eps: float = 1e-8

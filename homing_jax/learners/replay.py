@@ -2,31 +2,37 @@
 
 Each call to ``replay_add`` writes one *slot* per stream at the shared write pointer. Slot ``t``
 holds the newest frame ``f_t`` of the observation the action was taken on, the action, the
-reward, ``terminated`` and ``truncated``, and an ``start`` flag (``f_t`` is the first frame of an
+reward, ``terminated`` and ``truncated``, and a ``start`` flag (``f_t`` is the first frame of an
 episode). k-frame stacks are rebuilt at sample time, Atari style: a stack never reaches back past
 its episode's first frame, which is repeated instead. The next observation of slot ``t`` is the
 stack of ``t`` shifted by one frame plus ``f_{t+1}`` (the frame of slot ``t+1``).
 
-Contract for the training loop (same-step autoreset env, frames ``[n, *frame_shape]``)::
+Contract for the training loop (the env autoresets in the same step, see ``tasks/core.py``;
+``newest(o)`` is the single frame of an observation, ``[n, *frame_shape]`` over the streams)::
 
     rb = replay_init(static)
-    stack = framestack_init(frame, k)                      # for acting
+    frame = newest(ts.obs)
+    stack = framestack_init(frame, k)                     # what the learner acts on
     loop:
-        a = act(stack)
-        r, term, trunc, next_frame[, final_frame] = env.step(a)   # next_frame: reset frame if done
-        rb = replay_add(static, rb, frame, a, r, term, trunc[, final_frame=final_frame])
-        frame = next_frame
-        stack = framestack_push(stack, frame, is_start=term | trunc)
+        a = learner.act(key, ls, stack, hyper, True, epsilon)
+        env_state, ts = env.step(key, env_state, a, ...)  # ts.obs: reset obs where done
+        rb = replay_add(static, rb, frame, a, ts.reward, ts.terminated, ts.truncated,
+                        final_frame=newest(ts.final_obs))  # only when final_capacity > 0
+        frame = newest(ts.obs)
+        stack = framestack_push(stack, frame, ts.terminated | ts.truncated)
 
-``start`` flags are derived (a slot starts an episode when the previous slot of its stream was
-done, and the very first slot always does); pass ``is_start`` only to force extra starts.
+``framestack_push`` pads exactly as sampling does, so the replayed ``obs`` of a step equals the
+stack the learner acted on. ``start`` flags are derived (a slot starts an episode when the
+previous slot of its stream was done, and the very first slot always does); pass ``is_start``
+only to force extra starts (e.g. after resetting envs by hand).
 
 Truncation: the frame after a truncated step is the reset frame, not the episode's true last
 frame, so a truncated transition can bootstrap only if that last frame is kept. With
-``final_capacity > 0`` the loop passes ``final_frame`` (the pre-reset frame ``f_{t+1}``) and
-truncated steps store it in a small per-stream side ring; otherwise (or once that side ring has
-overwritten it) a truncated transition is *not sampled* rather than given a wrong target.
-Terminated transitions need no next frame (their target does not bootstrap).
+``final_capacity > 0`` the loop passes ``final_frame`` and truncated steps store it in a small
+per-stream side ring; ``final_capacity >= capacity // max_episode_steps + 1`` never loses one
+when only the time limit truncates (truncations of a stream are then ``max_episode_steps``
+apart). Otherwise, or once that side ring has overwritten it, a truncated transition is *not
+sampled* rather than given a wrong target. Terminated transitions need no next frame.
 
 Sampling is uniform over valid (slot, stream) pairs: the newest slot (its next frame is not
 written yet) and, once the ring has wrapped, the oldest ``k - 1`` slots (their stacks may reach
