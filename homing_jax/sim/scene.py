@@ -275,7 +275,10 @@ def _make_info(m: mujoco.MjModel, path: Path, c: dict) -> SceneInfo:
     mujoco.mj_forward(m, d)
     lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
     for g in c["obstacles"]:
-        r = m.geom_rbound[g]
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:  # exact axis-aligned half extents
+            r = np.abs(d.geom_xmat[g].reshape(3, 3)[:2]) @ m.geom_size[g]
+        else:
+            r = m.geom_rbound[g]
         lo = np.minimum(lo, d.geom_xpos[g][:2] - r)
         hi = np.maximum(hi, d.geom_xpos[g][:2] + r)
     body_l = m.body(WHEEL_GEOMS[0]).pos
