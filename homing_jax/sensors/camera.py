@@ -1,0 +1,241 @@
+"""Pinhole camera by ray casting: depth, colour, segmentation, grey and target mask.
+
+The camera sits at the robot's ``camera`` site looking along the site's +x axis (y left, z up).
+Pixel ``(r, c)`` (row 0 at the top, column 0 at the left) looks along
+``forward + u_c * left + v_r * up`` with ``u_c = (W/2 - c - 0.5) / f``, ``v_r = (H/2 - r - 0.5)
+/ f`` and ``f = (W/2) / tan(hfov/2)`` (square pixels, so the vertical fov follows from H/W).
+
+* ``depth`` is the *z-depth* (distance along the optical axis, as a depth camera or MuJoCo's
+  renderer reports) by default, or the along-ray range with ``depth="ray"``; pixels with no hit
+  or beyond ``far_m`` read ``far_m`` (the far plane clips geometry, GL-style); hits nearer than
+  ``near_m`` read ``near_m`` (a robot touching a wall still sees the wall).
+* ``rgb`` in [0, 1]: the geom's material colour (its own rgba without material) times
+  ``ambient + diffuse * max(0, -n . light)`` for a fixed directional light; sky colour where no
+  geom is hit; the floor may be given its own colour.
+* ``seg`` is the geom id, -1 for sky; ``target`` marks pixels of the scene's target geoms;
+  ``grey`` is the ITU-R 601 luma of ``rgb``.
+
+``level=True`` (default) models the camera as level: its frame is the site position and the
+heading of the site's x axis, ignoring the small roll and pitch a flat robot picks up in the
+physics. That makes every column a vertical plane, which the fast 2.5-D caster
+(:func:`~homing_jax.sensors.raycast.cast_grid`) exploits; ``fast=False`` casts every pixel
+exactly instead (same image up to float rounding), and ``level=False`` uses the full site
+orientation (always per pixel). The robot's own geoms are never seen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from homing_jax.sensors.raycast import CasterSpec, Hits, cast_grid, cast_rays, make_caster_spec
+from homing_jax.sim.scene import Scene
+
+Array = jax.Array
+LUMA = (0.299, 0.587, 0.114)
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraStatic:
+    """Static camera config (changes shapes or the program).
+
+    Attributes:
+        width / height: image size in pixels.
+        hfov_deg: horizontal field of view (62.2 deg: TurtleBot3 waffle_pi's Raspberry Pi
+            camera v2).
+        near_m / far_m: depth clamp and far clipping plane (see module docstring).
+        depth: ``"z"`` (optical-axis distance) or ``"ray"`` (along-ray distance).
+        level: level camera (heading only, see module docstring).
+        fast: use the 2.5-D column caster (needs ``level``).
+        light_dir: direction the light travels (world), normalised internally; the default is
+            the scenes' ``sun``.
+        ambient / diffuse: shading weights.
+        sky_rgb: colour where nothing is hit.
+        floor_rgb: colour of the floor geom; ``None`` keeps its material colour.
+    """
+
+    width: int = 84
+    height: int = 84
+    hfov_deg: float = 62.2
+    near_m: float = 0.01
+    far_m: float = 20.0
+    depth: str = "z"
+    level: bool = True
+    fast: bool = True
+    light_dir: tuple[float, float, float] = (0.3, 0.2, -1.0)
+    ambient: float = 0.4
+    diffuse: float = 0.6
+    sky_rgb: tuple[float, float, float] = (0.62, 0.76, 0.92)
+    floor_rgb: tuple[float, float, float] | None = None
+
+    def __post_init__(self):
+        if self.width < 1 or self.height < 1:
+            raise ValueError(f"camera size must be positive, got {self.width}x{self.height}")
+        if not 0.0 < self.hfov_deg < 180.0:
+            raise ValueError(f"hfov_deg must be in (0, 180), got {self.hfov_deg}")
+        if not 0.0 <= self.near_m < self.far_m:
+            raise ValueError(f"need 0 <= near_m < far_m, got {self.near_m}, {self.far_m}")
+        if self.depth not in ("z", "ray"):
+            raise ValueError(f"depth must be 'z' or 'ray', got {self.depth!r}")
+        if self.fast and not self.level:
+            raise ValueError("fast=True (column caster) needs level=True")
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length in pixels."""
+        return 0.5 * self.width / math.tan(math.radians(0.5 * self.hfov_deg))
+
+
+@dataclasses.dataclass(frozen=True)
+class Camera:
+    """A camera bound to a scene: static config plus static ids (hashable).
+
+    Attributes:
+        static: the :class:`CameraStatic`.
+        spec: geoms the camera sees (the robot excluded).
+        site: site id of the camera.
+        floor_geom: geom id of the floor (for ``floor_rgb``).
+        target_geoms: geom ids that make the target mask.
+    """
+
+    static: CameraStatic
+    spec: CasterSpec
+    site: int
+    floor_geom: int
+    target_geoms: tuple[int, ...]
+
+
+@struct.dataclass
+class CameraImage:
+    """One rendered frame; all [H, W] (rgb [H, W, 3]).
+
+    Attributes:
+        depth: metres (see module docstring), float32.
+        rgb: float32 in [0, 1].
+        seg: geom id, -1 for sky, int32.
+        grey: float32 in [0, 1].
+        target: bool, pixel shows a target geom.
+    """
+
+    depth: Array
+    rgb: Array
+    seg: Array
+    grey: Array
+    target: Array
+
+
+def make_camera(
+    scene: Scene,
+    static: CameraStatic | None = None,
+    group_mask: Sequence[bool] | None = None,
+    column_reduce: str = "dense",
+) -> Camera:
+    """Bind a camera to a scene's robot (host side, once).
+
+    Args:
+        scene: the loaded scene.
+        static: camera config (default :class:`CameraStatic`).
+        group_mask: geom groups 0..5 the camera sees (``None``: all).
+        column_reduce: reduction of the column caster (see ``CasterSpec``).
+    """
+    info = scene.info
+    spec = make_caster_spec(
+        scene.mj_model, info.robot_geoms, group_mask, column_reduce=column_reduce
+    )
+    return Camera(
+        static=static or CameraStatic(),
+        spec=spec,
+        site=info.camera_site,
+        floor_geom=info.floor_geom,
+        target_geoms=tuple(info.target_geoms),
+    )
+
+
+def pixel_slopes(static: CameraStatic) -> tuple[np.ndarray, np.ndarray]:
+    """``(u [W], v [H])``: left and up offsets of the pixel rays per unit of forward distance."""
+    f = static.focal_px
+    u = (0.5 * static.width - np.arange(static.width) - 0.5) / f
+    v = (0.5 * static.height - np.arange(static.height) - 0.5) / f
+    return u.astype(np.float32), v.astype(np.float32)
+
+
+def sensor_frame(data: mjx.Data, site: int, level: bool) -> tuple[Array, Array, Array, Array]:
+    """``(origin, forward, left, up)`` of a site; a level frame keeps only the heading."""
+    o, mat = data.site_xpos[site], data.site_xmat[site]
+    if not level:
+        return o, mat[:, 0], mat[:, 1], mat[:, 2]
+    hx, hy = mat[0, 0], mat[1, 0]
+    norm = jnp.sqrt(hx * hx + hy * hy)
+    c, s = jnp.where(norm > 1e-9, hx / norm, 1.0), jnp.where(norm > 1e-9, hy / norm, 0.0)
+    zero, one = jnp.zeros_like(c), jnp.ones_like(c)
+    return o, jnp.stack([c, s, zero]), jnp.stack([-s, c, zero]), jnp.stack([zero, zero, one])
+
+
+def cast_camera(cam: Camera, model: mjx.Model, data: mjx.Data) -> Hits:
+    """Raw hits of every pixel, [H, W]; ``dist`` is the z-depth (unit forward component)."""
+    st = cam.static
+    u, v = pixel_slopes(st)
+    o, fwd, left, up = sensor_frame(data, cam.site, st.level)
+    if st.fast:
+        hdir = fwd[None, :2] + u[:, None] * left[None, :2]
+        return cast_grid(cam.spec, model, data, o, hdir, v)
+    dirs = fwd + u[None, :, None] * left + v[:, None, None] * up  # [H, W, 3]
+    return cast_rays(cam.spec, model, data, o, dirs)
+
+
+def geom_rgb(model: mjx.Model) -> Array:
+    """Colour of every geom, [ngeom, 3]: its material's rgba if it has one, else its own."""
+    rgb = model.geom_rgba[:, :3]
+    if model.mat_rgba.shape[0] == 0:
+        return rgb
+    matid = jnp.asarray(model.geom_matid)
+    mat_rgb = model.mat_rgba[jnp.maximum(matid, 0), :3]
+    return jnp.where((matid >= 0)[:, None], mat_rgb, rgb)
+
+
+def _shade(cam: Camera, model: mjx.Model, seg: Array, normal: Array, hit: Array) -> Array:
+    st = cam.static
+    base = geom_rgb(model)
+    if st.floor_rgb is not None:
+        base = base.at[cam.floor_geom].set(jnp.asarray(st.floor_rgb, jnp.float32))
+    light = np.asarray(st.light_dir, np.float32)
+    light = light / np.linalg.norm(light)
+    lam = jnp.maximum(0.0, -jnp.sum(normal * light, axis=-1))
+    col = base[jnp.maximum(seg, 0)] * (st.ambient + st.diffuse * lam)[..., None]
+    sky = jnp.asarray(st.sky_rgb, jnp.float32)
+    return jnp.where(hit[..., None], jnp.clip(col, 0.0, 1.0), sky)
+
+
+def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
+    """Render one robot's camera (vmap over envs).
+
+    Args:
+        cam: the bound camera.
+        model: MJX model (sizes, colours).
+        data: MJX data after kinematics (geom and site poses).
+
+    Returns:
+        The :class:`CameraImage`.
+    """
+    st = cam.static
+    h = cast_camera(cam, model, data)
+    z = h.dist
+    if st.depth == "ray":
+        u, v = pixel_slopes(st)
+        z = z * np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2)
+    hit = (h.geom >= 0) & (z <= st.far_m)  # the far plane clips
+    depth = jnp.where(hit, jnp.clip(z, st.near_m, st.far_m), st.far_m)
+    seg = jnp.where(hit, h.geom, -1)
+    rgb = _shade(cam, model, seg, h.normal, hit)
+    grey = sum(rgb[..., i] * LUMA[i] for i in range(3))  # elementwise: no tiny matmul
+    target = jnp.zeros(seg.shape, bool)
+    for g in cam.target_geoms:
+        target = target | (seg == g)
+    return CameraImage(depth=depth, rgb=rgb, seg=seg, grey=grey, target=target)

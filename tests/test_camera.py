@@ -1,0 +1,177 @@
+"""Camera: known geometry, fast (column) path == exact per-pixel path, DQN frame encoding."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from homing_jax.sensors.camera import CameraStatic, make_camera, pixel_slopes, render
+from homing_jax.sensors.lidar import LidarStatic
+from homing_jax.sensors.observation import (
+    DqnObsStatic,
+    decode_frame,
+    encode_frame,
+    make_dqn_observer,
+    observe,
+    stack_push,
+    stack_reset,
+)
+from homing_jax.sim.scene import load_scene
+
+LIGHT = np.array([0.3, 0.2, -1.0]) / np.linalg.norm([0.3, 0.2, -1.0])
+
+
+def quick_jit(fn, *args):
+    """Compile for tiny test arrays (low XLA optimisation: half the compile time)."""
+    return jax.jit(fn).lower(*args).compile({"xla_backend_optimization_level": 0})
+
+
+def posed_data(scene, poses):
+    """Batched mjx.Data with the robot at each ``(x, y, yaw)`` (C kinematics, then stacked)."""
+    m, out = scene.mj_model, []
+    for x, y, yaw in poses:
+        d = mujoco.MjData(m)
+        a = scene.info.qpos_adr
+        d.qpos[a : a + 7] = [x, y, 0.0, np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+        mujoco.mj_forward(m, d)
+        out.append(mjx.put_data(m, d))
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *out)
+
+
+def facing(src, dst):
+    return float(np.arctan2(dst[1] - src[1], dst[0] - src[0]))
+
+
+@pytest.fixture(scope="module")
+def room8_images():
+    sc = load_scene("room8")
+    st = CameraStatic(width=32, height=32)
+    cam = make_camera(sc, st)
+    spawn, target = sc.info.spawn_xy[0], sc.mj_model.body_pos[sc.info.target_body][:2]
+    poses = [(0.0, 0.0, 0.0), (*spawn, facing(spawn, target))]
+    data = posed_data(sc, poses)
+    fn = quick_jit(jax.vmap(lambda d: render(cam, sc.mjx_model, d)), data)
+    img = jax.tree.map(np.asarray, fn(data))
+    return sc, st, data, img
+
+
+def test_wall_ahead_depth_is_analytic(room8_images):
+    sc, st, data, img = room8_images
+    cam_x = float(data.site_xpos[0, sc.info.camera_site, 0])
+    east = mujoco.mj_name2id(sc.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "wall_east")
+    wall = img.seg[0] == east
+    assert wall[
+        st.height // 2 - 1 : st.height // 2 + 1, st.width // 2 - 1 : st.width // 2 + 1
+    ].all()
+    # z-depth of a wall square to the optical axis is the same at every pixel
+    np.testing.assert_allclose(img.depth[0][wall], 4.0 - cam_x, atol=1e-4)
+
+
+def test_wall_colour_and_sky(room8_images):
+    sc, st, _, img = room8_images
+    east = mujoco.mj_name2id(sc.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "wall_east")
+    wall = img.seg[0] == east
+    shade = st.ambient + st.diffuse * max(0.0, float(np.dot([1.0, 0, 0], LIGHT)))
+    expect = sc.mj_model.mat_rgba[sc.mj_model.geom_matid[east], :3] * shade
+    np.testing.assert_allclose(img.rgb[0][wall], np.broadcast_to(expect, (wall.sum(), 3)), 1e-5)
+    sky = img.seg[0] == -1
+    assert sky[0].all() and not sky[-1].any()  # sky above the 1 m walls, floor below
+    np.testing.assert_allclose(img.rgb[0][sky], np.broadcast_to(st.sky_rgb, (sky.sum(), 3)))
+    assert (img.depth[0][sky] == st.far_m).all()
+    np.testing.assert_allclose(img.grey, img.rgb @ np.array([0.299, 0.587, 0.114]), atol=1e-6)
+
+
+def test_target_centred_when_facing_it(room8_images):
+    sc, st, _, img = room8_images
+    mask = img.target[1]
+    assert mask.sum() >= 2
+    np.testing.assert_array_equal(mask, np.isin(img.seg[1], sc.info.target_geoms))
+    cols = np.nonzero(mask)[1]
+    assert abs(cols.mean() + 0.5 - st.width / 2) < 0.6  # centred to within a pixel
+    rows = np.nonzero(mask)[0]
+    assert rows.max() == st.height // 2 - 1  # 8 m away the box rises from just above the horizon
+
+
+def test_outputs_finite_and_typed(room8_images):
+    *_, img = room8_images
+    for x in (img.depth, img.rgb, img.grey):
+        assert x.dtype == np.float32 and np.isfinite(x).all()
+    assert img.seg.dtype == np.int32 and img.target.dtype == bool
+    assert 0 <= img.rgb.min() and img.rgb.max() <= 1
+
+
+@pytest.mark.parametrize("name", ["facing_arena", "room10_partitions", "house"])
+def test_fast_path_equals_exact(name):
+    sc = load_scene(name)
+    rng = np.random.default_rng(1)
+    spawns = sc.info.spawn_xy[rng.choice(len(sc.info.spawn_xy), 2)]
+    data = posed_data(sc, [(x, y, rng.uniform(-np.pi, np.pi)) for x, y in spawns])
+    kw = dict(width=24, height=17, depth="ray")
+    fast = make_camera(sc, CameraStatic(fast=True, **kw))
+    slow = make_camera(sc, CameraStatic(fast=False, **kw))
+    both = jax.vmap(lambda d: (render(fast, sc.mjx_model, d), render(slow, sc.mjx_model, d)))
+    a, b = jax.tree.map(np.asarray, quick_jit(both, data)(data))
+    same = a.seg == b.seg
+    assert same.mean() >= 0.995
+    # a differing pixel must sit on a boundary between the two geoms it shows
+    for e, r, c in zip(*np.nonzero(~same), strict=True):
+        nb = b.seg[e, max(r - 1, 0) : r + 2, max(c - 1, 0) : c + 2]
+        assert a.seg[e, r, c] in nb
+    np.testing.assert_allclose(a.depth[same], b.depth[same], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(a.rgb[same], b.rgb[same], atol=1e-4)
+
+
+def test_ray_depth_definition():
+    st = CameraStatic(width=4, height=2, hfov_deg=90.0)
+    u, v = pixel_slopes(st)
+    np.testing.assert_allclose(u, [0.75, 0.25, -0.25, -0.75])  # left positive
+    np.testing.assert_allclose(v, [0.25, -0.25])  # up positive
+    with pytest.raises(ValueError):
+        CameraStatic(fast=True, level=False)
+
+
+# --- DQN observation -------------------------------------------------------------------------
+
+
+def test_frame_encoding():
+    lidar = LidarStatic(n_beams=4, out_of_range=10.0, round_m=0.1)
+    st = DqnObsStatic(camera=CameraStatic(width=4, height=3), lidar=lidar)
+    grey = jnp.array([[0.0, 0.5, 1.0, 0.25]] * 3)
+    target = jnp.zeros((3, 4), bool).at[1, 2].set(True)
+    ranges = jnp.array([0.12, 3.5, 10.0, 2.04])
+    f = np.asarray(encode_frame(grey, target, ranges, st))
+    assert f.shape == (4, 4) and f.dtype == np.uint8
+    assert f[1, 2] == 255 and (f[:3][~np.asarray(target)] <= 254).all()
+    np.testing.assert_array_equal(f[0], [0, 127, 254, 64])
+    np.testing.assert_array_equal(f[3], [1, 35, 100, 20])  # 0.1 m per unit
+    dec = np.asarray(decode_frame(f, st))
+    assert dec[1, 2] == 255.0 and abs(dec[0, 1] - 0.5) < 0.01
+    np.testing.assert_allclose(dec[3], [0.1, 3.5, 10.0, 2.0], atol=1e-6)
+    plain = DqnObsStatic(camera=st.camera, lidar=st.lidar, mark_target=False)
+    fp = np.asarray(encode_frame(grey, target, ranges, plain))
+    assert fp[1, 2] == 255 and fp[0, 2] == 255 and fp[0, 1] == 128  # 1.0 -> 255, no marking
+
+
+def test_frame_stack():
+    f0, f1 = jnp.zeros((3, 2), jnp.uint8), jnp.ones((3, 2), jnp.uint8)
+    s = stack_reset(f0)
+    assert s.shape == (3, 2, 4) and s.dtype == jnp.uint8
+    s = stack_push(stack_push(s, f1), 2 * f1)
+    np.testing.assert_array_equal(np.asarray(s)[0, 0], [0, 0, 1, 2])  # newest last
+
+
+def test_dqn_observation_in_scene():
+    sc = load_scene("room8")
+    spawn, target = (1.0, 1.0), sc.mj_model.body_pos[sc.info.target_body][:2]
+    lidar = LidarStatic(n_beams=16, round_m=0.1)
+    st = DqnObsStatic(camera=CameraStatic(width=16, height=16), lidar=lidar)
+    obs = make_dqn_observer(sc, st)
+    data = posed_data(sc, [(*spawn, facing(spawn, target)), (0.0, 0.0, 0.0)])
+    fr = np.asarray(quick_jit(jax.vmap(lambda d: observe(obs, sc.mjx_model, d)), data)(data))
+    assert fr.shape == (2, 17, 16) and fr.dtype == np.uint8
+    assert (fr[0, :16] == 255).any() and not (fr[1, :16] == 255).any()  # target seen / not
+    assert (fr[:, 16] == 100).any()  # walls beyond 3.5 m read 10 m
+    with pytest.raises(ValueError, match="one beam per image column"):
+        DqnObsStatic(camera=CameraStatic(width=16, height=16))
