@@ -8,8 +8,19 @@ room10_partitions). The reward system is a registered name (see ``homing_jax.rew
 Observation modes (static ``obs``):
   * ``"state"``: privileged float vector ``[d/10, cos b, sin b, v, w]`` (distance and bearing of
     the target, body speeds): cheap, for tests and for checking the learners.
-  * ``"camera_lidar"``: the report's uint8 85x84 frame (grey image with target pixels marked,
-    plus a lidar row), added by the sensors module when present.
+  * ``"lidar"``: float ``[n_beams + 5]``: the report's 84-beam lidar (full circle, 3.5 m range,
+    10 m beyond, 0.1 m rounding) divided by 10, then the ``state`` vector (a lidar alone cannot
+    see the green target): the MLP head's input.
+  * ``"camera_lidar"``: the report's uint8 85x84 frame from ``sensors.observation`` (grey image,
+    target pixels 255, lidar row in 0.1 m units) with the lidar row moved to **row 0 (top)**:
+    the Nature CNN's first conv (8x8, stride 4, VALID) covers rows 0..83 of 85 rows, so a
+    bottom lidar row would never be seen; at the top it is, and the dropped bottom image row is
+    floor right in front of the robot. ``image_px`` shrinks the frame for CPU tests.
+
+With a rendering mode ``in_sight`` is "the camera's target mask is non-empty" (else the field
+of view check), and ``RewardInputs.lidar`` carries the lidar ranges in metres (empty in
+``state``). The judge renders the same ``data`` as the final observation; XLA's common
+subexpression elimination can merge the two renders (no key enters the camera).
 """
 
 from __future__ import annotations
@@ -24,6 +35,10 @@ from mujoco import mjx
 
 from homing_jax.learners.base import ObsSpec
 from homing_jax.rewards import RewardHyper, RewardInputs, get_reward
+from homing_jax.sensors.camera import CameraStatic, render
+from homing_jax.sensors.lidar import LidarStatic, make_lidar, scan
+from homing_jax.sensors.observation import DqnObsStatic, make_dqn_observer
+from homing_jax.sensors.observation import observe as observe_frame
 from homing_jax.sim import robot
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.sim.scene import Scene, load_scene
@@ -59,6 +74,7 @@ class HomingStatic(RobotTaskStatic):
         reward: registered reward system name.
         obs: observation mode (see module docstring).
         fov_deg: horizontal field of view used for ``in_sight`` in the ``state`` mode.
+        image_px: camera width = height = lidar beams of the rendering modes (report: 84).
     """
 
     scene: str = "room8"
@@ -66,6 +82,7 @@ class HomingStatic(RobotTaskStatic):
     reward: str = "max_distance"
     obs: str = "state"
     fov_deg: float = 62.2
+    image_px: int = 84
 
     def __post_init__(self):
         super().__post_init__()
@@ -117,7 +134,31 @@ def _obs_state(task_obj, key, model, data, task, hyper):
     return jnp.stack([dist / 10.0, jnp.cos(bearing), jnp.sin(bearing), vel[0], vel[1]])
 
 
-OBS_MODES: dict[str, Any] = {"state": (_obs_state, ObsSpec(shape=(5,), dtype=jnp.float32))}
+def _obs_lidar(task_obj, key, model, data, task, hyper):
+    ranges = scan(task_obj.lidar, model, data)
+    return jnp.concatenate([ranges / 10.0, _obs_state(task_obj, key, model, data, task, hyper)])
+
+
+def _obs_camera_lidar(task_obj, key, model, data, task, hyper):
+    frame = observe_frame(task_obj.observer, model, data)
+    return jnp.concatenate([frame[-1:], frame[:-1]], axis=0)  # lidar row on top, see docstring
+
+
+def report_lidar(n_beams: int = 84) -> LidarStatic:
+    """The report's lidar: full circle, 3.5 m range, 10 m beyond, rounded to 0.1 m."""
+    return LidarStatic(n_beams=n_beams, out_of_range=10.0, round_m=0.1)
+
+
+# name -> (observe fn, ObsSpec of a HomingStatic, renders the camera)
+OBS_MODES: dict[str, Any] = {
+    "state": (_obs_state, lambda s: ObsSpec(shape=(5,), dtype=jnp.float32), False),
+    "lidar": (_obs_lidar, lambda s: ObsSpec(shape=(s.image_px + 5,), dtype=jnp.float32), False),
+    "camera_lidar": (
+        _obs_camera_lidar,
+        lambda s: ObsSpec(shape=(s.image_px + 1, s.image_px), dtype=jnp.uint8),
+        True,
+    ),
+}
 
 
 class HomingTask(RobotTask):
@@ -130,8 +171,18 @@ class HomingTask(RobotTask):
         self.actions = jnp.asarray(get_action_set(static.action_set), jnp.float32)
         self.num_actions = int(self.actions.shape[0])
         self.reward_fn = get_reward(static.reward)
-        self._observe_fn, self.obs_spec = OBS_MODES[static.obs]
+        self._observe_fn, spec_fn, self.renders = OBS_MODES[static.obs]
+        self.obs_spec = spec_fn(static)
         self._spawns = jnp.asarray(scene.info.spawn_xy)
+        px = static.image_px
+        self.lidar = make_lidar(scene, report_lidar(px)) if static.obs != "state" else None
+        self.observer = None
+        if self.renders:
+            cam = CameraStatic(width=px, height=px, hfov_deg=static.fov_deg)
+            self.observer = make_dqn_observer(
+                scene, DqnObsStatic(camera=cam, lidar=report_lidar(px))
+            )
+            self.camera = self.observer.camera
 
     def default_hyper(self) -> HomingHyper:
         """The report's values."""
@@ -161,6 +212,13 @@ class HomingTask(RobotTask):
         """Assemble :class:`RewardInputs` for the move that produced ``data``."""
         dist, bearing = target_geometry(data, task, self.info)
         half_fov = jnp.deg2rad(self.static.fov_deg) / 2
+        in_sight = jnp.abs(bearing) < half_fov
+        if self.renders:  # the report: the target is in sight when its pixels are in the image
+            in_sight = jnp.any(render(self.camera, self.scene.mjx_model, data).target)
+        # judge() gets no model argument (tasks/core.py), so the scene's model is used here
+        lidar = jnp.zeros((0,), jnp.float32)
+        if self.lidar is not None:
+            lidar = scan(self.lidar, self.scene.mjx_model, data)
         return RewardInputs(
             pose=robot.pose(data, self.info),
             velocity=robot.body_velocity(data, self.info),
@@ -168,8 +226,8 @@ class HomingTask(RobotTask):
             target_distance_m=dist,
             prev_target_distance_m=task.prev_distance_m,
             target_bearing_rad=bearing,
-            in_sight=jnp.abs(bearing) < half_fov,
-            lidar=jnp.zeros((0,), jnp.float32),
+            in_sight=in_sight,
+            lidar=lidar,
             collision=collided,
             reached=dist < hyper.target_radius_m,
             step=state.step,
