@@ -1,0 +1,281 @@
+"""Named experiment presets and the resolution of ``key=value`` overrides.
+
+A *preset* is a function of keyword arguments (the static config: shapes, names, program
+choices such as ``reward="max_distance"`` or ``n_envs=64``) returning a :class:`Trainer`, or
+``(trainer, hyper_overrides)`` where ``hyper_overrides`` maps dotted hyper keys to values::
+
+    from homing_jax.training.presets import register_preset
+
+    @register_preset("dqn_homing", description="DQN homing, report defaults")
+    def dqn_homing(reward: str = "max_distance", n_envs: int = 64, **static):
+        return DQNHomingTrainer(DQNHomingStatic(reward=reward, n_envs=n_envs, **static)), {}
+
+Modules that define presets are imported lazily, only when a preset is looked up or listed:
+:data:`PRESET_MODULES` names them and missing ones are skipped (so the registry works while a
+trainer is still being written). Third-party code simply calls :func:`register_preset` before
+running a sweep.
+
+Override keys are classified against the built trainer: a key naming a leaf of
+``trainer.default_hyper()`` (dotted through dataclass fields and dict keys, e.g.
+``learner.lr``) is *traced* (vmapped in one program); a keyword of the preset function (or, for
+presets taking ``**kwargs``, a field of ``trainer.static``) is *static* (one compile per
+distinct value). Anything else is an error that lists both sets of known keys.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import inspect
+import math
+import warnings
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import jax
+import numpy as np
+
+from homing_jax.training.loop import Trainer
+
+PRESET_MODULES: tuple[str, ...] = (
+    "homing_jax.training.facing",
+    "homing_jax.training.dqn_homing",
+)
+"""Modules imported (when present) before the preset registry is read; they register theirs."""
+
+PresetFn = Callable[..., Any]
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    """A registered preset: its name, builder function and one-line description."""
+
+    name: str
+    fn: PresetFn
+    description: str = ""
+
+    def build(self, **static: Any) -> tuple[Trainer, dict[str, Any]]:
+        """Call the builder with static overrides; normalise its result to a pair."""
+        try:
+            out = self.fn(**static)
+        except TypeError as e:
+            raise ValueError(f"preset '{self.name}' rejected static overrides {static}: {e}") from e
+        if isinstance(out, tuple):
+            trainer, hyper_overrides = out
+            return trainer, dict(hyper_overrides or {})
+        return out, {}
+
+
+_PRESETS: dict[str, Preset] = {}
+_loaded = False
+
+
+def register_preset(
+    name: str,
+    fn: PresetFn | None = None,
+    *,
+    description: str = "",
+    overwrite: bool = False,
+) -> Any:
+    """Register ``fn`` as preset ``name``; usable as ``@register_preset("name")`` too.
+
+    Raises:
+        ValueError: ``name`` exists and ``overwrite`` is False.
+    """
+
+    def deco(f: PresetFn) -> PresetFn:
+        if name in _PRESETS and not overwrite:
+            raise ValueError(f"preset '{name}' is already registered")
+        doc = description or (inspect.getdoc(f) or "").split("\n")[0]
+        _PRESETS[name] = Preset(name, f, doc)
+        return f
+
+    return deco if fn is None else deco(fn)
+
+
+def load_preset_modules() -> None:
+    """Import the modules of :data:`PRESET_MODULES` that exist (once per process)."""
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    for mod in PRESET_MODULES:
+        try:
+            if importlib.util.find_spec(mod) is None:
+                continue
+            importlib.import_module(mod)
+        except Exception as e:  # a colleague's broken module must not break `list`
+            warnings.warn(f"could not import preset module {mod}: {e}", stacklevel=2)
+
+
+def get_preset(name: str) -> Preset:
+    """The preset called ``name``.
+
+    Raises:
+        KeyError: unknown name; the message lists the known ones.
+    """
+    load_preset_modules()
+    try:
+        return _PRESETS[name]
+    except KeyError:
+        known = ", ".join(sorted(_PRESETS)) or "(none registered)"
+        raise KeyError(f"unknown preset '{name}'; known: {known}") from None
+
+
+def list_presets() -> dict[str, str]:
+    """Registered preset names mapped to their descriptions."""
+    load_preset_modules()
+    return {k: _PRESETS[k].description for k in sorted(_PRESETS)}
+
+
+# ----------------------------------------------------------------------------- override keys
+
+
+def _key_name(k: Any) -> str:
+    for attr in ("name", "key", "idx"):
+        if hasattr(k, attr):
+            return str(getattr(k, attr))
+    return str(k)
+
+
+def hyper_leaves(hyper: Any) -> dict[str, Any]:
+    """Dotted key -> leaf of a hyper pytree (``{"learner.lr": 0.001, ...}``)."""
+    flat, _ = jax.tree_util.tree_flatten_with_path(hyper)
+    return {".".join(_key_name(k) for k in path): leaf for path, leaf in flat}
+
+
+def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
+    """Keys accepted as static overrides, and whether any plain name is (open-ended).
+
+    A preset taking ``**kwargs`` accepts the fields of ``trainer.static`` when that is a
+    dataclass; without one the preset itself is the judge (it raises on a bad name).
+    """
+    params = inspect.signature(preset.fn).parameters.values()
+    keys = {p.name for p in params if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
+    var_kw = any(p.kind == p.VAR_KEYWORD for p in params)
+    static = getattr(trainer, "static", None)
+    if var_kw and dataclasses.is_dataclass(static):
+        keys |= {f.name for f in dataclasses.fields(static)}
+        return keys, False
+    return keys, var_kw
+
+
+def split_overrides(
+    overrides: Mapping[str, Any], preset: Preset, trainer: Trainer
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split dotted overrides into ``(static, hyper)`` for the built ``trainer``.
+
+    Raises:
+        KeyError: a key is neither a hyper leaf nor a static key; lists both.
+    """
+    hyper_known = hyper_leaves(trainer.default_hyper())
+    static_known, open_ended = static_keys(preset, trainer)
+    static, hyper = {}, {}
+    for key, value in overrides.items():
+        if key in hyper_known:
+            hyper[key] = value
+        elif key in static_known or (open_ended and "." not in key):
+            static[key] = value
+        else:
+            raise KeyError(
+                f"unknown override key '{key}' for preset '{preset.name}'; "
+                f"hyper keys: {', '.join(sorted(hyper_known)) or '-'}; "
+                f"static keys: {', '.join(sorted(static_known)) or '-'}"
+            )
+    return static, hyper
+
+
+# ----------------------------------------------------------------------------- values
+
+
+def _must_be_non_negative(key: str) -> bool:
+    # Learning rates and epsilons (exploration, Adam, tolerance) are never negative.
+    parts = key.lower().replace("-", "_").split(".")
+    return any("lr" in p or "eps" in p or "learning_rate" in p for p in parts)
+
+
+def check_static_value(key: str, value: Any) -> None:
+    """Generic checks on a static override (rate-like keys must be >= 0)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"override '{key}' must be finite, got {value}")
+    if _must_be_non_negative(key) and value < 0:
+        raise ValueError(f"override '{key}' must be >= 0, got {value}")
+
+
+def coerce_hyper_value(key: str, value: Any, default: Any) -> np.ndarray:
+    """Check a hyper override against its default leaf and cast it to the leaf's dtype.
+
+    Raises:
+        ValueError: not numeric, not finite, wrong shape, fractional for an integer leaf, or
+            negative for a rate-like key; the message names the key.
+    """
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "biuf":
+        raise ValueError(f"override '{key}' must be numeric, got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"override '{key}' must be finite, got {value!r}")
+    if _must_be_non_negative(key) and np.any(arr < 0):
+        raise ValueError(f"override '{key}' must be >= 0, got {value!r}")
+    ref = np.asarray(jax.device_get(default))
+    try:
+        arr = np.broadcast_to(arr, ref.shape)
+    except ValueError:
+        raise ValueError(f"override '{key}' has shape {arr.shape}, expected {ref.shape}") from None
+    if ref.dtype.kind in "iu" and np.any(arr != np.round(arr)):
+        raise ValueError(f"override '{key}' must be an integer, got {value!r}")
+    return arr.astype(ref.dtype)
+
+
+def _set_path(node: Any, parts: list[str], value: Any) -> Any:
+    if not parts:
+        return value
+    head, rest = parts[0], parts[1:]
+    if dataclasses.is_dataclass(node):
+        return dataclasses.replace(node, **{head: _set_path(getattr(node, head), rest, value)})
+    if isinstance(node, Mapping):
+        key = next(k for k in node if str(k) == head)
+        return {**node, key: _set_path(node[key], rest, value)}
+    if isinstance(node, tuple) and hasattr(node, "_replace"):
+        return node._replace(**{head: _set_path(getattr(node, head), rest, value)})
+    if isinstance(node, list | tuple):
+        items = list(node)
+        items[int(head)] = _set_path(items[int(head)], rest, value)
+        return type(node)(items)
+    raise TypeError(f"cannot set '{head}' inside {type(node).__name__}")
+
+
+def apply_hyper(hyper: Any, overrides: Mapping[str, Any]) -> Any:
+    """Return ``hyper`` with dotted ``overrides`` applied (checked and cast per leaf)."""
+    leaves = hyper_leaves(hyper)
+    for key, value in overrides.items():
+        if key not in leaves:
+            known = ", ".join(sorted(leaves))
+            raise KeyError(f"unknown hyper key '{key}'; known: {known}")
+        hyper = _set_path(hyper, key.split("."), coerce_hyper_value(key, value, leaves[key]))
+    return hyper
+
+
+def resolve(
+    preset: str | Preset, overrides: Mapping[str, Any] | None = None
+) -> tuple[Trainer, Any, dict[str, Any], dict[str, Any]]:
+    """Build a preset with overrides: ``(trainer, hyper, static_overrides, hyper_overrides)``.
+
+    Everything is checked here, before anything is compiled: unknown keys, value types and
+    signs, then the trainer's own ``validate(hyper)`` hook when it has one.
+    """
+    preset = get_preset(preset) if isinstance(preset, str) else preset
+    overrides = dict(overrides or {})
+    trainer, preset_hyper = preset.build()
+    static, hyper_ov = split_overrides(overrides, preset, trainer)
+    for k, v in static.items():
+        check_static_value(k, v)
+    if static:
+        trainer, preset_hyper = preset.build(**static)
+    hyper = apply_hyper(apply_hyper(trainer.default_hyper(), preset_hyper), hyper_ov)
+    validate = getattr(trainer, "validate", None)
+    if callable(validate):
+        validate(hyper)
+    return trainer, hyper, static, hyper_ov

@@ -1,0 +1,234 @@
+"""Sweep launcher: grouping, resume, sharding, divergence masking and input validation.
+
+Everything runs on a toy bandit trainer defined here (a traced learning rate and epsilon, a
+static number of arms), so these tests depend on no real experiment and compile in well
+under a second each.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import struct
+
+from homing_jax.rewards.inputs import RewardInputs
+from homing_jax.rewards.registry import get_reward
+from homing_jax.training import presets, sweep
+
+
+@struct.dataclass
+class ToyHyper:
+    lr: float = 0.2
+    eps: float = 0.2
+
+
+@dataclasses.dataclass(frozen=True)
+class ToyStatic:
+    n_arms: int = 3
+    n_chunks: int = 3
+    iterations_per_chunk: int = 8
+    evals_per_chunk: int = 2
+    batch_size: int = 4
+    buffer_size: int = 16
+    reward: str = ""
+
+
+def _inputs(arm, n_arms, t) -> RewardInputs:
+    z = jnp.zeros((), jnp.float32)
+    return RewardInputs(
+        pose=jnp.zeros(3), velocity=jnp.zeros(2), target_xy=jnp.zeros(2),
+        target_distance_m=z, prev_target_distance_m=z, target_bearing_rad=z,
+        in_sight=jnp.bool_(False), lidar=jnp.zeros(0), collision=jnp.bool_(False),
+        reached=arm == n_arms - 1, step=t, action=arm,
+    )  # fmt: skip
+
+
+class ToyTrainer:
+    """Epsilon-greedy bandit; arm i pays i / n_arms plus noise (plus a registered reward)."""
+
+    name = "toy"
+    primary_metric = "eval/score"
+
+    def __init__(self, static: ToyStatic):
+        self.static = static
+        self.n_chunks = static.n_chunks
+        self.iterations_per_chunk = static.iterations_per_chunk
+        self.means = jnp.arange(static.n_arms, dtype=jnp.float32) / static.n_arms
+        self.reward_fn = get_reward(static.reward) if static.reward else None
+
+    def default_hyper(self) -> ToyHyper:
+        return ToyHyper()
+
+    def validate(self, hyper: ToyHyper) -> None:
+        if self.static.batch_size > self.static.buffer_size:
+            raise ValueError(
+                f"batch_size ({self.static.batch_size}) > buffer_size ({self.static.buffer_size})"
+            )
+
+    def init(self, key, hyper):
+        return {"q": jnp.zeros(self.static.n_arms), "key": key, "t": jnp.int32(0)}
+
+    def _step(self, c, hyper):
+        key, k1, k2, k3 = jax.random.split(c["key"], 4)
+        explore = jax.random.uniform(k1) < hyper.eps
+        arm = jnp.where(explore, jax.random.randint(k2, (), 0, self.static.n_arms), c["q"].argmax())
+        r = self.means[arm] + 0.3 * jax.random.normal(k3)
+        if self.reward_fn is not None:
+            r = r + self.reward_fn(_inputs(arm, self.static.n_arms, c["t"]), hyper)[0]
+        q = c["q"].at[arm].add(hyper.lr * (r - c["q"][arm]))
+        return {"q": q, "key": key, "t": c["t"] + 1}
+
+    def run_chunk(self, carry, hyper):
+        inner = self.static.iterations_per_chunk // self.static.evals_per_chunk
+
+        def eval_point(c, _):
+            c = jax.lax.fori_loop(0, inner, lambda _, c: self._step(c, hyper), c)
+            m = {
+                "eval/score": self.means[c["q"].argmax()],
+                "train/q_max": c["q"].max(),
+                "iteration": c["t"],
+                "env_steps": c["t"] * 2,
+            }
+            return c, m
+
+        return jax.lax.scan(eval_point, carry, None, length=self.static.evals_per_chunk)
+
+    def learner_state(self, carry):
+        return {"q": carry["q"]}
+
+    def evaluate(self, learner_state, hyper, key):
+        return {"eval/greedy_mean": self.means[learner_state["q"].argmax()]}
+
+
+def toy_preset(
+    n_arms: int = 3,
+    n_chunks: int = 3,
+    iterations_per_chunk: int = 8,
+    batch_size: int = 4,
+    buffer_size: int = 16,
+    reward: str = "",
+):
+    """Toy bandit for launcher tests."""
+    static = ToyStatic(n_arms, n_chunks, iterations_per_chunk, 2, batch_size, buffer_size, reward)
+    return ToyTrainer(static), {}
+
+
+def register_toy() -> None:
+    presets.register_preset("toy", toy_preset, overwrite=True)
+
+
+register_toy()
+
+SPEC = {
+    "name": "toy-grid",
+    "preset": "toy",
+    "seeds": 2,
+    "overrides": {"eps": 0.1},
+    "axes": {"grid": {"lr": [0.1, 0.5], "n_arms": [2, 3]}},
+}
+
+
+def _npz(res):
+    return {c: {k: v.copy() for k, v in m.items()} for c, m in res.metrics.items()}
+
+
+def _assert_same(a, b, rtol=0.0):
+    assert a.keys() == b.keys()
+    for c in a:
+        for k in a[c]:
+            np.testing.assert_allclose(a[c][k], b[c][k], rtol=rtol, err_msg=f"config {c} {k}")
+
+
+def test_sweep_groups_summary_and_files(tmp_path):
+    res = sweep.run_sweep(SPEC, tmp_path / "run", quiet=True)
+    assert res.complete and len(res.configs) == 4
+    assert {c["group"] for c in res.configs} == {0, 1}  # n_arms is static: two compiles
+    assert res.metrics[0]["eval/score"].shape == (2, 6)
+    for name in ["spec.toml", "configs.json", "summary.csv", "summary.json", "curves.png"]:
+        assert (tmp_path / "run" / name).exists(), name
+    assert (tmp_path / "run" / "metrics" / "index.json").exists()
+    row = res.summary[0]
+    assert {"level", "speed", "stability_within", "stability_across"} <= row.keys()
+    assert 0.0 <= row["level"] <= 1.0 and not row["diverged"]
+    assert len(res.learner_checkpoints()) == 2 * 3  # two groups x three chunks
+    assert sweep.evaluate_sweep(tmp_path / "run")[0]["config_id"] == 0
+
+
+def test_resume_after_stop_equals_uninterrupted(tmp_path):
+    spec = {**SPEC, "seeds": 3, "max_batch": 4}  # 6 runs per group -> batches of 4 and 2 (+2 pad)
+    full = sweep.run_sweep(spec, tmp_path / "full", quiet=True)
+    part = sweep.run_sweep(spec, tmp_path / "cut", quiet=True, max_chunks=4)
+    assert not part.complete
+    # A kill during a checkpoint write leaves only a stray temporary file behind.
+    (tmp_path / "cut" / "ckpt" / ".g000_b001.msgpack.tmp999").write_bytes(b"torn")
+    part = sweep.run_sweep(spec, tmp_path / "cut", quiet=True, resume=True, max_chunks=3)
+    assert not part.complete
+    done = sweep.run_sweep(spec, tmp_path / "cut", quiet=True, resume=True)
+    assert done.complete
+    _assert_same(_npz(full), _npz(done))
+    assert done.summary == full.summary
+
+
+def test_resume_refuses_other_spec_and_overwrite(tmp_path):
+    sweep.run_sweep(SPEC, tmp_path / "r", quiet=True, max_chunks=1)
+    with pytest.raises(ValueError, match="already holds"):
+        sweep.run_sweep(SPEC, tmp_path / "r", quiet=True)
+    with pytest.raises(ValueError, match="differs"):
+        sweep.run_sweep({**SPEC, "seeds": 3}, tmp_path / "r", quiet=True, resume=True)
+
+
+def test_sharded_equals_unsharded(tmp_path):
+    assert len(jax.devices()) == 4
+    spec = {"preset": "toy", "seeds": 1, "axes": {"grid": {"lr": [0.1, 0.3, 0.6]}}}
+    one = sweep.run_sweep(spec, tmp_path / "one", quiet=True, devices=jax.devices()[:1])
+    four = sweep.run_sweep(spec, tmp_path / "four", quiet=True)  # 3 runs padded to 4
+    # XLA:CPU vectorises a 3-lane and a 1-lane program differently: last-ulp differences.
+    _assert_same(_npz(one), _npz(four), rtol=1e-6)
+
+
+def test_divergent_config_is_masked(tmp_path):
+    spec = {"preset": "toy", "seeds": 2, "axes": {"grid": {"lr": [0.2, 1e20]}}}
+    res = sweep.run_sweep(spec, tmp_path / "d", quiet=True)
+    ok, bad = res.summary
+    assert not ok["diverged"] and np.isfinite(ok["level"])
+    assert bad["diverged"] and bad["diverged_seeds"] == 2 and np.isnan(bad["level"])
+    assert len(res.index["groups"][0]["diverged"]) == 2
+
+
+def test_random_axes_are_reproducible():
+    spec = sweep.parse_spec(
+        {"preset": "toy", "seed": 3, "axes": {"grid": {"n_arms": [2, 3]}, "random": {
+            "count": 4, "lr": {"log_uniform": [1e-3, 1e-1]}, "eps": {"uniform": [0.0, 0.5]}}}}
+    )  # fmt: skip
+    a, b = sweep.expand(spec), sweep.expand(spec)
+    assert a == b and len(a) == 8
+    assert all(1e-3 <= c["lr"] <= 1e-1 and 0 <= c["eps"] <= 0.5 for c in a)
+
+
+@pytest.mark.parametrize(
+    ("spec", "exc", "match"),
+    [
+        ({"seeds": 0}, ValueError, "seeds"),
+        ({"overrides": {"lr": -0.1}}, ValueError, "'lr' must be >= 0"),
+        ({"overrides": {"eps": -1.0}}, ValueError, "'eps' must be >= 0"),
+        ({"overrides": {"lr": "fast"}}, ValueError, "'lr' must be numeric"),
+        ({"overrides": {"batch_size": 32}}, ValueError, "batch_size \\(32\\) > buffer_size"),
+        ({"overrides": {"gamma": 0.9}}, KeyError, "unknown override key 'gamma'.*lr"),
+        ({"preset": "nope"}, KeyError, "unknown preset 'nope'; known: .*toy"),
+        ({"axes": {"random": {"lr": {"log_uniform": [0, 1]}}}}, ValueError, "lo > 0"),
+        ({"axes": {"grid": {"lr": []}}}, ValueError, "non-empty"),
+        ({"sedes": 2}, ValueError, "unknown spec keys"),
+    ],
+)
+def test_bad_input_fails_before_compiling(tmp_path, monkeypatch, spec, exc, match):
+    def no_compile(*a, **k):
+        raise AssertionError("compiled before validating")
+
+    monkeypatch.setattr(jax, "jit", no_compile)
+    with pytest.raises(exc, match=match):
+        sweep.run_sweep({"preset": "toy", **spec}, tmp_path / "x", quiet=True)
+    assert not (tmp_path / "x").exists()
