@@ -151,6 +151,18 @@ class ShortestPaths:
             d = float(np.linalg.norm(np.asarray(start_xy) - np.asarray(target_xy)))
         return max(float(d) - radius_m, 0.0)
 
+    def lengths_jax(self, start_xy: Array, target_xy: Array, radius_m: Array) -> Array:
+        """Jittable :meth:`length` for ``[n, 2]`` starts and targets -> ``[n]``."""
+        fields = jnp.asarray(np.stack(self.fields), jnp.float32)  # [sites, ny, nx]
+        sites = jnp.asarray(self.sites, jnp.float32)
+        ny, nx = self.blocked.shape
+        site = jnp.argmin(jnp.linalg.norm(sites[None] - target_xy[:, None], axis=-1), axis=1)
+        j = jnp.clip(jnp.round((start_xy[:, 0] - self.origin[0]) / self.res), 0, nx - 1)
+        i = jnp.clip(jnp.round((start_xy[:, 1] - self.origin[1]) / self.res), 0, ny - 1)
+        d = fields[site, i.astype(jnp.int32), j.astype(jnp.int32)]
+        d = jnp.where(jnp.isfinite(d), d, jnp.linalg.norm(start_xy - target_xy, axis=-1))
+        return jnp.maximum(d - radius_m, 0.0)
+
 
 # -- greedy episodes ---------------------------------------------------------------------------
 
@@ -212,26 +224,53 @@ def greedy_episodes(env: HomingTask, dqn: DQN, stack: int, n_episodes: int):
             "target_xy": state.task.target_xy,
         }
 
-    return jax.jit(run)
+    return run
 
 
-def summarize(out: dict[str, Any], paths: ShortestPaths, radius_m: float) -> dict[str, float]:
-    """Host-side metrics of :func:`greedy_episodes` outputs (see the module docstring)."""
-    o = jax.tree.map(np.asarray, out)
-    succ, coll, steps = o["success"], o["collision"], o["steps"].astype(float)
-    short = np.array(
-        [paths.length(s, t, radius_m) for s, t in zip(o["start_xy"], o["target_xy"], strict=True)]
-    )
+def summarize(out: dict[str, Array], shortest_m: Array) -> dict[str, Array]:
+    """Metrics of :func:`greedy_episodes` outputs given each episode's shortest path (jittable).
+
+    Returns scalars: episodes, success_rate, collision_rate, timeout_rate, mean_steps,
+    mean_steps_success (0 when no success), mean_shortest_m, spl.
+    """
+    succ = jnp.asarray(out["success"], bool)
+    coll = jnp.asarray(out["collision"], bool)
+    steps = jnp.asarray(out["steps"], jnp.float32)
+    lv = jnp.asarray(shortest_m, jnp.float32)
+    pv = jnp.asarray(out["path_m"], jnp.float32)
+    longest = jnp.maximum(pv, lv)
+    ratio = jnp.where(longest > 0, lv / jnp.maximum(longest, 1e-12), 1.0)
+    n_succ = jnp.sum(succ)
     return {
-        "episodes": float(succ.size),
-        "success_rate": float(succ.mean()),
-        "collision_rate": float(coll.mean()),
-        "timeout_rate": float((~succ & ~coll).mean()),
-        "mean_steps": float(steps.mean()),
-        "mean_steps_success": float(steps[succ].mean()) if succ.any() else float("nan"),
-        "mean_shortest_m": float(short.mean()),
-        "spl": spl(succ, short, o["path_m"]),
+        "episodes": jnp.float32(succ.size),
+        "success_rate": jnp.mean(succ),
+        "collision_rate": jnp.mean(coll),
+        "timeout_rate": jnp.mean(~succ & ~coll),
+        "mean_steps": jnp.mean(steps),
+        "mean_steps_success": jnp.sum(steps * succ) / jnp.maximum(n_succ, 1),
+        "mean_shortest_m": jnp.mean(lv),
+        "spl": jnp.mean(jnp.where(succ, ratio, 0.0)),
     }
+
+
+def make_evaluator(
+    env: HomingTask, dqn: DQN, stack: int, n_episodes: int = 100, grid_res_m: float = 0.05
+):
+    """Build a jittable ``evaluator(learner, task_hyper, key, model=None) -> metrics``.
+
+    The occupancy grid and distance fields are computed once here, on the host; the returned
+    function is pure, so ``training.sweep`` can vmap it over runs.
+    """
+    paths = ShortestPaths(env.scene, grid_res_m)
+    run = greedy_episodes(env, dqn, stack, n_episodes)
+
+    def evaluator(learner, hyper, key, model=None):
+        model = env.scene.mjx_model if model is None else model
+        out = run(key, learner, hyper, model)
+        short = paths.lengths_jax(out["start_xy"], out["target_xy"], hyper.target_radius_m)
+        return summarize(out, short)
+
+    return evaluator
 
 
 def evaluate(
@@ -266,9 +305,8 @@ def evaluate(
     key = jax.random.PRNGKey(0) if key is None else key
     hyper = env.default_hyper() if hyper is None else hyper
     model = env.scene.mjx_model if model is None else model
-    out = greedy_episodes(env, dqn, stack, n_episodes)(key, learner, hyper, model)
-    paths = ShortestPaths(env.scene, grid_res_m)
-    return summarize(out, paths, float(hyper.target_radius_m))
+    fn = jax.jit(make_evaluator(env, dqn, stack, n_episodes, grid_res_m))
+    return {k: float(v) for k, v in fn(learner, hyper, key, model).items()}
 
 
 def evaluate_in_scene(trainer: Any, learner: Any, scene: str, max_steps: int, **kwargs):
