@@ -1,1 +1,148 @@
-"""homing_jax: vectorised JAX/MJX training of differential-drive robots for visual homing."""
+"""homing_jax: vectorised JAX/MJX training of differential-drive robots for visual homing.
+
+The public API (everything else is reachable through the sub-packages)::
+
+    import homing_jax as hj
+
+    env = hj.make("homing", scene="room8", obs="state")        # a task bound to its static config
+    res = hj.train("dqn_homing", seeds=4, reward="simple")      # one config, several seeds
+    res = hj.sweep("train/sweeps/dqn_lr.toml")                   # a TOML (or dict) sweep spec
+    res.summary, res.metrics, res.to_dataframe()                 # results (pandas optional)
+
+    @hj.register_reward("my_reward")                            # then: reward="my_reward"
+    def my_reward(x: hj.RewardInputs, hyper): ...
+
+Importing this package is cheap: JAX, MuJoCo and the registries load on first use.
+"""
+
+from __future__ import annotations
+
+import importlib
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from homing_jax.io.results import SweepResults
+
+__version__ = "0.1.0"
+
+# name -> (module, attribute): resolved lazily by __getattr__ so `import homing_jax` stays light.
+_LAZY = {
+    "register_reward": ("homing_jax.rewards", "register_reward"),
+    "get_reward": ("homing_jax.rewards", "get_reward"),
+    "list_rewards": ("homing_jax.rewards", "list_rewards"),
+    "RewardInputs": ("homing_jax.rewards", "RewardInputs"),
+    "register_preset": ("homing_jax.training.presets", "register_preset"),
+    "list_presets": ("homing_jax.training.presets", "list_presets"),
+    "SweepResults": ("homing_jax.io.results", "SweepResults"),
+    "evaluate": ("homing_jax.training.sweep", "evaluate_sweep"),
+}
+
+_TASKS = {
+    "homing": ("homing_jax.tasks.homing", "make_homing", "room8"),
+    "facing": ("homing_jax.tasks.facing", "make_facing", "facing_arena"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        mod, attr = _LAZY[name]
+        return getattr(importlib.import_module(mod), attr)
+    raise AttributeError(f"module 'homing_jax' has no attribute '{name}'")
+
+
+def make(task: str, scene: str | None = None, **overrides: Any) -> Any:
+    """Build a task environment.
+
+    Args:
+        task: ``"homing"`` (DQN report task) or ``"facing"`` (DSOM facing task).
+        scene: scene name (see ``homing-jax list``); the task's default when None.
+        **overrides: fields of the task's static config (``obs=``, ``reward=``, ...).
+
+    Raises:
+        KeyError: unknown task; the message lists the known ones.
+    """
+    if task not in _TASKS:
+        raise KeyError(f"unknown task '{task}'; known: {', '.join(sorted(_TASKS))}")
+    mod, fn, default_scene = _TASKS[task]
+    try:
+        factory = getattr(importlib.import_module(mod), fn)
+    except ImportError as e:
+        raise KeyError(f"task '{task}' is not available in this install: {e}") from e
+    return factory(scene or default_scene, **overrides)
+
+
+def train(
+    preset_or_trainer: Any,
+    seeds: int = 1,
+    *,
+    out: str | Path | None = None,
+    seed: int = 0,
+    resume: bool = False,
+    quiet: bool = False,
+    **overrides: Any,
+) -> SweepResults:
+    """Train one config (a preset with overrides, or a trainer object) over ``seeds`` seeds.
+
+    Args:
+        preset_or_trainer: a registered preset name or an object following the
+            :class:`~homing_jax.training.loop.Trainer` protocol (then only hyper overrides).
+        seeds: independent runs (>= 1), vmapped in one program.
+        out: run directory (a fresh temporary directory when None).
+        seed: base PRNG seed.
+        resume: continue the run already in ``out``.
+        quiet: no progress bar or summary table.
+        **overrides: static or hyper keys; dotted hyper keys go through a dict:
+            ``train("p", **{"learner.lr": 1e-3})``.
+
+    Returns:
+        The results (see :class:`~homing_jax.io.results.SweepResults`).
+    """
+    from homing_jax.training.sweep import run_sweep
+
+    name = preset_or_trainer if isinstance(preset_or_trainer, str) else preset_or_trainer.name
+    if out is None:
+        out = tempfile.mkdtemp(prefix=f"homing_jax_{name}_")
+    spec = {
+        "name": name,
+        "preset": preset_or_trainer,
+        "seeds": seeds,
+        "seed": seed,
+        "overrides": overrides,
+    }
+    return run_sweep(spec, out, resume=resume, quiet=quiet)
+
+
+def sweep(
+    spec_or_path: Any,
+    out: str | Path | None = None,
+    *,
+    resume: bool = False,
+    quiet: bool = False,
+    max_chunks: int | None = None,
+) -> SweepResults:
+    """Run a sweep from a TOML path or a dict of the same structure.
+
+    See :mod:`homing_jax.training.sweep` for the spec format; ``out`` defaults to
+    ``runs/<spec name>``.
+    """
+    from homing_jax.training.sweep import run_sweep
+
+    return run_sweep(spec_or_path, out, resume=resume, quiet=quiet, max_chunks=max_chunks)
+
+
+__all__ = [
+    "RewardInputs",
+    "SweepResults",
+    "__version__",
+    "evaluate",
+    "get_reward",
+    "list_presets",
+    "list_rewards",
+    "make",
+    "register_preset",
+    "register_reward",
+    "sweep",
+    "train",
+]

@@ -1,7 +1,13 @@
 """``homing-jax``: the command-line entry point.
 
 Every sub-command has ``--help``. ``main()`` is the only place that touches process-wide
-settings (platform, XLA flags), never at import time.
+settings (platform, XLA flags, ``jax.distributed``), never at import time.
+
+    homing-jax list                                   tasks, scenes, rewards, learners, presets
+    homing-jax train PRESET lr=3e-4 reward=x --seeds 4 --out runs/a
+    homing-jax sweep train/sweeps/toy.toml [--resume] [--quiet] [--out DIR]
+    homing-jax eval runs/a                            evaluate saved learners, or print summary
+    homing-jax bench sweep [ARGS...]                  run benchmarks/NAME.py
 """
 
 from __future__ import annotations
@@ -12,15 +18,106 @@ import sys
 import time
 from pathlib import Path
 
+LEARNERS = ("dqn", "dsom_q", "linear_q")
+TASKS = {"homing": "homing_jax.tasks.homing", "facing": "homing_jax.tasks.facing"}
+
 
 def _cmd_list(args) -> int:
+    import importlib.util
+
     from homing_jax.rewards import list_rewards
     from homing_jax.sim.scene import list_scenes
     from homing_jax.tasks.homing import ACTION_SETS
+    from homing_jax.training.presets import list_presets
 
+    tasks = [t for t, mod in TASKS.items() if importlib.util.find_spec(mod) is not None]
+    print("tasks:       ", ", ".join(tasks))
     print("scenes:      ", ", ".join(list_scenes()))
     print("rewards:     ", ", ".join(list_rewards()))
+    print("learners:    ", ", ".join(LEARNERS))
     print("action sets: ", ", ".join(sorted(ACTION_SETS)))
+    print("presets:")
+    for name, desc in list_presets().items():
+        print(f"  {name:<20} {desc}")
+    return 0
+
+
+def parse_assignments(items: list[str]) -> dict[str, object]:
+    """``["lr=3e-4", "reward=simple", "sizes=[1, 2]"]`` -> dict; values are read as TOML.
+
+    A bare word that is not valid TOML (``reward=simple``) stays a string.
+    """
+    import tomllib
+
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"expected key=value, got '{item}'")
+        try:
+            out[key] = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = raw
+    return out
+
+
+def _finish(res) -> int:
+    if not res.complete:
+        return 3  # stopped by --max-chunks: resumable
+    print(f"results in {res.run_dir}")
+    return 0
+
+
+def _cmd_train(args) -> int:
+    from homing_jax.training.sweep import run_sweep
+
+    spec = {
+        "name": args.preset,
+        "preset": args.preset,
+        "seeds": args.seeds,
+        "seed": args.seed,
+        "overrides": parse_assignments(args.overrides),
+    }
+    out = args.out or f"runs/{args.preset}"
+    res = run_sweep(spec, out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks)
+    return _finish(res)
+
+
+def _cmd_sweep(args) -> int:
+    from homing_jax.training.sweep import parse_spec, run_sweep
+
+    spec = parse_spec(args.spec)
+    res = run_sweep(
+        spec, args.out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks
+    )
+    return _finish(res)
+
+
+def _cmd_eval(args) -> int:
+    from homing_jax.io.results import SweepResults, format_table
+    from homing_jax.training.sweep import evaluate_sweep
+
+    rows = evaluate_sweep(args.run_dir, seed=args.seed)
+    if rows is None:
+        print(SweepResults(args.run_dir).table())
+        return 0
+    print(format_table(rows, list(rows[0])))
+    out = Path(args.run_dir) / "eval.json"
+    out.write_text(json.dumps(rows, indent=1))
+    print(f"wrote {out}")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    import runpy
+
+    root = Path(args.dir)
+    path = root / f"{args.name}.py"
+    if not path.exists():
+        known = ", ".join(sorted(p.stem for p in root.glob("*.py"))) or "(none)"
+        raise KeyError(f"unknown benchmark '{args.name}' in {root}; known: {known}")
+    sys.argv = [str(path), *args.args]
+    runpy.run_path(str(path), run_name="__main__")
     return 0
 
 
@@ -81,6 +178,18 @@ def _cmd_render(args) -> int:
     return 0
 
 
+def _run_options(s: argparse.ArgumentParser) -> None:
+    s.add_argument("--out", default=None, help="run directory (default runs/<name>)")
+    s.add_argument("--resume", action="store_true", help="continue the sweep in --out")
+    s.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+    s.add_argument(
+        "--max-chunks",
+        type=int,
+        default=None,
+        help="stop after N chunk steps (exit code 3); continue later with --resume",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``homing-jax`` (sub-commands register here)."""
     p = argparse.ArgumentParser(prog="homing-jax", description=__doc__.splitlines()[0])
@@ -90,10 +199,40 @@ def build_parser() -> argparse.ArgumentParser:
         default="auto",
         help="JAX platform (default: whatever JAX finds)",
     )
+    p.add_argument(
+        "--distributed",
+        action="store_true",
+        help="call jax.distributed.initialize() first (multi-host; JAX_COORDINATOR_ADDRESS, "
+        "JAX_NUM_PROCESSES, JAX_PROCESS_ID or SLURM)",
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("list", help="list scenes, rewards, action sets, presets")
+    s = sub.add_parser("list", help="list tasks, scenes, rewards, learners, presets")
     s.set_defaults(fn=_cmd_list)
+
+    s = sub.add_parser("train", help="train a preset (key=value overrides) over seeds")
+    s.add_argument("preset", help="preset name (see `homing-jax list`)")
+    s.add_argument("overrides", nargs="*", metavar="key=value", help="static or hyper key")
+    s.add_argument("--seeds", type=int, default=1, help="independent runs (>= 1)")
+    s.add_argument("--seed", type=int, default=0, help="base PRNG seed")
+    _run_options(s)
+    s.set_defaults(fn=_cmd_train)
+
+    s = sub.add_parser("sweep", help="run a TOML sweep spec (one compile per static group)")
+    s.add_argument("spec", help="sweep spec, e.g. train/sweeps/toy.toml")
+    _run_options(s)
+    s.set_defaults(fn=_cmd_sweep)
+
+    s = sub.add_parser("eval", help="evaluate a run directory's saved learners (or summarise)")
+    s.add_argument("run_dir")
+    s.add_argument("--seed", type=int, default=1, help="PRNG seed of the evaluation episodes")
+    s.set_defaults(fn=_cmd_eval)
+
+    s = sub.add_parser("bench", help="run benchmarks/NAME.py (extra args are passed on)")
+    s.add_argument("name")
+    s.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the benchmark")
+    s.add_argument("--dir", default="benchmarks", help="benchmark folder")
+    s.set_defaults(fn=_cmd_bench)
 
     s = sub.add_parser("rollout", help="batched random-policy rollout: throughput + picture")
     s.add_argument("--scene", default="room8")
@@ -121,11 +260,32 @@ def main(argv: list[str] | None = None) -> int:
         import jax
 
         jax.config.update("jax_platforms", args.platform)
+    if args.distributed:
+        _init_distributed()
     try:
         return int(args.fn(args) or 0)
-    except (KeyError, ValueError) as e:
+    except KeyError as e:
+        print(f"homing-jax: error: {e.args[0] if e.args else e}", file=sys.stderr)
+        return 2
+    except ValueError as e:
         print(f"homing-jax: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted; every finished chunk is saved: rerun with --resume", file=sys.stderr)
+        return 130
+
+
+def _init_distributed() -> None:
+    import os
+
+    import jax
+
+    kw = {}
+    if "JAX_NUM_PROCESSES" in os.environ:
+        kw["num_processes"] = int(os.environ["JAX_NUM_PROCESSES"])
+    if "JAX_PROCESS_ID" in os.environ:
+        kw["process_id"] = int(os.environ["JAX_PROCESS_ID"])
+    jax.distributed.initialize(**kw)  # coordinator from JAX_COORDINATOR_ADDRESS or auto-detect
 
 
 if __name__ == "__main__":
