@@ -70,6 +70,8 @@ def main() -> None:
     p.add_argument("--tiny", action="store_true", help="few chunks, for a CPU smoke run")
     p.add_argument("--episodes", type=int, default=100, help="greedy test episodes")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-episodes", type=int, default=None, help="counted training episodes")
+    p.add_argument("--chunks", type=int, default=None, help="n_chunks of both trainings")
     a = p.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -84,6 +86,10 @@ def main() -> None:
         common["network"] = a.network
     if a.tiny:
         common.update(n_chunks=4, steps_per_chunk=200)
+    if a.chunks:
+        common["n_chunks"] = a.chunks
+    if a.n_episodes:
+        common["n_episodes"] = a.n_episodes
     pre1, pre2 = (
         ("dqn_fast", "dqn_fast") if a.fast else ("dqn_room8_table1", "dqn_partitions_table2")
     )
