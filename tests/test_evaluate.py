@@ -59,3 +59,20 @@ def test_shortest_paths_room10_partitions_lookup():
     # partitions make some shortest paths longer than the straight line
     euclid = np.maximum(np.linalg.norm(starts - targets, axis=1) - 0.5, 0.0)
     assert np.all(host >= euclid - 0.08) and np.any(host > euclid + 1.0)
+
+
+def test_evaluate_greedy_episodes_end_to_end(homing_env):
+    import jax
+
+    from homing_jax.learners.dqn import DQN, DQNHyper, DQNStatic
+    from homing_jax.training.evaluate import evaluate
+
+    dqn = DQN(DQNStatic(obs_shape=(5, 1), num_actions=homing_env.num_actions, network="mlp",
+                        obs_dtype="float32"))  # fmt: skip
+    learner = dqn.init(jax.random.PRNGKey(0), DQNHyper())
+    m = evaluate(homing_env, dqn, learner, stack=1, n_episodes=4)
+    assert m["episodes"] == 4
+    assert m["success_rate"] + m["collision_rate"] + m["timeout_rate"] == pytest.approx(1.0)
+    assert 1 <= m["mean_steps"] <= homing_env.static.max_steps
+    assert 0.0 <= m["spl"] <= m["success_rate"] + 1e-6
+    assert m["mean_shortest_m"] > 0

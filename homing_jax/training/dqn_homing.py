@@ -66,6 +66,7 @@ class DQNHomingStatic:
         adaptive_lr: learning rate from collisions/successes (else ``hyper.dqn.lr``).
         stop_at_budget: stop learning once the counted-episode budget is reached.
         loss, double_dqn, target_update, max_grad_norm: as in ``DQNStatic``.
+        eval_episodes: greedy test episodes of :meth:`DQNHomingTrainer.evaluate`.
     """
 
     scene: str = "room8"
@@ -90,6 +91,7 @@ class DQNHomingStatic:
     double_dqn: bool = True
     target_update: str = "hard"
     max_grad_norm: float | None = 10.0
+    eval_episodes: int = 100
 
     def __post_init__(self) -> None:
         kw = self.network_kwargs
@@ -186,14 +188,37 @@ class DQNHomingTrainer:
             final_capacity=cap // static.max_steps + 1,
         )
         self._init_params = init_params
+        self._evaluator = None
 
     def default_hyper(self) -> DQNHomingHyper:
         """The report's final-approach values (Table 1 schedule endpoints are presets)."""
         return DQNHomingHyper(task=self.env.default_hyper())
 
+    def evaluate(self, learner: DQNState, hyper: DQNHomingHyper, key: Array) -> dict[str, Array]:
+        """``static.eval_episodes`` greedy test episodes in the training scene (jittable).
+
+        Returns success_rate, collision_rate, timeout_rate, mean_steps, mean_steps_success,
+        mean_shortest_m, spl, episodes (see ``training/evaluate.py``).
+        """
+        if self._evaluator is None:  # host-side grid and distance fields, built once
+            from homing_jax.training.evaluate import make_evaluator
+
+            self._evaluator = make_evaluator(
+                self.env, self.dqn, self.static.stack, self.static.eval_episodes
+            )
+        return self._evaluator(learner, hyper.task, key)
+
     def learner_state(self, carry: DQNHomingCarry) -> DQNState:
         """The DQN state (params, target, Adam) of ``carry``."""
         return carry.learner
+
+    def init_learner(self, key: Array, hyper: DQNHomingHyper) -> DQNState:
+        """Fresh DQN state, or one whose params are the ``init_params`` bytes (transfer)."""
+        learner = self.dqn.init(key, hyper.dqn)
+        if self._init_params is not None:
+            params = load_params_bytes(learner.params, self._init_params)
+            learner = self.dqn.init(key, hyper.dqn, params=params)
+        return learner
 
     def init(self, key: Array, hyper: DQNHomingHyper) -> DQNHomingCarry:
         """Reset all robots, an empty replay, fresh (or loaded) params."""
@@ -202,10 +227,7 @@ class DQNHomingTrainer:
         env_state, ts = jax.vmap(self.env.reset, (0, None, None))(
             jax.random.split(k_env, n), hyper.task, self.model
         )
-        learner = self.dqn.init(k_net, hyper.dqn)
-        if self._init_params is not None:
-            params = load_params_bytes(learner.params, self._init_params)
-            learner = self.dqn.init(k_net, hyper.dqn, params=params)
+        learner = self.init_learner(k_net, hyper)
         frame = ts.obs
         return DQNHomingCarry(
             env_state=env_state,
@@ -366,3 +388,76 @@ class DQNHomingTrainer:
             out[k] = jnp.sum(sm[k] * sm["active"]) / n_active
         out.update({k: jnp.mean(v) for k, v in sm.items() if k.startswith("reward/")})
         return {k: jnp.asarray(v, jnp.float32)[None] for k, v in out.items()}
+
+
+# -- presets (see training/presets.py; train/dqn_*.toml use them) ---------------------------------
+
+_REPORT_CNN = {"obs": "camera_lidar", "network": "nature_cnn", "stack": 4}
+
+
+def _build(
+    hyper: dict[str, Any],
+    n_episodes: int,
+    strategy: str = "episodic_action",
+    count_only_successes: bool = True,
+    init_params_path: str | None = None,
+    **static: Any,
+) -> tuple[DQNHomingTrainer, dict[str, Any]]:
+    """A trainer from flat static kwargs (exploration fields flattened) and hyper overrides."""
+    explore = ex.ExplorationStatic(strategy, n_episodes, count_only_successes)
+    init = None
+    if init_params_path:
+        with open(init_params_path, "rb") as f:
+            init = f.read()
+    return DQNHomingTrainer(DQNHomingStatic(exploration=explore, **static), init), hyper
+
+
+def _register_presets() -> None:
+    from homing_jax.training.presets import register_preset
+
+    def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
+        """Table 1 (room8): gamma .975, eps .5->.05, replay 1e4, batch 32, 50 successes."""
+        kw = {**_REPORT_CNN, "scene": "room8", "max_steps": 60, "replay_size": 10_000,
+              "batch_size": 32, "learning_starts": 500, "steps_per_chunk": 500, "n_chunks": 40,
+              "stop_at_budget": True, "double_dqn": False, "max_grad_norm": None, **kw}  # fmt: skip
+        hyper = {"dqn.gamma": 0.975, "exploration.eps_start": 0.5, "exploration.eps_end": 0.05}
+        return _build(hyper, n_episodes, n_envs=n_envs, **kw)
+
+    def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
+        """Table 2 retrain (room10_partitions): gamma .99, eps .1->.01, replay 1e5, batch 64."""
+        kw = {**_REPORT_CNN, "scene": "room10_partitions", "max_steps": 100,
+              "replay_size": 100_000, "batch_size": 64, "learning_starts": 1000,
+              "steps_per_chunk": 1000, "n_chunks": 60, "stop_at_budget": True,
+              "double_dqn": False, "max_grad_norm": None, **kw}  # fmt: skip
+        hyper = {"dqn.gamma": 0.99, "exploration.eps_start": 0.1, "exploration.eps_end": 0.01}
+        return _build(hyper, n_episodes, n_envs=n_envs, **kw)
+
+    def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **kw):
+        """Section 2.2.2.1 (room8): gamma .99, eps 1->.05, 100 episodes, batch size varied."""
+        kw = {**_REPORT_CNN, "scene": "room8", "max_steps": 60, "replay_size": 10_000,
+              "learning_starts": 256, "steps_per_chunk": 500, "n_chunks": 40,
+              "count_only_successes": False, "stop_at_budget": True, "double_dqn": False,
+              "max_grad_norm": None, **kw}  # fmt: skip
+        hyper = {"dqn.gamma": 0.99, "exploration.eps_start": 1.0, "exploration.eps_end": 0.05}
+        return _build(hyper, n_episodes, batch_size=batch_size, n_envs=n_envs, **kw)
+
+    def fast(scene: str = "room8", n_envs: int = 1024, n_episodes: int = 20_000, **kw):
+        """GPU-scale: many robots, double DQN, clipped grads, k updates per step."""
+        kw = {**_REPORT_CNN, "max_steps": 60 if scene == "room8" else 100,
+              "replay_size": 1_000_000, "batch_size": 256, "updates_per_step": 2,
+              "learning_starts": 20_000, "steps_per_chunk": 50, "n_chunks": 100, **kw}  # fmt: skip
+        hyper = {"dqn.gamma": 0.975, "dqn.target_period": 500, "exploration.eps_start": 1.0,
+                 "exploration.eps_end": 0.02}  # fmt: skip
+        return _build(hyper, n_episodes, scene=scene, n_envs=n_envs, **kw)
+
+    def generic(n_episodes: int = 100, **kw):
+        """DQN homing from DQNHomingStatic fields (exploration flattened), report hyper."""
+        return _build({}, n_episodes, **kw)
+
+    for name, fn in (("dqn_homing", generic), ("dqn_room8_table1", table1),
+                     ("dqn_partitions_table2", table2), ("dqn_batch_size", batch_table),
+                     ("dqn_fast", fast)):  # fmt: skip
+        register_preset(name, fn, overwrite=True)
+
+
+_register_presets()

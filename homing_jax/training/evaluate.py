@@ -198,7 +198,7 @@ def greedy_episodes(env: HomingTask, dqn: DQN, stack: int, n_episodes: int):
             st, ts = jax.vmap(env.step, (0, 0, 0, None, None))(
                 jax.random.split(k, n_episodes), c["state"], action, hyper, model
             )
-            v, _ = env.command(action, hyper)
+            v, _ = jax.vmap(env.command, (0, None))(action, hyper)
             a = c["alive"]
             done = ts.terminated | ts.truncated
             out = {

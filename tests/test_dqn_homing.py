@@ -1,0 +1,122 @@
+"""DQN homing trainer: chunk shapes, learning in room8 (state obs), counted episodes, transfer."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from homing_jax.learners import exploration as ex
+from homing_jax.learners.dqn import params_to_bytes
+from homing_jax.training.dqn_homing import DQNHomingStatic, DQNHomingTrainer
+from homing_jax.training.loop import as_arrays
+
+# One static config for every compiled test (the mjx step scan costs most of the compile).
+STATIC = DQNHomingStatic(
+    scene="room8",
+    obs="state",
+    reward="simple",
+    network_kwargs={"hidden_sizes": (64, 64)},
+    n_envs=16,
+    steps_per_chunk=200,
+    n_chunks=4,
+    replay_size=20_000,
+    batch_size=64,
+    learning_starts=1000,
+    exploration=ex.ExplorationStatic(
+        strategy="episodic", n_episodes=300, count_only_successes=False
+    ),
+)
+KEYS = (
+    "env_steps", "updates", "episodes", "successes", "counted_episodes", "training_done",
+    "episodes_chunk", "success_rate", "collision_rate", "timeout_rate", "episode_return",
+    "episode_length", "loss", "q_mean", "td_abs_mean", "epsilon", "lr",
+)  # fmt: skip
+
+
+def _hyper(trainer):
+    h = trainer.default_hyper()
+    h = h.replace(
+        dqn=h.dqn.replace(gamma=0.975, target_period=200),
+        exploration=h.exploration.replace(eps_start=1.0, eps_end=0.05),
+    )
+    return as_arrays(h)
+
+
+@pytest.fixture(scope="module")
+def run():
+    """Four chunks of the tiny run (about 10 s after a ~60 s compile on 2 cores)."""
+    tr = DQNHomingTrainer(STATIC)
+    hyper = _hyper(tr)
+    chunk = jax.jit(tr.run_chunk)
+    carry = jax.jit(tr.init)(jax.random.PRNGKey(0), hyper)
+    out = []
+    for _ in range(STATIC.n_chunks):
+        carry, m = chunk(carry, hyper)
+        out.append(jax.tree.map(np.asarray, m))
+    return tr, carry, out
+
+
+def test_chunk_metrics_shapes_and_finite(run):
+    _, _, out = run
+    m = out[0]
+    assert set(KEYS) <= set(m)
+    assert any(k.startswith("reward/") for k in m)
+    for k, v in m.items():
+        assert v.shape == (1,), k
+        assert np.all(np.isfinite(v)), k
+    assert m["env_steps"][0] == STATIC.n_envs * STATIC.steps_per_chunk
+    assert out[-1]["updates"][0] > 0 and out[-1]["lr"][0] > 0
+
+
+def test_learns_room8_state(run):
+    _, _, out = run
+    sr = [float(m["success_rate"][0]) for m in out]
+    # measured (seed 0, 2 CPU cores): 0.04, 0.16, 0.64, 0.53 -- assert a wide margin
+    assert max(sr[2:]) > sr[0] + 0.25, sr
+
+
+def test_count_only_successful_episodes():
+    tr = DQNHomingTrainer(STATIC)
+    for only, expect in ((True, 1), (False, 3)):
+        static = ex.ExplorationStatic(strategy="episodic", n_episodes=10, count_only_successes=only)
+        tr.static = DQNHomingStatic(exploration=static, n_envs=4)
+        hyper = tr.default_hyper()
+        carry = _FakeCarry(ex.exploration_init(static, hyper.exploration, (4,)), jnp.int32(0))
+        ts = _FakeTs(
+            reward=jnp.zeros(4),
+            terminated=jnp.array([True, True, False, False]),
+            truncated=jnp.array([False, False, True, False]),
+            metrics={"success": jnp.array([1.0, 0, 0, 0]), "collision": jnp.array([0, 1.0, 0, 0])},
+        )
+        explore, counted = tr._schedule(carry, hyper, ts)
+        assert int(counted) == expect
+        eps = ex.linear_episode_epsilon(1.0, 0.05, expect, 10)
+        np.testing.assert_allclose(explore.epsilon[:3], eps, rtol=1e-6)
+
+
+class _FakeCarry:
+    def __init__(self, explore, counted):
+        self.explore, self.counted = explore, counted
+
+
+class _FakeTs:
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+def test_transfer_loads_params_exactly_and_vmapped_seeds_differ(run):
+    tr, carry, _ = run
+    saved = params_to_bytes(carry.learner.params)
+    tr2 = DQNHomingTrainer(STATIC, init_params=saved, env=tr.env)
+    hyper = _hyper(tr2)
+    loaded = tr2.init_learner(jax.random.PRNGKey(7), hyper)  # what tr2.init uses
+    leaves = zip(jax.tree.leaves(carry.learner.params), jax.tree.leaves(loaded.params), strict=True)
+    for a, b in leaves:
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(  # the target network starts as the loaded one
+        jax.tree.leaves(loaded.target_params)[-1], jax.tree.leaves(carry.learner.params)[-1]
+    )
+    keys = jax.random.split(jax.random.PRNGKey(1), 2)
+    fresh = jax.vmap(tr.init_learner, (0, None))(keys, hyper)
+    w = [x for x in jax.tree.leaves(fresh.params) if x.ndim == 3][0]  # a [seed, in, out] kernel
+    assert not np.allclose(w[0], w[1])
