@@ -232,3 +232,27 @@ def test_bad_input_fails_before_compiling(tmp_path, monkeypatch, spec, exc, matc
     with pytest.raises(exc, match=match):
         sweep.run_sweep({"preset": "toy", **spec}, tmp_path / "x", quiet=True)
     assert not (tmp_path / "x").exists()
+
+
+def test_example_specs_parse():
+    from pathlib import Path
+
+    for path in sorted((Path(__file__).parents[1] / "train" / "sweeps").glob("*.toml")):
+        spec = sweep.parse_spec(path)
+        assert spec.name == path.stem and len(sweep.expand(spec)) >= 1, path
+
+
+def test_progress_line_reports_rates():
+    import io
+
+    from homing_jax.io.progress import ProgressBar
+
+    stream = io.StringIO()
+    bar = ProgressBar(4, "g0", iterations_per_step=100, stream=stream, log_every_s=0.0)
+    bar.update(1, env_steps=1000.0)
+    bar.update(3, env_steps=3000.0)
+    out = stream.getvalue()
+    assert "4/4" in out and "it/s" in out and "env-steps/s" in out and "ETA" in out
+    quiet = io.StringIO()
+    ProgressBar(2, quiet=True, stream=quiet).update(2)
+    assert quiet.getvalue() == ""

@@ -182,6 +182,7 @@ class RunStore:
     def __init__(self, root: str | Path):
         self.root = Path(root)
         self.writer = jax.process_index() == 0
+        self.timings: list[dict[str, Any]] = []  # seconds per chunk step (this process)
 
     def _ckpt(self, g: int, b: int) -> Path:
         return self.root / "ckpt" / f"g{g:03d}_b{b:03d}.msgpack"
@@ -240,6 +241,9 @@ class RunStore:
 
     def finish(self, groups, metric: str, trainer, complete: bool, quiet: bool = False):
         """Write metrics, summary and curves of a complete sweep; return its results."""
+        if self.writer and self.timings:
+            doc = json.dumps({"device": str(jax.devices()[0]), "chunks": self.timings}, indent=1)
+            checkpoint.atomic_write_bytes(self.root / "timing.json", doc.encode())
         if not complete:
             if not quiet:
                 print(f"stopped early; continue with --resume (run dir {self.root})")

@@ -60,7 +60,8 @@ class Preset:
         try:
             out = self.fn(**static)
         except TypeError as e:
-            raise ValueError(f"preset '{self.name}' rejected static overrides {static}: {e}") from e
+            # Typically "unexpected keyword argument 'x'": an unknown static key.
+            raise KeyError(f"preset '{self.name}' rejected static overrides {static}: {e}") from e
         if isinstance(out, tuple):
             trainer, hyper_overrides = out
             return trainer, dict(hyper_overrides or {})
@@ -146,10 +147,11 @@ def hyper_leaves(hyper: Any) -> dict[str, Any]:
 
 
 def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
-    """Keys accepted as static overrides, and whether any plain name is (open-ended).
+    """Known static keys, and whether the preset takes ``**kwargs`` (then any plain name).
 
-    A preset taking ``**kwargs`` accepts the fields of ``trainer.static`` when that is a
-    dataclass; without one the preset itself is the judge (it raises on a bad name).
+    The known keys are the preset's named parameters plus, when it takes ``**kwargs``, the
+    fields of ``trainer.static`` (a dataclass). Other plain names are passed on to a
+    ``**kwargs`` preset, which is the judge: it raises on a bad one, before any compile.
     """
     params = inspect.signature(preset.fn).parameters.values()
     keys = {p.name for p in params if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
@@ -157,7 +159,6 @@ def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
     static = getattr(trainer, "static", None)
     if var_kw and dataclasses.is_dataclass(static):
         keys |= {f.name for f in dataclasses.fields(static)}
-        return keys, False
     return keys, var_kw
 
 
@@ -190,9 +191,13 @@ def split_overrides(
 
 
 def _must_be_non_negative(key: str) -> bool:
-    # Learning rates and epsilons (exploration, Adam, tolerance) are never negative.
-    parts = key.lower().replace("-", "_").split(".")
-    return any("lr" in p or "eps" in p or "learning_rate" in p for p in parts)
+    # Learning rates and epsilons (exploration, Adam) are never negative. Match whole
+    # "_"-separated tokens so that e.g. "world_size" is not taken for a rate.
+    for part in key.lower().replace("-", "_").split("."):
+        tokens = part.split("_")
+        if "lr" in tokens or any(t.startswith("eps") for t in tokens) or "learning" in tokens:
+            return True
+    return False
 
 
 def check_static_value(key: str, value: Any) -> None:

@@ -49,6 +49,7 @@ import dataclasses
 import itertools
 import json
 import math
+import time
 import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -68,6 +69,21 @@ _SPEC_KEYS = {
     "overrides", "axes",
 }  # fmt: skip
 _DISTS = ("uniform", "log_uniform")
+# In-process caches, so that repeated sweeps (notebooks, resume, tests) do not rebuild
+# trainers or recompile: (preset fn, static overrides) -> built trainer, and
+# (trainer, sharding) -> jitted programs. Small and FIFO: trainers can hold big constants.
+_CACHE_SIZE = 16
+_TRAINERS: dict[tuple[Any, str], tuple[Trainer, dict[str, Any]]] = {}
+_PROGRAMS: dict[tuple[int, Any], tuple[Trainer, Any, Any]] = {}
+_CHECKED: dict[tuple[int, str], Trainer] = {}
+
+
+def _cached(cache: dict, key: Any, make) -> Any:
+    if key not in cache:
+        if len(cache) >= _CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+        cache[key] = make()
+    return cache[key]
 
 
 @dataclasses.dataclass
@@ -246,7 +262,7 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
         ``(groups, config_records)``; a record holds the config's overrides and resolved hyper.
     """
     preset = _resolve_preset(spec.preset)
-    base_trainer, _ = preset.build()
+    base_trainer, _ = _cached(_TRAINERS, (preset.fn, json.dumps({})), preset.build)
     groups: dict[str, Group] = {}
     records = []
     for cid, overrides in enumerate(expand(spec)):
@@ -256,7 +272,9 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
             if gkey not in groups:
                 for k, v in static.items():
                     presets.check_static_value(k, v)
-                trainer, preset_hyper = preset.build(**static)
+                trainer, preset_hyper = _cached(
+                    _TRAINERS, (preset.fn, gkey), lambda static=static: preset.build(**static)
+                )
                 groups[gkey] = Group(len(groups), static, trainer, [], [], preset_hyper)
             g = groups[gkey]
             hyper = presets.apply_hyper(g.trainer.default_hyper(), g.preset_hyper)
@@ -306,8 +324,12 @@ def _get(tree: Any) -> Any:
 
 def _programs(trainer: Trainer, sharding: NamedSharding):
     # Every output leaf carries the (config x seed) axis first: one sharding covers them all.
-    init = jax.jit(jax.vmap(trainer.init), out_shardings=sharding)
-    chunk = jax.jit(jax.vmap(trainer.run_chunk), donate_argnums=0, out_shardings=sharding)
+    def make():
+        init = jax.jit(jax.vmap(trainer.init), out_shardings=sharding)
+        chunk = jax.jit(jax.vmap(trainer.run_chunk), donate_argnums=0, out_shardings=sharding)
+        return trainer, init, chunk  # the trainer is kept alive so that its id stays unique
+
+    _, init, chunk = _cached(_PROGRAMS, (id(trainer), sharding), make)
     return init, chunk
 
 
@@ -360,6 +382,10 @@ def run_sweep(
     """
     spec = parse_spec(spec)
     groups, records = plan(spec)
+    trainer = groups[0].trainer
+    metric = spec.primary_metric or getattr(trainer, "primary_metric", None) or "eval/score"
+    for g in groups:
+        _cached(_CHECKED, (id(g.trainer), metric), lambda g=g: _check_metric(g, metric))
     store = results.RunStore(Path(out) if out else Path("runs") / spec.name)
     store.begin(spec.to_dict(), records, spec.seeds, resume=resume)
     devices = list(devices) if devices is not None else jax.devices()
@@ -370,9 +396,20 @@ def run_sweep(
         complete &= _run_group(g, spec, store, sharding, len(devices), quiet, budget)
         if not complete:
             break
-    trainer = groups[0].trainer
-    metric = spec.primary_metric or getattr(trainer, "primary_metric", None) or "eval/score"
     return store.finish(groups, metric, trainer, complete, quiet=quiet)
+
+
+def _check_metric(g: Group, metric: str) -> Trainer:
+    # Trace (no compile) one run's chunk to learn the metric names before anything is written.
+    keys, hyper = _stack_inputs(g, [(g.config_ids[0], 0)], 0)
+    carry = jax.eval_shape(jax.vmap(g.trainer.init), keys, hyper)
+    _, m = jax.eval_shape(jax.vmap(g.trainer.run_chunk), carry, hyper)
+    if metric not in m:
+        raise KeyError(
+            f"primary metric '{metric}' is not among the metrics of {g.trainer.name}: "
+            f"{', '.join(sorted(m))}; set primary_metric in the spec"
+        )
+    return g.trainer  # kept in the cache so that its id stays unique
 
 
 def _run_group(g: Group, spec: SweepSpec, store, sharding, n_dev: int, quiet: bool, budget):
@@ -401,21 +438,30 @@ def _run_group(g: Group, spec: SweepSpec, store, sharding, n_dev: int, quiet: bo
             for k in range(done[b], tr.n_chunks):
                 if budget[0] <= 0:
                     return False
-                carry, m = chunk(carry, hyper)
-                m = {name: np.asarray(v) for name, v in _get(m).items()}
-                env_steps = _env_steps_delta(m, metrics, len(runs))
-                metrics = {n: np.concatenate([metrics[n], v], 1) if n in metrics else v
-                           for n, v in m.items()}  # fmt: skip
-                last = k + 1 == tr.n_chunks
-                if last or (k + 1) % spec.checkpoint_every == 0:
+                t0 = time.perf_counter()
+                carry, metrics, env_steps = _step(chunk, carry, hyper, metrics, len(runs))
+                if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
                     host = _get(carry)
                     store.save_batch(g.index, b, host, metrics, k + 1, runs)
                     store.save_learner(g.index, b, k + 1, tr.learner_state(host), runs)
                 budget[0] -= 1
+                store.timings.append(
+                    {"group": g.index, "batch": b, "chunk": k, "runs": size,
+                     "seconds": time.perf_counter() - t0}
+                )  # fmt: skip
                 bar.update(1, env_steps)
         return True
     finally:
         bar.close()
+
+
+def _step(chunk, carry, hyper, metrics: dict, n_real: int):
+    # One compiled chunk; metrics come to the host (this also waits for the device).
+    carry, m = chunk(carry, hyper)
+    m = {name: np.asarray(v) for name, v in _get(m).items()}
+    env_steps = _env_steps_delta(m, metrics, n_real)
+    metrics = {n: np.concatenate([metrics[n], v], 1) if n in metrics else v for n, v in m.items()}
+    return carry, metrics, env_steps
 
 
 def _env_steps_delta(m: dict, previous: dict, n_real: int) -> float:

@@ -1,0 +1,146 @@
+"""Sweep launcher benchmark: (config x seed) runs trained per hour, and the launcher's overhead.
+
+    python benchmarks/sweep.py --preset bench_bandit --configs 8 --seeds 4
+    homing-jax bench sweep --preset dqn_homing --configs 4 --seeds 2 n_envs=16 n_chunks=5
+
+Two ways to train the same runs on the same devices and sharding:
+
+* ``launcher``: :func:`homing_jax.training.sweep.run_sweep` (metrics to host every chunk,
+  progress, full-carry checkpoints every ``--checkpoint-every`` chunks, results files);
+* ``direct``: the bare ``jax.jit(vmap(run_chunk), donate)`` loop, waiting on the device only.
+
+``overhead = launcher steady chunk time / direct steady chunk time - 1`` (compile excluded on
+both sides: the first chunk of each is left out); the target is < 5% when checkpoints are not
+written every chunk of a tiny program. Prints one JSON object with the device named.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from homing_jax.cli import parse_assignments
+from homing_jax.training import presets, sweep
+
+
+@struct.dataclass
+class BanditHyper:
+    lr: float = 0.1
+    eps: float = 0.1
+
+
+class BanditTrainer:
+    """Self-contained epsilon-greedy bandit: a stand-in preset with no task or network."""
+
+    name = "bench_bandit"
+    primary_metric = "eval/score"
+
+    def __init__(self, n_arms: int = 16, iterations_per_chunk: int = 2000, n_chunks: int = 8):
+        self.n_arms, self.n_chunks = n_arms, n_chunks
+        self.iterations_per_chunk = iterations_per_chunk
+        self.means = jnp.linspace(0.0, 1.0, n_arms)
+
+    def default_hyper(self) -> BanditHyper:
+        return BanditHyper()
+
+    def init(self, key, hyper):
+        return {"q": jnp.zeros(self.n_arms), "key": key}
+
+    def run_chunk(self, carry, hyper):
+        def step(c, _):
+            key, k1, k2, k3 = jax.random.split(c["key"], 4)
+            rand = jax.random.randint(k2, (), 0, self.n_arms)
+            arm = jnp.where(jax.random.uniform(k1) < hyper.eps, rand, c["q"].argmax())
+            r = self.means[arm] + jax.random.normal(k3)
+            return {"q": c["q"].at[arm].add(hyper.lr * (r - c["q"][arm])), "key": key}, None
+
+        carry, _ = jax.lax.scan(step, carry, None, length=self.iterations_per_chunk)
+        return carry, {"eval/score": self.means[carry["q"].argmax()][None]}
+
+    def learner_state(self, carry):
+        return {"q": carry["q"]}
+
+
+def _spec(args, overrides: dict) -> dict:
+    preset = presets.get_preset(args.preset)
+    trainer, _ = preset.build(**presets.split_overrides(overrides, preset, preset.build()[0])[0])
+    leaves = presets.hyper_leaves(trainer.default_hyper())
+    key = args.axis or next((k for k in leaves if "lr" in k.split(".")[-1]), next(iter(leaves)))
+    base = float(np.asarray(leaves[key]).mean()) or 1.0
+    values = [float(v) for v in base * np.geomspace(0.5, 2.0, args.configs)]
+    return {"name": "bench", "preset": args.preset, "seeds": args.seeds, "overrides": overrides,
+            "checkpoint_every": args.checkpoint_every, "axes": {"grid": {key: values}}}  # fmt: skip
+
+
+def _direct(spec: dict) -> tuple[float, list[float]]:
+    groups, _ = sweep.plan(sweep.parse_spec(spec))
+    g = groups[0]
+    devices = jax.devices()
+    mesh = jax.sharding.Mesh(np.array(devices), ("runs",))
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("runs"))
+    batches, size = sweep._batches(g, spec["seeds"], None, len(devices))
+    keys, hyper = sweep._batch_inputs(g, batches[0], size, 0, sharding)
+    init, chunk = sweep._programs(g.trainer, sharding)
+    t0 = time.perf_counter()
+    carry = init(keys, hyper)
+    times = []
+    for _ in range(g.trainer.n_chunks):
+        carry, m = chunk(carry, hyper)
+        jax.block_until_ready((carry, m))
+        times.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+    return times[0], times[1:]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--preset", default="bench_bandit")
+    p.add_argument("--configs", type=int, default=8)
+    p.add_argument("--seeds", type=int, default=4)
+    p.add_argument("--axis", default=None, help="hyper key to vary (default: first *lr* leaf)")
+    p.add_argument("--checkpoint-every", type=int, default=1000)
+    p.add_argument("overrides", nargs="*", metavar="key=value")
+    args = p.parse_args()
+    presets.register_preset("bench_bandit", BanditTrainer, overwrite=True)
+    spec = _spec(args, parse_assignments(args.overrides))
+    first_direct, direct = _direct(spec)
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        res = sweep.run_sweep(spec, Path(out) / "run", quiet=True)
+        total_s = time.perf_counter() - t0
+        timing = json.loads((res.run_dir / "timing.json").read_text())["chunks"]
+    launcher = [t["seconds"] for t in timing[1:]]
+    n_runs = args.configs * args.seeds
+    # Min over chunks: the machine is shared and noise only ever adds time.
+    steady = min(launcher) if launcher else float("nan")
+    steady_direct = min(direct) if direct else float("nan")
+    n_steps = len(timing)
+    print(json.dumps({
+        "benchmark": "sweep", "device": str(jax.devices()[0]), "n_devices": len(jax.devices()),
+        "preset": args.preset, "overrides": args.overrides, "configs": args.configs,
+        "seeds": args.seeds, "batch": n_runs, "chunks": n_steps,
+        "checkpoint_every": args.checkpoint_every,
+        "compile_plus_first_chunk_s": round(first_direct, 3),
+        "launcher_total_s": round(total_s, 3),
+        "launcher_steady_chunk_s": round(steady, 5),
+        "direct_steady_chunk_s": round(steady_direct, 5),
+        "launcher_median_chunk_s": round(statistics.median(launcher or [math.nan]), 5),
+        "direct_median_chunk_s": round(statistics.median(direct or [math.nan]), 5),
+        "overhead_pct": round(100 * (steady / steady_direct - 1), 2),
+        "runs_per_hour_total": round(n_runs * 3600 / total_s, 1),
+        "runs_per_hour_steady": round(n_runs * 3600 / (steady * n_steps), 1),
+    }, indent=1))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
