@@ -78,7 +78,10 @@ def _cmd_train(args) -> int:
         "seed": args.seed,
         "overrides": parse_assignments(args.overrides),
     }
-    out = args.out or f"runs/{args.preset}"
+    # A fresh, timestamped directory per `train` unless --out names one (needed to --resume).
+    if args.out is None and args.resume:
+        raise ValueError("--resume needs --out (the run directory to continue)")
+    out = args.out or time.strftime(f"runs/{args.preset}_%Y%m%d-%H%M%S")
     res = run_sweep(spec, out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks)
     return _finish(res)
 

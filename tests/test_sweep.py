@@ -8,6 +8,12 @@ under a second each.
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -35,6 +41,7 @@ class ToyStatic:
     batch_size: int = 4
     buffer_size: int = 16
     reward: str = ""
+    sleep_s: float = 0.0  # host-side pause per chunk, so a test can kill between chunks
 
 
 def _inputs(arm, n_arms, t) -> RewardInputs:
@@ -95,6 +102,8 @@ class ToyTrainer:
             }
             return c, m
 
+        if self.static.sleep_s:
+            jax.debug.callback(lambda: time.sleep(self.static.sleep_s))
         return jax.lax.scan(eval_point, carry, None, length=self.static.evals_per_chunk)
 
     def learner_state(self, carry):
@@ -111,9 +120,12 @@ def toy_preset(
     batch_size: int = 4,
     buffer_size: int = 16,
     reward: str = "",
+    sleep_s: float = 0.0,
 ):
     """Toy bandit for launcher tests."""
-    static = ToyStatic(n_arms, n_chunks, iterations_per_chunk, 2, batch_size, buffer_size, reward)
+    static = ToyStatic(
+        n_arms, n_chunks, iterations_per_chunk, 2, batch_size, buffer_size, reward, sleep_s
+    )
     return ToyTrainer(static), {}
 
 
@@ -171,6 +183,35 @@ def test_resume_after_stop_equals_uninterrupted(tmp_path):
     assert done.complete
     _assert_same(_npz(full), _npz(done))
     assert done.summary == full.summary
+
+
+KILL_CHILD = """
+import sys
+sys.path.insert(0, {tests!r})
+import test_sweep  # registers the toy preset
+from homing_jax.training.sweep import run_sweep
+run_sweep({spec!r}, {out!r}, quiet=True)
+"""
+
+
+def test_resume_after_sigkill_equals_uninterrupted(tmp_path):
+    spec = {"preset": "toy", "seeds": 2, "overrides": {"n_chunks": 6, "sleep_s": 0.1},
+            "axes": {"grid": {"lr": [0.1, 0.4]}}}  # fmt: skip
+    out = tmp_path / "killed"
+    code = KILL_CHILD.format(tests=str(Path(__file__).parent), spec=spec, out=str(out))
+    child = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ))
+    ckpt = out / "ckpt" / "g000_b000.msgpack"
+    deadline = time.monotonic() + 120
+    while not ckpt.exists() and child.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.kill(child.pid, signal.SIGKILL)  # no chance to clean up: a real crash
+    child.wait()
+    from homing_jax.io.checkpoint import load_extra
+
+    assert 1 <= load_extra(ckpt)["chunk"] < 6, "the child should die mid-sweep"
+    resumed = sweep.run_sweep(spec, out, quiet=True, resume=True)
+    full = sweep.run_sweep(spec, tmp_path / "full", quiet=True)
+    _assert_same(_npz(full), _npz(resumed))
 
 
 def test_resume_refuses_other_spec_and_overwrite(tmp_path):
