@@ -45,7 +45,7 @@ class BanditTrainer:
     name = "bench_bandit"
     primary_metric = "eval/score"
 
-    def __init__(self, n_arms: int = 16, iterations_per_chunk: int = 2000, n_chunks: int = 8):
+    def __init__(self, n_arms: int = 16, iterations_per_chunk: int = 2000, n_chunks: int = 20):
         self.n_arms, self.n_chunks = n_arms, n_chunks
         self.iterations_per_chunk = iterations_per_chunk
         self.means = jnp.linspace(0.0, 1.0, n_arms)
@@ -90,7 +90,9 @@ def _direct(spec: dict) -> tuple[float, list[float]]:
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("runs"))
     batches, size = sweep._batches(g, spec["seeds"], None, len(devices))
     keys, hyper = sweep._batch_inputs(g, batches[0], size, 0, sharding)
-    init, chunk = sweep._programs(g.trainer, sharding)
+    # Own jit objects (not the launcher's cache), so this side pays its own compile too.
+    init = jax.jit(jax.vmap(g.trainer.init), out_shardings=sharding)
+    chunk = jax.jit(jax.vmap(g.trainer.run_chunk), donate_argnums=0, out_shardings=sharding)
     t0 = time.perf_counter()
     carry = init(keys, hyper)
     times = []
@@ -113,12 +115,12 @@ def main() -> None:
     args = p.parse_args()
     presets.register_preset("bench_bandit", BanditTrainer, overwrite=True)
     spec = _spec(args, parse_assignments(args.overrides))
-    first_direct, direct = _direct(spec)
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
         res = sweep.run_sweep(spec, Path(out) / "run", quiet=True)
         total_s = time.perf_counter() - t0
         timing = json.loads((res.run_dir / "timing.json").read_text())["chunks"]
+    first_direct, direct = _direct(spec)
     launcher = [t["seconds"] for t in timing[1:]]
     n_runs = args.configs * args.seeds
     # Min over chunks: the machine is shared and noise only ever adds time.
