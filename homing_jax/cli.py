@@ -203,6 +203,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="JAX platform (default: whatever JAX finds)",
     )
     p.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE_OR_FILE",
+        help="import user code first (registers rewards/presets); repeatable",
+    )
+    p.add_argument(
         "--distributed",
         action="store_true",
         help="call jax.distributed.initialize() first (multi-host; JAX_COORDINATOR_ADDRESS, "
@@ -266,6 +274,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.distributed:
         _init_distributed()
     try:
+        if args.imports:
+            from homing_jax.training.presets import import_user_code
+
+            import_user_code(args.imports)
         return int(args.fn(args) or 0)
     except KeyError as e:
         print(f"homing-jax: error: {e.args[0] if e.args else e}", file=sys.stderr)

@@ -89,3 +89,30 @@ def test_list_shows_presets_and_rewards(capsys):
     out = capsys.readouterr().out
     for word in ["tasks:", "scenes:", "rewards:", "learners:", "presets:", "toy"]:
         assert word in out
+
+
+USER_REWARD = """
+import jax.numpy as jnp
+import homing_jax as hj
+
+@hj.register_reward("{name}")
+def bonus(x: hj.RewardInputs, hyper):
+    r = jnp.where(x.action == 0, 2.0, 0.0)
+    return r, {{"bonus": r}}
+"""
+
+
+def test_user_reward_file_in_spec_and_flag(tmp_path):
+    from homing_jax.rewards import get_reward
+
+    (tmp_path / "my_rewards.py").write_text(USER_REWARD.format(name="test_spec_file_reward"))
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        'preset = "toy"\nimports = ["my_rewards.py"]\n'
+        '[overrides]\nreward = "test_spec_file_reward"\n'
+    )
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "a"), "--quiet"]) == 0
+    assert get_reward("test_spec_file_reward")
+    (tmp_path / "other.py").write_text(USER_REWARD.format(name="test_flag_file_reward"))
+    argv = ["--import", str(tmp_path / "other.py"), "train", "toy", "reward=test_flag_file_reward"]
+    assert main([*argv, "--out", str(tmp_path / "b"), "--quiet"]) == 0

@@ -29,6 +29,8 @@ import importlib
 import importlib.util
 import inspect
 import math
+import os
+import sys
 import warnings
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -108,6 +110,34 @@ def load_preset_modules() -> None:
             importlib.import_module(mod)
         except Exception as e:  # a colleague's broken module must not break `list`
             warnings.warn(f"could not import preset module {mod}: {e}", stacklevel=2)
+
+
+_IMPORTED: dict[str, Any] = {}
+
+
+def import_user_code(entries: list[str] | tuple[str, ...]) -> None:
+    """Import user modules (names) or files (``*.py`` paths) once per process.
+
+    This is how a sweep or the CLI sees rewards and presets registered by the user's own code
+    (``imports = ["my_rewards.py"]`` in a spec, ``homing-jax --import my_rewards.py ...``)
+    without editing the package. A file is executed once per process, so its
+    ``register_*`` calls do not collide with themselves on a second sweep.
+    """
+    for entry in entries:
+        if entry in _IMPORTED:
+            continue
+        if entry.endswith(".py"):
+            path = os.path.abspath(entry)
+            if not os.path.exists(path):
+                raise ValueError(f"import: no such file {path}")
+            name = f"homing_jax_user_{os.path.splitext(os.path.basename(path))[0]}"
+            spec = importlib.util.spec_from_file_location(name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module
+            spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(entry)
+        _IMPORTED[entry] = module
 
 
 def get_preset(name: str) -> Preset:

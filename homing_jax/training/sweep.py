@@ -9,19 +9,21 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     max_batch = 256                # runs per compiled call (memory bound); "auto" or absent
     checkpoint_every = 1           # chunks between full-carry checkpoints
     primary_metric = "eval/score"  # default: trainer.primary_metric, else "eval/score"
+    imports = ["my_rewards.py"]    # user code run first (registers rewards, presets); .py
+                                   # paths relative to the spec file, or module names
 
     [overrides]                    # dotted key = value, into static or hyper
     reward = "max_distance"
-    "learner.gamma" = 0.99
+    "dqn.gamma" = 0.99
 
     [axes.grid]                    # Cartesian product
-    "learner.lr" = [1e-4, 3e-4]
+    "dqn.lr" = [1e-4, 3e-4]
     n_envs = [32, 64]              # a static key: one compile per value
 
     [axes.random]                  # `count` draws, crossed with the grid
     count = 8
-    "learner.eps_end" = { uniform = [0.01, 0.1] }
-    "learner.lr" = { log_uniform = [1e-5, 1e-3] }
+    "exploration.eps_end" = { uniform = [0.01, 0.1] }
+    "dqn.tau" = { log_uniform = [1e-3, 1e-1] }
 
 Every key is classified against the preset's trainer (see :mod:`homing_jax.training.presets`):
 hyper leaves are traced, static keys split configs into *groups*. Each group compiles
@@ -66,7 +68,7 @@ from homing_jax.training.loop import Trainer, as_arrays
 
 _SPEC_KEYS = {
     "name", "preset", "seeds", "seed", "max_batch", "checkpoint_every", "primary_metric",
-    "overrides", "axes",
+    "overrides", "axes", "imports",
 }  # fmt: skip
 _DISTS = ("uniform", "log_uniform")
 # In-process caches, so that repeated sweeps (notebooks, resume, tests) do not rebuild
@@ -101,6 +103,7 @@ class SweepSpec:
     grid: dict[str, list[Any]] = dataclasses.field(default_factory=dict)
     random: dict[str, tuple[str, float, float]] = dataclasses.field(default_factory=dict)
     random_count: int = 0
+    imports: list[str] = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved spec in its TOML structure (written as ``spec.toml``)."""
@@ -111,6 +114,8 @@ class SweepSpec:
             "seed": self.seed,
             "checkpoint_every": self.checkpoint_every,
         }
+        if self.imports:
+            d["imports"] = list(self.imports)
         if self.max_batch is not None:
             d["max_batch"] = self.max_batch
         if self.primary_metric:
@@ -172,13 +177,19 @@ def parse_spec(
     """
     if isinstance(spec, SweepSpec):
         return spec
+    base = Path.cwd()
     if isinstance(spec, str | Path):
         path = Path(spec)
         with open(path, "rb") as f:
             d = tomllib.load(f)
-        name = name or path.stem
+        name, base = name or path.stem, path.resolve().parent
     else:
         d = dict(spec)
+    imports = d.get("imports", [])
+    if not isinstance(imports, list) or not all(isinstance(i, str) for i in imports):
+        raise ValueError(f"spec 'imports' must be a list of module names or .py paths: {imports!r}")
+    # .py paths are relative to the spec file; stored absolute so resume/eval work from anywhere.
+    imports = [str((base / i).resolve()) if i.endswith(".py") else i for i in imports]
     unknown = set(d) - _SPEC_KEYS
     if unknown:
         raise ValueError(f"unknown spec keys {sorted(unknown)}; known: {sorted(_SPEC_KEYS)}")
@@ -209,6 +220,7 @@ def parse_spec(
         grid=grid,
         random=rnd,
         random_count=count,
+        imports=imports,
     )
 
 
@@ -261,6 +273,7 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
     Returns:
         ``(groups, config_records)``; a record holds the config's overrides and resolved hyper.
     """
+    presets.import_user_code(spec.imports)  # user rewards/presets register themselves
     preset = _resolve_preset(spec.preset)
     base_trainer, _ = _cached(_TRAINERS, (preset.fn, json.dumps({})), preset.build)
     groups: dict[str, Group] = {}
