@@ -70,3 +70,18 @@ def test_make_builds_tasks_and_lists_known():
     assert env.num_actions > 0
     with pytest.raises(KeyError, match="known: facing, homing"):
         hj.make("flying")
+
+
+def test_custom_reward_reaches_the_homing_trainer():
+    presets = pytest.importorskip("homing_jax.training.presets")
+    if "dqn_homing" not in presets.list_presets():
+        pytest.skip("dqn_homing preset not available")
+
+    @hj.register_reward("test_homing_reward", overwrite=True)
+    def r(x: hj.RewardInputs, hyper):
+        return -x.target_distance_m, {"dist": -x.target_distance_m}
+
+    # Wiring only (no compile): the static override selects the user's function by name.
+    trainer, _, static, _ = presets.resolve("dqn_homing", {"reward": "test_homing_reward"})
+    assert static == {"reward": "test_homing_reward"}
+    assert trainer.env.static.reward == "test_homing_reward"
