@@ -287,3 +287,14 @@ def measure_turns(task: FacingTask, hyper: FacingHyper | None = None) -> np.ndar
         return jnp.rad2deg(wrap(yaw_of(task, data)))
 
     return np.asarray(jax.jit(jax.vmap(one))(jnp.arange(task.num_actions)))
+
+
+def save_table(path: str, table: PerceptionTable) -> None:
+    """Write a table to an ``.npz`` file (host side)."""
+    np.savez(path, **{k: np.asarray(v) for k, v in dataclasses.asdict(table).items()})
+
+
+def load_table(path: str) -> PerceptionTable:
+    """Read a table written by :func:`save_table`."""
+    with np.load(path) as z:
+        return PerceptionTable(**{k: jnp.asarray(z[k]) for k in z.files})

@@ -1,0 +1,111 @@
+"""Data of the facing study: the perception table and the fixed sample set, cached on disk.
+
+The paper trains on one set of 2,000 transitions recorded once on the robot with a random
+policy. :func:`collect_samples_mjx` records such a set in MJX (physics, camera, retina);
+:func:`collect_samples_table` draws one from the table simulator (cheap, for tests). Both are
+host-side helpers run once; :func:`cached_table` and :func:`cached_samples` keep the results in
+``.npz`` files so a study on CPU does not re-render (``train/facing_cache/``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from homing_jax.learners.base import Transition
+from homing_jax.tasks.facing import (
+    FacingHyper,
+    FacingTask,
+    PerceptionTable,
+    load_table,
+    make_facing,
+    perception_table,
+    save_table,
+)
+from homing_jax.training.facing import table_env_step, table_reset
+
+Array = jax.Array
+CACHE_DIR = Path(__file__).resolve().parents[2] / "train" / "facing_cache"
+
+
+def collect_samples_table(
+    key: Array, table: PerceptionTable, hyper: FacingHyper, n: int = 2000, max_moves: int = 12
+) -> Transition:
+    """``n`` transitions of a uniform random 5-action policy on the table simulator."""
+    k_env, k_run = jax.random.split(key)
+
+    def random_move(env, k):
+        k_a, k_s = jax.random.split(k)
+        a = jax.random.randint(k_a, (), 0, 5)
+        return table_env_step(k_s, table, env, a, hyper, max_moves)
+
+    env0 = table_reset(k_env, table)
+    return jax.jit(lambda e, ks: jax.lax.scan(random_move, e, ks)[1])(
+        env0, jax.random.split(k_run, n)
+    )
+
+
+def collect_samples_mjx(
+    key: Array, task: FacingTask, hyper: FacingHyper, n: int = 2000, n_envs: int = 50
+) -> Transition:
+    """``n`` transitions of a uniform random policy in MJX (``n_envs`` robots in parallel).
+
+    Host-side helper (jit inside); the set is made once and reused, as the paper's 2,000 samples
+    recorded on the robot.
+    """
+    model = task.scene.mjx_model
+    n_moves = -(-n // n_envs)
+
+    def robot_run(k):
+        k0, k_run = jax.random.split(k)
+        env0, ts0 = task.reset(k0, hyper, model)
+
+        def random_move(c, k):
+            env, obs = c
+            k_a, k_s = jax.random.split(k)
+            a = jax.random.randint(k_a, (), 0, task.num_actions)
+            env, ts = task.step(k_s, env, a, hyper, model)
+            tr = Transition(obs, a, ts.reward, ts.final_obs, ts.terminated, ts.truncated)
+            return (env, ts.obs), tr
+
+        return jax.lax.scan(random_move, (env0, ts0.obs), jax.random.split(k_run, n_moves))[1]
+
+    out = jax.jit(jax.vmap(robot_run))(jax.random.split(key, n_envs))
+    flat = jax.tree.map(lambda x: np.asarray(x).reshape((-1,) + x.shape[2:])[:n], out)
+    return Transition(**{f.name: getattr(flat, f.name) for f in dataclasses.fields(Transition)})
+
+
+def cached_table(step_deg: float = 0.25, cache_dir: Path = CACHE_DIR) -> PerceptionTable:
+    """The perception table of the default facing task, rendered once and cached."""
+    path = Path(cache_dir) / f"table_{step_deg:g}deg.npz"
+    if path.is_file():
+        return load_table(str(path))
+    table = perception_table(make_facing(), step_deg)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_table(str(path), table)
+    return table
+
+
+def cached_samples(
+    source: str = "mjx", n: int = 2000, seed: int = 0, cache_dir: Path = CACHE_DIR
+) -> Transition:
+    """The fixed sample set (``source`` ``"mjx"`` or ``"table"``), collected once and cached."""
+    if source not in ("mjx", "table"):
+        raise ValueError(f"source must be 'mjx' or 'table', got {source!r}")
+    path = Path(cache_dir) / f"samples_{source}_{n}_seed{seed}.npz"
+    if path.is_file():
+        with np.load(path) as z:
+            return Transition(**{k: z[k] for k in z.files})
+    key = jax.random.PRNGKey(seed)
+    hyper = FacingHyper()
+    if source == "mjx":
+        out = collect_samples_mjx(key, make_facing(), hyper, n)
+    else:
+        out = collect_samples_table(key, cached_table(cache_dir=cache_dir), hyper, n)
+    out = jax.tree.map(np.asarray, out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **{f.name: getattr(out, f.name) for f in dataclasses.fields(Transition)})
+    return out
