@@ -24,6 +24,7 @@ Hand-made policies are functions of the retina only (a robot has no yaw sensor):
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 
 import jax
@@ -185,6 +186,12 @@ def planned_policy(table: PerceptionTable, plan_actions: np.ndarray) -> Policy:
     return act
 
 
+@functools.partial(jax.jit, static_argnames=("repeats",))
+def evaluate_plan(key, plan_actions, table, hyper, repeats: int = 1) -> dict[str, Array]:
+    """:func:`evaluate` of :func:`planned_policy` (jitted once: the plan is an argument)."""
+    return evaluate(key, planned_policy(table, plan_actions), table, hyper, repeats)
+
+
 def best_planned(
     key: Array,
     table: PerceptionTable,
@@ -198,7 +205,7 @@ def best_planned(
     for blind_action in [a for a in actions if a != STOP]:
         for plan_noise in sorted({0.0, noise}):
             p = plan(table, actions, blind_action, plan_noise, float(hyper.threshold))
-            m = evaluate(key, planned_policy(table, p), table, hyper, repeats=repeats)
+            m = evaluate_plan(key, jnp.asarray(p), table, hyper, repeats=repeats)
             score = float(m["success"])
             if best is None or score > best[1]["success"]:
                 best = (p, {k: float(v) for k, v in m.items() if k != "per_start"})

@@ -1,0 +1,150 @@
+"""Facing task (DSOM paper): reward, start angles, table vs MJX, hand-made scores, trainers."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from homing_jax.sim.robot import DriveHyper
+from homing_jax.tasks import facing as F
+from homing_jax.training import facing as T
+from homing_jax.training import facing_eval as E
+from homing_jax.training.facing_data import CACHE_DIR, collect_samples_table
+from homing_jax.training.loop import as_arrays
+
+NOISE_FREE = F.FacingHyper(drive=DriveHyper())
+
+
+@pytest.fixture(scope="module")
+def table():
+    return F.load_table(str(CACHE_DIR / "table_0.25deg.npz"))
+
+
+@pytest.fixture(scope="module")
+def task():
+    return F.make_facing()
+
+
+def test_reward_condition_numbers():
+    facing = jnp.array([0.45, 0.9, 0.45])  # 0.315 + 0.9 + 0.315 = 1.53
+    fig2 = jnp.array([0.42, 0.67, 0.33])  # the paper's Fig. 2: 1.195, not rewarded
+    edge = jnp.array([0.5, 0.7, 0.5])  # exactly 1.4: the test is strict
+    assert float(F.facing_score(facing)) == pytest.approx(1.53)
+    assert float(F.facing_score(fig2)) == pytest.approx(1.195)
+    assert float(F.reward_of(facing, jnp.int32(F.STOP), 1.4)) == 1.0
+    assert float(F.reward_of(facing, jnp.int32(0), 1.4)) == 0.0  # only stopping pays
+    assert float(F.reward_of(fig2, jnp.int32(F.STOP), 1.4)) == 0.0
+    assert float(F.reward_of(edge + 1e-4, jnp.int32(F.STOP), 1.4)) == 1.0
+    assert float(F.reward_of(edge - 1e-4, jnp.int32(F.STOP), 1.4)) == 0.0
+
+
+def test_start_angles():
+    a = F.start_angles_deg()
+    assert a.shape == (42,) and np.sum(a == 0) == 2 and set(np.abs(a)) == set(F.PAPER_ANGLES_DEG)
+    u = F.start_angles_deg(unique=True)
+    assert u.shape == (40,) and len(set(u.tolist())) == 40 and 180 in u and -180 not in u
+
+
+def test_table_geometry(table):
+    assert table.retina.shape == (1440, 3)
+    at0 = np.asarray(F.table_retina(table, jnp.float32(0.0)))
+    assert at0[1] > 0.85 and abs(at0[0] - at0[2]) < 0.02  # facing: symmetric, centre full
+    good = np.asarray(F.facing_score(table.retina)) > 1.4
+    yaws = np.rad2deg(np.asarray(table.yaw0_rad) + np.arange(1440) * np.asarray(table.step_rad))
+    assert good.any() and np.abs(yaws[good]).max() < 4.0  # a narrow window around facing
+    assert float(np.asarray(F.table_retina(table, jnp.deg2rad(180.0))).sum()) == 0.0
+
+
+def test_rule3_scores_deterministic_and_by_hand(table):
+    key = jax.random.PRNGKey(0)
+    policy = E.rule_policy(3)
+    m1 = E.evaluate(key, policy, table, NOISE_FREE)
+    m2 = E.evaluate(jax.random.PRNGKey(5), policy, table, NOISE_FREE)
+    np.testing.assert_array_equal(np.asarray(m1["per_start"]), np.asarray(m2["per_start"]))
+    # By hand, 34-degree turns and a +-3.3 degree window: 0 and +-2 stop at once; +-30 land at
+    # -+4 and bounce back and forth. At +-35 the stripes see no blue, so the blind action (turn
+    # right) applies: +35 lands at +1 and stops; -35 turns away, comes round to +19 and then
+    # bounces between +19 and -15. -90 turns right 7 times to +32, then once more to -2: won.
+    starts = F.start_angles_deg()
+    won = set(starts[np.asarray(m1["per_start"]) > 0].tolist())
+    assert won == {0.0, 2.0, -2.0, 35.0, -90.0}
+    assert float(m1["success"]) == pytest.approx(6 / 42)
+    r, moves = E.episode_from(key, policy, table, NOISE_FREE, jnp.deg2rad(35.0))
+    assert float(r) == 1.0 and int(moves) == 2
+
+
+@pytest.fixture(scope="module")
+def mjx_episodes(task):
+    """Noise-free rule-5 episodes in MJX from two start yaws: yaws, obs, actions, rewards."""
+    model = task.scene.mjx_model
+    policy = E.rule_policy(5, slow_below=0.7)
+
+    def episode(yaw0):
+        state, ts = task.reset(jax.random.PRNGKey(0), NOISE_FREE, model)
+        state = state.replace(data=F.posed_data(task, model, yaw0))
+        obs0 = task.observe(None, model, state.data, None, None)
+
+        def move(c, k):
+            st, obs = c
+            a = policy(obs)
+            data, _, r, _, _ = task._advance(k, st, a, NOISE_FREE, model)
+            new_obs = task.observe(None, model, data, None, None)
+            return (st.replace(data=data), new_obs), (F.yaw_of(task, data), new_obs, a, r)
+
+        _, out = jax.lax.scan(move, (state, obs0), jax.random.split(jax.random.PRNGKey(1), 12))
+        return out
+
+    starts = jnp.deg2rad(jnp.array([14.0, -12.0]))
+    return starts, jax.tree.map(np.asarray, jax.jit(jax.vmap(episode))(starts))
+
+
+def test_turns_calibrated(mjx_episodes):
+    starts, (yaws, _, actions, _) = mjx_episodes
+    prev = np.concatenate([np.asarray(starts)[:, None], yaws[:, :-1]], axis=1)
+    turned = np.rad2deg(np.angle(np.exp(1j * (yaws - prev))))
+    nominal = np.asarray(F.ACTION_ANGLES_DEG)[actions]
+    assert {0, 1, 3, 4} <= set(actions.ravel().tolist())  # every turn is measured
+    np.testing.assert_allclose(turned, nominal, atol=0.5)
+
+
+def test_table_matches_mjx(table, mjx_episodes):
+    starts, (yaws, obs, actions, rewards) = mjx_episodes
+    from_table = np.asarray(jax.vmap(jax.vmap(lambda y: F.table_retina(table, y)))(yaws))
+    np.testing.assert_allclose(from_table, obs, atol=0.03)
+    policy = E.rule_policy(5, slow_below=0.7)
+    for i, y0 in enumerate(np.asarray(starts)):
+        r, moves = E.episode_from(jax.random.PRNGKey(0), policy, table, NOISE_FREE, y0)
+        first = np.flatnonzero(rewards[i] > 0)
+        assert float(r) == float(first.size > 0)
+        if first.size:
+            assert int(moves) == first[0] + 1
+
+
+@pytest.fixture(scope="module")
+def tiny_trainers(table):
+    samples = collect_samples_table(jax.random.PRNGKey(0), table, F.FacingHyper(), 200)
+    st = dict(n_iterations=40, eval_every=20)
+    return {
+        "fixed": T.FacingTrainer(T.FacingTrainStatic(regime="fixed", **st), table, samples),
+        "online": T.FacingTrainer(T.FacingTrainStatic(regime="online", **st), table),
+    }
+
+
+@pytest.mark.parametrize("regime", ["fixed", "online"])
+def test_trainer_chunk_shapes_and_seeds(tiny_trainers, regime):
+    tr = tiny_trainers[regime]
+    hyper = as_arrays(T.scenario_hyper("dev", 0.1, 0.01, n_b=20.0))
+    keys = jax.random.split(jax.random.PRNGKey(3), 2)
+    carry = jax.jit(jax.vmap(tr.init, (0, None)))(keys, hyper)
+    carry, m = jax.jit(jax.vmap(tr.run_chunk, (0, None)))(carry, hyper)
+    expected = {"eval/score", "eval/success", "eval/reward_per_move", "eval/success_unique",
+                "iteration", "train/td_abs", "train/reward", "train/num_allowed"}  # fmt: skip
+    assert set(m) == expected
+    for k, v in m.items():
+        assert v.shape == (2, 1), k
+        assert np.all(np.isfinite(np.asarray(v, np.float64))), k
+    assert np.all(np.asarray(m["iteration"]) == 20)
+    w = np.asarray(tr.learner_state(carry).dsom.weights)
+    assert not np.allclose(w[0], w[1])  # vmapped seeds differ
+    carry, m = jax.jit(jax.vmap(tr.run_chunk, (0, None)))(carry, hyper)
+    assert np.all(np.asarray(m["train/num_allowed"]) == 5)  # grown at n_b = 20
