@@ -4,7 +4,7 @@
        from the camera (0.2 m away, square 62.2 deg image), the diamond spans most of the image
        height and reaches the -16/+16 deg retina stripes: facing it reads about [0.42, 0.9, 0.42]
        and the paper's reward test 0.7 B1 + B2 + 0.7 B3 > 1.4 holds only within a few degrees
-       of facing (see homing_jax/tasks/facing.py and train/README.md for the calibration). -->
+       of facing (see homing_jax/tasks/facing.py and docs/facing.md for the calibration). -->
   <include file="common.xml"/>
   <include file="robot_waffle.xml"/>
   <worldbody>

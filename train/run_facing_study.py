@@ -5,7 +5,7 @@ Usage (CPU, ~1-2 min at 10 seeds; ``--seeds 100`` for a GPU)::
     .venv/bin/python train/run_facing_study.py --regime fixed --samples mjx --seeds 10
 
 Writes ``docs/figures/facing_fig4_<tag>.png``, ``facing_fig5_<tag>.png``, a JSON of every curve
-and summary (``facing_study_<tag>.json``) and prints the markdown tables of train/README.md
+and summary (``facing_study_<tag>.json``) and prints the markdown tables of docs/facing.md
 (learned settings and hand-made policies).
 """
 
@@ -106,7 +106,8 @@ def plot(per: dict, hand: dict, tag: str, out_dir: Path) -> list[Path]:
                 ax.scatter(it, y, s=6, color=colour, alpha=0.35)
                 ax.plot(it, smooth(y), color=colour, lw=0.8, alpha=0.7,
                         label=f"{name[:2]} actions" if j == 0 else None)  # fmt: skip
-        ax.axhline(hand["rule3"]["success"], color="tab:blue", ls=":", lw=1)
+        if "rule3" in hand:
+            ax.axhline(hand["rule3"]["success"], color="tab:blue", ls=":", lw=1)
         ax.set(title=f"eps_L = {eps}", xlabel="iterations (x1000)")
         ax.legend(loc="upper left")
     axes[0].set_ylabel("score (mean reward over the 42 starts)")
@@ -167,11 +168,13 @@ def main() -> None:
     ap.add_argument("--samples", choices=("mjx", "table"), default="mjx")
     ap.add_argument("--seeds", type=int, default=10, help="100 on a GPU")
     ap.add_argument("--iterations", type=int, default=20_000)
+    ap.add_argument("--tag", default=None, help="suffix of the output files")
     ap.add_argument("--eval-every", type=int, default=1000)
     ap.add_argument("--eval-noise", type=float, default=0.0, help="turn noise in evaluation")
     ap.add_argument("--hand-repeats", type=int, default=200)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--skip-hand", action="store_true", help="skip the hand-made policies")
     args = ap.parse_args()
     trainer = build_trainer(
         regime=args.regime, sim=args.sim, samples=args.samples,
@@ -180,10 +183,11 @@ def main() -> None:
     per, timing = run_all(trainer, args.seeds, args.eval_noise)
     it = per["3a_eps0.1"]["iteration"][0]
     summary = {n: E.summarise(it, m["eval/success"]) for n, m in per.items()}
-    hand = {str(nz): hand_made(trainer.table, nz, args.hand_repeats) for nz in (0.0, 0.1)}
-    tag = f"{args.regime}_{args.samples if args.regime == 'fixed' else args.sim}"
+    noises = () if args.skip_hand else (0.0, 0.1)
+    hand = {str(nz): hand_made(trainer.table, nz, args.hand_repeats) for nz in noises}
+    tag = args.tag or f"{args.regime}_{args.samples if args.regime == 'fixed' else args.sim}"
     args.out.mkdir(parents=True, exist_ok=True)
-    figs = [] if args.no_plots else plot(per, hand["0.0"], tag, args.out)
+    figs = [] if args.no_plots else plot(per, hand.get("0.0", {}), tag, args.out)
     record = {
         "args": {k: str(v) for k, v in vars(args).items()},
         "timing": timing,

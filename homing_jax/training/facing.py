@@ -92,7 +92,7 @@ class FacingTrainHyper:
         learner: DSOM-Q parameters (scenario via ``n_b``, ``eps_l``, ``eps_l_after``).
         task: task parameters of the training data (turn noise, threshold).
         eval_noise_w: turn noise during evaluation (0: deterministic, as the hand-made
-            scores the paper quotes; see train/README.md).
+            scores the paper quotes; see docs/facing.md).
     """
 
     learner: DSOMQHyper = DSOMQHyper()
