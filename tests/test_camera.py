@@ -50,7 +50,8 @@ def room8_images():
     st = CameraStatic(width=32, height=32)
     cam = make_camera(sc, st)
     spawn, target = sc.info.spawn_xy[0], sc.mj_model.body_pos[sc.info.target_body][:2]
-    poses = [(0.0, 0.0, 0.0), (*spawn, facing(spawn, target))]
+    # the third robot stands in the east wall: its camera starts inside a box (exits, no NaN)
+    poses = [(0.0, 0.0, 0.0), (*spawn, facing(spawn, target)), (3.98, 0.0, 0.3)]
     data = posed_data(sc, poses)
     fn = quick_jit(jax.vmap(lambda d: render(cam, sc.mjx_model, d)), data)
     img = jax.tree.map(np.asarray, fn(data))
@@ -95,9 +96,12 @@ def test_target_centred_when_facing_it(room8_images):
 
 
 def test_outputs_finite_and_typed(room8_images):
-    *_, img = room8_images
+    sc, st, _, img = room8_images
     for x in (img.depth, img.rgb, img.grey):
         assert x.dtype == np.float32 and np.isfinite(x).all()
+    east = mujoco.mj_name2id(sc.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "wall_east")
+    assert (img.seg[2] == east).mean() > 0.5  # inside the wall: its inner faces everywhere
+    assert (img.depth[2] >= st.near_m).all()
     assert img.seg.dtype == np.int32 and img.target.dtype == bool
     assert 0 <= img.rgb.min() and img.rgb.max() <= 1
 

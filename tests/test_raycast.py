@@ -237,7 +237,8 @@ def test_primitive_classification():
     name = lambda i: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i)  # noqa: E731
     assert {name(i) for i in spec.column_ids} == {"post", "slab", "drum"}
     fallback = {name(i) for _, ids in spec.fallback for i in ids}
-    assert {"crate", "can", "paddle", "floor", "tile", "ball", "egg", "pill"} == fallback
+    assert {"crate", "can", "paddle", "tile", "ball", "egg", "pill"} == fallback
+    assert [name(i) for i in spec.row_planes] == ["floor"]
     axis = {name(i): a for i, a in zip(spec.column_ids, spec.column_axis, strict=True)}
     assert axis == {"post": 2, "slab": 0, "drum": 2}  # the slab stands on its local x axis
 
@@ -263,3 +264,25 @@ def test_unsupported_geom_is_refused():
     with pytest.raises(UnsupportedGeomError, match="terrain.*HFIELD"):
         make_caster_spec(m)
     assert make_caster_spec(m, exclude_geoms=[0]).geoms == (1,)
+
+
+def test_grid_reducers_agree():
+    """The three reductions of the grid path give the same hits (boxes, cylinders, mocap)."""
+    m = mujoco.MjModel.from_xml_string(PRIMITIVES)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    rng = np.random.default_rng(5)
+    specs = [make_caster_spec(m, column_reduce=r) for r in ("packed", "variadic", "unrolled")]
+    origin = np.array([0.3, -0.2, 0.3], np.float32)
+    hdir, vs, _ = _grid_rays(rng, origin)
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+
+    def run(origin, hdir, vs):
+        return [cast_grid(s, mx, dx, origin, hdir, vs) for s in specs]
+
+    out = jax.tree.map(np.asarray, quick_compile(run, origin, hdir, vs)(origin, hdir, vs))
+    for h in out[1:]:
+        np.testing.assert_array_equal(h.geom, out[0].geom)
+        np.testing.assert_allclose(h.dist, out[0].dist, rtol=1e-6)
+        np.testing.assert_allclose(h.normal, out[0].normal, atol=1e-6)
+    assert (out[0].geom >= 0).mean() > 0.5

@@ -135,7 +135,7 @@ def make_camera(
     scene: Scene,
     static: CameraStatic | None = None,
     group_mask: Sequence[bool] | None = None,
-    column_reduce: str = "dense",
+    column_reduce: str = "auto",
 ) -> Camera:
     """Bind a camera to a scene's robot (host side, once).
 

@@ -91,7 +91,7 @@ def make_lidar(
     scene: Scene,
     static: LidarStatic | None = None,
     group_mask: Sequence[bool] | None = None,
-    column_reduce: str = "dense",
+    column_reduce: str = "auto",
 ) -> Lidar:
     """Bind a lidar to a scene's robot (its own geoms are never seen)."""
     spec = make_caster_spec(

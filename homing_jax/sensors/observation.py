@@ -77,10 +77,17 @@ class DqnObserver:
     lidar: Lidar
 
 
-def make_dqn_observer(scene: Scene, static: DqnObsStatic | None = None) -> DqnObserver:
-    """Bind the report's sensors to a scene (host side, once)."""
+def make_dqn_observer(
+    scene: Scene, static: DqnObsStatic | None = None, column_reduce: str = "auto"
+) -> DqnObserver:
+    """Bind the report's sensors to a scene (host side, once); see ``CasterSpec`` for
+    ``column_reduce``."""
     st = static or DqnObsStatic()
-    return DqnObserver(st, make_camera(scene, st.camera), make_lidar(scene, st.lidar))
+    return DqnObserver(
+        st,
+        make_camera(scene, st.camera, column_reduce=column_reduce),
+        make_lidar(scene, st.lidar, column_reduce=column_reduce),
+    )
 
 
 def encode_frame(grey: Array, target: Array, ranges_m: Array, static: DqnObsStatic) -> Array:

@@ -18,10 +18,11 @@ min-reduced. :func:`cast_grid` is the fast 2.5-D path of a *level* sensor (camer
 a flat robot): the rays form a grid of horizontal directions (columns) times vertical slopes
 (rows). Boxes and cylinders standing upright on static or mocap bodies ("vertical prisms":
 walls, partitions, furniture, the target) are intersected once per column in 2-D and per row
-in height, and combined per pixel with a few min/max operations; every other geom (planes,
-spheres, capsules, ellipsoids, tilted boxes) falls back to the exact per-pixel test. Both give
-the same hits up to float rounding. Mocap prisms are assumed to stay upright (tasks move and yaw
-the target, never tilt it).
+in height, and combined per pixel with a few min/max operations; infinite horizontal planes
+(the floor) once per row; every other geom (finite or tilted planes, spheres, capsules,
+ellipsoids, tilted boxes, geoms on jointed bodies) falls back to the exact per-pixel test. Both
+give the same hits up to float rounding (tested). Mocap prisms are assumed to stay upright
+(tasks move and yaw the target, never tilt it).
 
 Which geoms a caster sees is decided once, on the host, by :func:`make_caster_spec` (static id
 lists per type); their poses are read from the traced ``mjx.Data`` (``geom_xpos``, ``geom_xmat``)
@@ -45,6 +46,7 @@ Array = jax.Array
 NO_HIT = -1.0
 _MINVAL = 1e-15  # mjMINVAL: below this a direction component counts as zero, as in mj_ray
 _INF = jnp.inf
+_REDUCERS = ("packed", "variadic", "unrolled")
 _T = mujoco.mjtGeom
 _KINDS = {
     int(_T.mjGEOM_PLANE): "plane",
@@ -84,17 +86,23 @@ class CasterSpec:
         column_ids: vertical prisms of the grid path, boxes first, then cylinders.
         column_axis: per column geom, which local axis is vertical (always 2 for cylinders).
         n_column_boxes: how many of ``column_ids`` are boxes.
+        row_planes: infinite horizontal planes on static bodies (the floor): the grid path
+            intersects them once per row.
         fallback: ``(kind, geom ids)`` the grid path casts per pixel.
-        column_reduce: ``"dense"`` (min/argmin over a geom axis) or ``"unrolled"`` (running
-            min over a Python loop of geoms); same result, for benchmarking on accelerators.
+        column_reduce: how the grid path picks the nearest prism per pixel: ``"packed"``
+            (one integer min over distance|index keys, then the winner's bounds gathered),
+            ``"variadic"`` (one min-reduction carrying distance, id and normal) or
+            ``"unrolled"`` (a running min over a Python loop of geoms). Same hits; the choice
+            is a speed knob for ``benchmarks/render.py`` on accelerators.
     """
 
     groups: tuple[tuple[str, tuple[int, ...]], ...]
     column_ids: tuple[int, ...] = ()
     column_axis: tuple[int, ...] = ()
     n_column_boxes: int = 0
+    row_planes: tuple[int, ...] = ()
     fallback: tuple[tuple[str, tuple[int, ...]], ...] = ()
-    column_reduce: str = "dense"
+    column_reduce: str = "variadic"
 
     @property
     def geoms(self) -> tuple[int, ...]:
@@ -115,7 +123,7 @@ def _vertical_axis(m: mujoco.MjModel, xmat: np.ndarray, g: int) -> int | None:
         return None  # moves with a joint: may tilt
     axes = [k for k in range(3) if abs(xmat[2, k]) > 1.0 - 1e-9]
     kind = _KINDS[int(m.geom_type[g])]
-    if kind == "box" and axes:
+    if kind in ("box", "plane") and axes:
         return axes[0]
     if kind == "cylinder" and 2 in axes:
         return 2
@@ -127,7 +135,7 @@ def make_caster_spec(
     exclude_geoms: Sequence[int] = (),
     group_mask: Sequence[bool] | None = None,
     include_invisible: bool = False,
-    column_reduce: str = "dense",
+    column_reduce: str = "auto",
 ) -> CasterSpec:
     """Select the geoms a caster sees and sort them by type (host side, once).
 
@@ -137,7 +145,9 @@ def make_caster_spec(
         group_mask: per geom group 0..5, whether it is seen (``mj_ray``'s ``geomgroup``); groups
             outside 0..5 are clamped as in ``mj_ray``. ``None`` sees every group.
         include_invisible: also hit geoms whose alpha is 0 (``mj_ray`` never does).
-        column_reduce: see :class:`CasterSpec`.
+        column_reduce: see :class:`CasterSpec`; ``"auto"`` picks ``"unrolled"`` on CPU and
+            ``"variadic"`` on accelerators (XLA's CPU reductions are slow; an accelerator
+            reduction kernel computes the candidates on the fly without storing them).
 
     Returns:
         The :class:`CasterSpec`.
@@ -145,14 +155,17 @@ def make_caster_spec(
     Raises:
         UnsupportedGeomError: a selected geom is a mesh, height field or sdf.
     """
-    if column_reduce not in ("dense", "unrolled"):
-        raise ValueError(f"column_reduce must be 'dense' or 'unrolled', got {column_reduce!r}")
+    if column_reduce == "auto":
+        column_reduce = "unrolled" if jax.default_backend() == "cpu" else "variadic"
+    if column_reduce not in _REDUCERS:
+        raise ValueError(f"column_reduce must be one of {_REDUCERS}, got {column_reduce!r}")
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
     excl = set(int(g) for g in exclude_geoms)
     by_kind: dict[str, list[int]] = {k: [] for k in _KINDS.values()}
     fallback: dict[str, list[int]] = {k: [] for k in _KINDS.values()}
     cols: list[tuple[int, int, int]] = []  # (is_cylinder, id, vertical axis)
+    rows: list[int] = []
     for g in range(m.ngeom):
         grp = min(5, max(0, int(m.geom_group[g])))
         if g in excl or (group_mask is not None and not group_mask[grp]):
@@ -168,7 +181,10 @@ def make_caster_spec(
             )
         by_kind[_KINDS[t]].append(g)
         axis = _vertical_axis(m, d.geom_xmat[g].reshape(3, 3), g)
-        if axis is None:
+        if _KINDS[t] == "plane":
+            row = axis == 2 and (m.geom_size[g, :2] <= 0).all()  # infinite and horizontal
+            (rows if row else fallback["plane"]).append(g)
+        elif axis is None:
             fallback[_KINDS[t]].append(g)
         else:
             cols.append((int(_KINDS[t] == "cylinder"), g, axis))
@@ -179,6 +195,7 @@ def make_caster_spec(
         column_ids=tuple(c[1] for c in cols),
         column_axis=tuple(c[2] for c in cols),
         n_column_boxes=sum(1 for c in cols if c[0] == 0),
+        row_planes=tuple(rows),
         fallback=pack(fallback),
         column_reduce=column_reduce,
     )
@@ -400,70 +417,155 @@ def cast_rays(spec: CasterSpec, model: mjx.Model, data: mjx.Data, pnt: Array, ve
 
 
 # ---------------------------------------------------------------------------------------------
-# The 2.5-D grid path of a level sensor.
+# The 2.5-D grid path of a level sensor. Per column w and prism g: the t interval inside the
+# footprint [tin, tout] and the side normals at both ends; per row h and prism: the t interval
+# inside the height range. A pixel's hit on g is the intersection of the two intervals.
 
 
-def _column_intervals(spec: CasterSpec, model, data, o, hdir):
-    """Per column and vertical prism, the ``t`` interval inside its footprint: [W, G] each."""
+def _box_footprints(spec: CasterSpec, pos, mat, size, dx, dy, hdir):
+    nb = spec.n_column_boxes
+    ax = np.asarray(spec.column_axis[:nb])
+    rows = np.arange(nb)
+    shape = (hdir.shape[0], nb)
+    tin, tout = jnp.full(shape, -_INF), jnp.full(shape, _INF)
+    nin, nout = jnp.zeros((*shape, 2)), jnp.zeros((*shape, 2))
+    for off in (1, 2):  # the two horizontal local axes of each box
+        a = (ax + off) % 3
+        e = jnp.stack([mat[rows, 0, a], mat[rows, 1, a]], -1)  # world xy of that axis [G, 2]
+        p = dx[:nb] * e[:, 0] + dy[:nb] * e[:, 1]
+        v = hdir[:, 0:1] * e[None, :, 0] + hdir[:, 1:2] * e[None, :, 1]
+        lo, hi = _slab(p[None], v, size[rows, a][None])
+        face = jnp.sign(v)[..., None] * e[None]  # the slab is entered through -face
+        nin = jnp.where((lo > tin)[..., None], -face, nin)
+        nout = jnp.where((hi < tout)[..., None], face, nout)
+        tin, tout = jnp.maximum(tin, lo), jnp.minimum(tout, hi)
+    return tin, tout, nin, nout
+
+
+def _cyl_footprints(spec: CasterSpec, size, dx, dy, hdir):
+    nb = spec.n_column_boxes
+    p = (dx[None, nb:], dy[None, nb:])
+    v = (hdir[:, 0:1], hdir[:, 1:2])
+    r = size[None, nb:, 0]
+    t1, t2, ok = _roots(p, v, r * r)
+    tin, tout = jnp.where(ok, t1, _INF), jnp.where(ok, t2, -_INF)
+    nrm = [jnp.stack([p[0] + t * v[0], p[1] + t * v[1]], -1) / r[..., None] for t in (t1, t2)]
+    return tin, tout, nrm[0], nrm[1]
+
+
+def _cast_columns(spec: CasterSpec, model, data, o, hdir, vslope):
+    """Hits of the level grid on the vertical prisms: (t, geom, normal) [H * W]."""
     idx = np.asarray(spec.column_ids, np.int32)
     nb = spec.n_column_boxes
     pos, mat, size = data.geom_xpos[idx], data.geom_xmat[idx], model.geom_size[idx]
-    dx, dy = o[0] - pos[:, 0], o[1] - pos[:, 1]  # [G]
-    lo, hi = [], []
+    dx, dy = o[0] - pos[:, 0], o[1] - pos[:, 1]
+    parts = []
     if nb:
-        ax = np.asarray(spec.column_axis[:nb])
-        rows = np.arange(nb)
-        bhi, blo = jnp.full((hdir.shape[0], nb), _INF), jnp.full((hdir.shape[0], nb), -_INF)
-        for off in (1, 2):  # the two horizontal local axes of each box
-            a = (ax + off) % 3
-            ex, ey = mat[rows, 0, a], mat[rows, 1, a]  # world xy of that axis
-            p = dx[:nb] * ex + dy[:nb] * ey
-            v = hdir[:, 0:1] * ex + hdir[:, 1:2] * ey
-            l_, h_ = _slab(p[None], v, size[rows, a][None])
-            blo, bhi = jnp.maximum(blo, l_), jnp.minimum(bhi, h_)
-        lo.append(blo)
-        hi.append(bhi)
+        parts.append(_box_footprints(spec, pos, mat, size, dx, dy, hdir))
     if len(idx) > nb:
-        p = (dx[None, nb:], dy[None, nb:])
-        v = (hdir[:, 0:1], hdir[:, 1:2])
-        t1, t2, ok = _roots(p, v, size[None, nb:, 0] ** 2)
-        lo.append(jnp.where(ok, t1, _INF))
-        hi.append(jnp.where(ok, t2, -_INF))
+        parts.append(_cyl_footprints(spec, size, dx, dy, hdir))
+    tin, tout, nin, nout = (jnp.concatenate(x, 1) for x in zip(*parts, strict=True))
     # vertical half-extent: the box's vertical axis, a cylinder's half-height (size[1])
     hz = np.asarray(spec.column_axis[:nb] + (1,) * (len(idx) - nb))
-    half_z = size[np.arange(len(idx)), hz]
-    return jnp.concatenate(lo, 1), jnp.concatenate(hi, 1), pos, mat, size, half_z
+    zlo, zhi = _slab((o[2] - pos[:, 2])[None], vslope[:, None], size[np.arange(len(idx)), hz][None])
+    cols = (tin.T, tout.T, jnp.moveaxis(nin, 1, 0), jnp.moveaxis(nout, 1, 0))  # [G, W(, 2)]
+    rows = (zlo.T, zhi.T)  # [G, H]
+    if spec.column_reduce == "packed":
+        t, g, n = _nearest_packed(idx, cols, rows, vslope)
+    else:
+        t, g, n = _nearest_carried(idx, cols, rows, vslope, spec.column_reduce)
+    return t.reshape(-1), g.reshape(-1), jnp.stack(n, -1).reshape(-1, 3)
 
 
-def _reduce_columns(spec, lo, hi):
-    """Nearest prism per pixel from interval bounds [H, W, G]: (t [H, W], index [H, W])."""
-    hit = (lo <= hi) & (hi >= 0)
-    t = jnp.where(hit, jnp.where(lo >= 0, lo, hi), _INF)
-    if spec.column_reduce == "dense":
-        return jnp.min(t, axis=-1), jnp.argmin(t, axis=-1)
-    best, k = t[..., 0], jnp.zeros(t.shape[:-1], jnp.int32)
-    for g in range(1, t.shape[-1]):
-        better = t[..., g] < best
-        best, k = jnp.where(better, t[..., g], best), jnp.where(better, g, k)
-    return best, k
+def _prism_hit(tin, tout, nin, nout, zlo, zhi, v):
+    """Hit ``t`` and outward normal of level rays on a prism, from its column and row bounds.
+
+    All arguments broadcast elementwise (``nin``/``nout`` carry a trailing xy axis).
+    """
+    lo, hi = jnp.maximum(tin, zlo), jnp.minimum(tout, zhi)
+    entry = lo >= 0  # outside: the entry point; inside: the exit, as mj_ray
+    t = jnp.where((lo <= hi) & (hi >= 0), jnp.where(entry, jnp.where(lo > 0, lo, 0.0), hi), _INF)
+    side = jnp.where(entry, tin >= zlo, tout <= zhi)  # else through a cap
+    top = jnp.where(entry, v < 0, v > 0)
+    ns = [jnp.where(entry, nin[..., c], nout[..., c]) for c in (0, 1)]
+    n = (
+        jnp.where(side, ns[0], 0.0),
+        jnp.where(side, ns[1], 0.0),
+        jnp.where(side, 0.0, jnp.where(top, 1.0, -1.0)),
+    )
+    return t, n
 
 
-def _cast_columns(spec: CasterSpec, model, data, o, hdir, vslope, v):
-    """Hits of the grid rays ``v`` [H * W, 3] on the vertical prisms: (t, geom, normal)."""
-    tin, tout, pos, mat, size, half_z = _column_intervals(spec, model, data, o, hdir)
-    zlo, zhi = _slab((o[2] - pos[:, 2])[None], vslope[:, None], half_z[None])  # [H, G]
-    lo = jnp.maximum(tin[None], zlo[:, None])
-    hi = jnp.minimum(tout[None], zhi[:, None])
-    t, k = _reduce_columns(spec, lo, hi)
-    t, k = t.reshape(-1), k.reshape(-1)
-    hitm = jnp.isfinite(t)
-    pt = o + jnp.where(hitm, t, 0.0)[:, None] * v
-    args = pos[k], mat[k], size[k], pt
-    n = _winner_normal("box", *args)
-    if len(spec.column_ids) > spec.n_column_boxes:
-        n = jnp.where((k < spec.n_column_boxes)[:, None], n, _winner_normal("cylinder", *args))
-    g = jnp.where(hitm, jnp.asarray(spec.column_ids, jnp.int32)[k], -1)
-    return t, g, n
+def _nearest_packed(idx, cols, rows, vslope):
+    """Nearest prism per pixel by one integer running minimum over ``[G, H, W]`` keys.
+
+    A key is the bit pattern of ``t >= 0`` (monotonic as int32) with its low bits replaced by
+    the prism's index, so the minimum yields the winner; its exact ``t`` and normal are then
+    recomputed from its gathered bounds. Distances closer than ``2**bits`` ulps (about 1e-6
+    relative) count as ties and go to the lower index.
+    """
+    tin, tout, nin, nout = (c[:, None] for c in cols)  # [G, 1, W(, 2)]
+    zlo, zhi = (r[:, :, None] for r in rows)  # [G, H, 1]
+    t_all, _ = _prism_hit(tin, tout, nin, nout, zlo, zhi, vslope[None, :, None])
+    g_n = len(idx)
+    mask = (1 << max(1, (g_n - 1).bit_length())) - 1
+    key = jax.lax.bitcast_convert_type(t_all, jnp.int32) & ~mask
+    key = key | jnp.arange(g_n, dtype=jnp.int32)[:, None, None]
+    # a real reduction: XLA materialises its result instead of re-fusing the candidate
+    # computation into every consumer below
+    k = jnp.min(key, axis=0) & mask  # [H, W]
+    h, w = k.shape
+    wi, hi_ = jnp.arange(w)[None, :], jnp.arange(h)[:, None]
+    tin_k, tout_k, nin_k, nout_k = (c[k, wi] for c in cols)
+    zlo_k, zhi_k = (r[k, hi_] for r in rows)
+    t, n = _prism_hit(tin_k, tout_k, nin_k, nout_k, zlo_k, zhi_k, vslope[:, None])
+    return t, jnp.where(jnp.isfinite(t), jnp.asarray(idx)[k], -1), n
+
+
+def _nearest_carried(idx, cols, rows, vslope, how: str):
+    """Nearest prism per pixel by a min-reduction that carries (t, id, normal) candidates."""
+    tin, tout, nin, nout = (c[:, None] for c in cols)
+    zlo, zhi = (r[:, :, None] for r in rows)
+    t, n = _prism_hit(tin, tout, nin, nout, zlo, zhi, vslope[None, :, None])
+    g = jnp.broadcast_to(jnp.asarray(idx)[:, None, None], t.shape)
+    t, g, *n = _reduce_nearest((t, g, *(jnp.broadcast_to(c, t.shape) for c in n)), how)
+    return t, jnp.where(jnp.isfinite(t), g, -1), n
+
+
+def _pick(a, b):
+    """Reducer: the nearer of two (t, geom, ...) candidates; ties go to the lower geom id."""
+    take_a = (a[0] < b[0]) | ((a[0] == b[0]) & (a[1] <= b[1]))
+    return tuple(jnp.where(take_a, x, y) for x, y in zip(a, b, strict=True))
+
+
+def _reduce_nearest(ops, how: str):
+    """Reduce candidate tuples over their leading (geom) axis with :func:`_pick`."""
+    if how == "variadic":
+        init = (jnp.float32(_INF), jnp.int32(2**31 - 1)) + (jnp.float32(0.0),) * (len(ops) - 2)
+        return jax.lax.reduce(ops, init, _pick, (0,))
+    best = tuple(x[0] for x in ops)
+    for i in range(1, ops[0].shape[0]):  # static unroll: elementwise only
+        best = _pick(best, tuple(x[i] for x in ops))
+    return best
+
+
+def _cast_row_planes(spec: CasterSpec, data, o, vslope, w: int):
+    """Infinite horizontal planes: one intersection per row, [H * W]."""
+    idx = np.asarray(spec.row_planes, np.int32)
+    s = jnp.sign(data.geom_xmat[idx, 2, 2])  # +1: front face up
+    lv = s[None, :] * vslope[:, None]  # [H, P]
+    lp = s * (o[2] - data.geom_xpos[idx, 2])
+    t = -lp[None] / jnp.where(lv < -_MINVAL, lv, -1.0)
+    t = jnp.where((lv < -_MINVAL) & (t >= 0), t, _INF)
+    k = jnp.argmin(t, axis=1)
+    tk = jnp.min(t, axis=1)
+    g = jnp.where(jnp.isfinite(tk), jnp.asarray(idx)[k], -1)
+    n = jnp.stack([jnp.zeros_like(tk), jnp.zeros_like(tk), s[k]], -1)
+
+    def rep(x):  # the row's value for every column
+        return jnp.broadcast_to(x[:, None], (x.shape[0], w, *x.shape[1:])).reshape(-1, *x.shape[1:])
+
+    return rep(tk), rep(g), rep(n)
 
 
 def cast_grid(
@@ -474,7 +576,8 @@ def cast_grid(
     Column ``w`` shares the horizontal direction ``hdir[w]``, row ``h`` the vertical slope
     ``vslope[h]`` (z rise per unit of ``t``), so ``t`` is the horizontal distance in units of
     ``|hdir|`` -- the z-depth of a level pinhole camera whose ``hdir`` have unit forward part.
-    Vertical prisms are cast per column/row; every other geom of ``spec`` per pixel.
+    Vertical prisms are cast per column and row, infinite horizontal planes per row, every
+    other geom of ``spec`` per pixel.
 
     Args:
         spec: static geom selection.
@@ -489,13 +592,14 @@ def cast_grid(
     o = jnp.asarray(pnt, jnp.float32)
     hdir, vslope = jnp.asarray(hdir, jnp.float32), jnp.asarray(vslope, jnp.float32)
     nh, nw = vslope.shape[0], hdir.shape[0]
-    v = jnp.stack(jnp.broadcast_arrays(hdir[None, :, 0], hdir[None, :, 1], vslope[:, None]), -1)
-    v = v.reshape(nh * nw, 3)
     r = nh * nw
     best = (jnp.full((r,), _INF), jnp.full((r,), -1, jnp.int32), jnp.zeros((r, 3)))
     if spec.column_ids:
-        best = _cast_columns(spec, model, data, o, hdir, vslope, v)
+        best = _cast_columns(spec, model, data, o, hdir, vslope)
+    if spec.row_planes:
+        best = _merge(best, _cast_row_planes(spec, data, o, vslope, nw))
     if spec.fallback:
+        v = jnp.stack(jnp.broadcast_arrays(hdir[None, :, 0], hdir[None, :, 1], vslope[:, None]), -1)
         ob = jnp.broadcast_to(o, (r, 3))
-        best = _merge(best, _cast_groups(spec.fallback, model, data, ob, v))
+        best = _merge(best, _cast_groups(spec.fallback, model, data, ob, v.reshape(r, 3)))
     return _finish(*best, (nh, nw))

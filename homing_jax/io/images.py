@@ -1,0 +1,183 @@
+"""Pictures of the sensors: one PNG with colour, depth, segmentation and a top-down map.
+
+Host-side code (numpy + matplotlib's object API, no pyplot state); the images themselves come
+from the JAX sensors, so the picture shows exactly what a robot sees.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import jax
+import mujoco
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
+from mujoco import mjx
+
+from homing_jax.sensors.camera import CameraStatic, make_camera, render
+from homing_jax.sensors.lidar import LidarStatic, beam_angles, cast_lidar, make_lidar
+from homing_jax.sim.scene import Scene, load_scene
+
+_T = mujoco.mjtGeom
+
+
+def _hull(pts: np.ndarray) -> np.ndarray:
+    """Convex hull of 2-D points (monotone chain), counter-clockwise."""
+    pts = np.unique(np.round(pts, 9), axis=0)
+    if len(pts) < 3:
+        return pts
+
+    def half(seq):
+        out: list[np.ndarray] = []
+        for p in seq:
+            while len(out) >= 2 and np.cross(out[-1] - out[-2], p - out[-2]) <= 0:
+                out.pop()
+            out.append(p)
+        return out[:-1]
+
+    return np.array(half(pts) + half(pts[::-1]))
+
+
+def _local_points(gtype: int, size: np.ndarray) -> np.ndarray:
+    """Points whose hull is the geom's shape, in its local frame [N, 3]."""
+    a = np.linspace(0.0, 2.0 * np.pi, 24, endpoint=False)
+    ring = np.c_[np.cos(a), np.sin(a), np.zeros_like(a)]
+    if gtype == _T.mjGEOM_BOX:
+        return np.array(np.meshgrid(*[[-s, s] for s in size])).reshape(3, -1).T
+    if gtype == _T.mjGEOM_SPHERE:
+        return np.concatenate([ring, ring[:, [0, 2, 1]], ring[:, [2, 0, 1]]]) * size[0]
+    if gtype == _T.mjGEOM_ELLIPSOID:
+        return np.concatenate([ring, ring[:, [0, 2, 1]], ring[:, [2, 0, 1]]]) * size
+    r, h = size[0], size[1]
+    ends = [np.array([0.0, 0.0, -h]), np.array([0.0, 0.0, h])]
+    if gtype == _T.mjGEOM_CYLINDER:
+        return np.concatenate([ring * r + e for e in ends])
+    sph = np.concatenate([ring, ring[:, [0, 2, 1]], ring[:, [2, 0, 1]]]) * r  # capsule
+    return np.concatenate([sph + e for e in ends])
+
+
+def footprint(m: mujoco.MjModel, d: mujoco.MjData, g: int) -> np.ndarray | None:
+    """Top-down outline (xy polygon) of geom ``g``; ``None`` for planes."""
+    if m.geom_type[g] == _T.mjGEOM_PLANE:
+        return None
+    pts = _local_points(int(m.geom_type[g]), m.geom_size[g])
+    world = pts @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
+    return _hull(world[:, :2])
+
+
+def _place_robot(sc: Scene, pose) -> mujoco.MjData:
+    m, info = sc.mj_model, sc.info
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    if pose is None:
+        x, y = (float(v) for v in info.spawn_xy[0])
+        tx, ty = d.xpos[info.target_body][:2]
+        yaw = float(np.arctan2(ty - y, tx - x))  # face the target
+    else:
+        x, y, yaw = (float(v) for v in pose)
+    a = info.qpos_adr
+    d.qpos[a : a + 7] = [x, y, 0.0, np.cos(0.5 * yaw), 0.0, 0.0, np.sin(0.5 * yaw)]
+    mujoco.mj_forward(m, d)
+    return d
+
+
+def _geom_rgb(m: mujoco.MjModel, g: int) -> np.ndarray:
+    mat = m.geom_matid[g]
+    return (m.mat_rgba[mat] if mat >= 0 else m.geom_rgba[g])[:3]
+
+
+def _seg_image(m: mujoco.MjModel, seg: np.ndarray) -> np.ndarray:
+    """Segmentation ids -> colours: each geom its own colour, a hash hue; sky black."""
+    ids = np.maximum(seg, 0)
+    rng = np.random.default_rng(0)
+    pal = rng.uniform(0.15, 1.0, (m.ngeom, 3))
+    out = pal[ids]
+    out[seg < 0] = 0.0
+    return out
+
+
+def _draw_map(ax, sc: Scene, d: mujoco.MjData, origin, ranges, hit, angles, cam_st):
+    m, info = sc.mj_model, sc.info
+    for g in (*info.obstacle_geoms, *info.target_geoms):
+        poly = footprint(m, d, g)
+        if poly is not None:
+            tgt = g in info.target_geoms
+            ax.add_patch(
+                Polygon(poly, closed=True, fc=_geom_rgb(m, g), ec="k" if tgt else "none", lw=1.5)
+            )
+    chassis = footprint(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "chassis"))
+    ax.add_patch(Polygon(chassis, closed=True, fc="0.2", ec="k"))
+    yaw = np.arctan2(d.site_xmat[info.camera_site][3], d.site_xmat[info.camera_site][0])
+    for a, r, h in zip(angles, ranges, hit, strict=True):
+        end = origin[:2] + r * np.array([np.cos(yaw + a), np.sin(yaw + a)])
+        ax.plot(*np.c_[origin[:2], end], color="tab:red" if h else "0.6", lw=0.6, alpha=0.8)
+    cam = d.site_xpos[info.camera_site][:2]
+    for s in (-0.5, 0.5):  # the camera's field of view
+        a = yaw + s * np.deg2rad(cam_st.hfov_deg)
+        ax.plot(*np.c_[cam, cam + 1.5 * np.array([np.cos(a), np.sin(a)])], "b--", lw=1)
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_title("map: lidar (red: hit, grey: out of range), camera fov (blue)")
+
+
+def render_scene_png(
+    scene_name: str | os.PathLike,
+    out_path: str | os.PathLike,
+    width: int = 84,
+    height: int = 84,
+    pose: tuple[float, float, float] | None = None,
+    hfov_deg: float = 62.2,
+    n_beams: int = 84,
+    max_range_m: float = 3.5,
+    dpi: int = 110,
+) -> Path:
+    """Render what the robot sees in a scene and write one PNG.
+
+    Args:
+        scene_name: scene name (``envs_mjcf``) or MJCF path.
+        out_path: the PNG to write (folders are created).
+        width / height / hfov_deg: the camera.
+        pose: robot ``(x_m, y_m, yaw_rad)``; default: the first spawn site, facing the target.
+        n_beams / max_range_m: the lidar drawn on the map.
+        dpi: resolution of the figure.
+
+    Returns:
+        The written path.
+    """
+    sc = load_scene(scene_name)
+    d = _place_robot(sc, pose)
+    dx = mjx.put_data(sc.mj_model, d)
+    cam_st = CameraStatic(width=width, height=height, hfov_deg=hfov_deg)
+    cam = make_camera(sc, cam_st)
+    lid_st = LidarStatic(n_beams=n_beams, max_range_m=max_range_m)
+    lidar = make_lidar(sc, lid_st)
+    img, (origin, hits) = jax.tree.map(
+        np.asarray,
+        jax.jit(lambda x: (render(cam, sc.mjx_model, x), cast_lidar(lidar, sc.mjx_model, x)))(dx),
+    )
+    in_range = (hits.geom >= 0) & (hits.dist <= max_range_m)
+    ranges = np.where(in_range, hits.dist, max_range_m)
+
+    fig = Figure(figsize=(11, 9), dpi=dpi)
+    axs = fig.subplots(2, 2)
+    axs[0, 0].imshow(img.rgb, interpolation="nearest")
+    axs[0, 0].set_title(f"colour {width}x{height}, hfov {hfov_deg:g} deg")
+    im = axs[0, 1].imshow(img.depth, cmap="viridis_r", interpolation="nearest")
+    fig.colorbar(im, ax=axs[0, 1], label="z-depth (m)")
+    axs[0, 1].set_title("depth")
+    axs[1, 0].imshow(_seg_image(sc.mj_model, img.seg), interpolation="nearest")
+    if img.target.any():
+        axs[1, 0].contour(img.target, levels=[0.5], colors="w", linewidths=1.5)
+    axs[1, 0].set_title("segmentation (black: sky, white outline: target)")
+    for ax in (axs[0, 0], axs[0, 1], axs[1, 0]):
+        ax.set_xticks([])
+        ax.set_yticks([])
+    _draw_map(axs[1, 1], sc, d, origin, ranges, in_range, beam_angles(lid_st), cam_st)
+    x, y = d.qpos[sc.info.qpos_adr : sc.info.qpos_adr + 2]
+    fig.suptitle(f"{sc.info.name}: robot at ({x:.2f}, {y:.2f})")
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    return out
