@@ -179,3 +179,10 @@ def test_dqn_observation_in_scene():
     assert (fr[:, 16] == 100).any()  # walls beyond 3.5 m read 10 m
     with pytest.raises(ValueError, match="one beam per image column"):
         DqnObsStatic(camera=CameraStatic(width=16, height=16))
+
+
+def test_render_scene_png(tmp_path):
+    from homing_jax.io.images import render_scene_png
+
+    out = render_scene_png("room8", tmp_path / "pics" / "view.png", width=16, height=12, dpi=40)
+    assert out.is_file() and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
