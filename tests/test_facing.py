@@ -5,6 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from homing_jax.learners.dsom import DSOMStatic
+from homing_jax.learners.dsom_q import DSOMQStatic
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as F
 from homing_jax.training import facing as T
@@ -123,7 +125,8 @@ def test_table_matches_mjx(table, mjx_episodes):
 @pytest.fixture(scope="module")
 def tiny_trainers(table):
     samples = collect_samples_table(jax.random.PRNGKey(0), table, F.FacingHyper(), 200)
-    st = dict(n_iterations=40, eval_every=20)
+    small = DSOMQStatic(dsom=DSOMStatic(n_units=16, dim=3, topology="small_world", nb_link=1))
+    st = dict(n_iterations=40, eval_every=20, learner=small)
     return {
         "fixed": T.FacingTrainer(T.FacingTrainStatic(regime="fixed", **st), table, samples),
         "online": T.FacingTrainer(T.FacingTrainStatic(regime="online", **st), table),
@@ -148,3 +151,13 @@ def test_trainer_chunk_shapes_and_seeds(tiny_trainers, regime):
     assert not np.allclose(w[0], w[1])  # vmapped seeds differ
     carry, m = jax.jit(jax.vmap(tr.run_chunk, (0, None)))(carry, hyper)
     assert np.all(np.asarray(m["train/num_allowed"]) == 5)  # grown at n_b = 20
+
+
+def test_online_mjx_trainer_traces(table, task):
+    """The MJX online regime (GPU runs) builds and has the same metric shapes (trace only)."""
+    st = T.FacingTrainStatic(regime="online", sim="mjx", n_iterations=4, eval_every=2)
+    tr = T.FacingTrainer(st, table, task=task)
+    hyper = as_arrays(tr.default_hyper())
+    carry = jax.eval_shape(tr.init, jax.random.PRNGKey(0), hyper)
+    _, m = jax.eval_shape(tr.run_chunk, carry, hyper)
+    assert m["eval/success"].shape == (1,) and m["train/td_abs"].shape == (1,)
