@@ -2,7 +2,8 @@
 
 Prints one JSON object: device, scene, image size, and per n_envs, for each workload the
 compile time (lower + compile, s) and the steady-state frames/s (images or scans per second
-summed over envs; one robot pose per env, random heading at a spawn site):
+summed over envs, best of 3 timing windows; one robot pose per env, random heading at a spawn
+site):
 
 * ``depth_rgb``      -- 84x84 depth + RGB (the column fast path);
 * ``dqn_obs``        -- the report's 85x84 uint8 DQN frame (grey + target mark + lidar row);
@@ -35,8 +36,9 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _measure(fn, data, min_time_s: float) -> dict:
-    """Compile time, then frames/s over repeated calls lasting at least ``min_time_s``."""
+def _measure(fn, data, min_time_s: float, windows: int = 3) -> dict:
+    """Compile time, then the best of ``windows`` timing windows lasting ``min_time_s`` in all
+    (the best window filters out other processes sharing the machine)."""
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(data).compile()
     compile_s = time.perf_counter() - t0
@@ -44,14 +46,16 @@ def _measure(fn, data, min_time_s: float) -> dict:
     t0 = time.perf_counter()
     jax.block_until_ready(compiled(data))
     once = max(time.perf_counter() - t0, 1e-6)
-    iters = int(max(2, min(1000, np.ceil(min_time_s / once))))
-    t0 = time.perf_counter()
-    out = None
-    for _ in range(iters):
-        out = compiled(data)
-    jax.block_until_ready(out)
-    dt = time.perf_counter() - t0
-    return {"compile_s": round(compile_s, 3), "iters": iters, "s_per_call": dt / iters}
+    iters = int(max(2, min(1000, np.ceil(min_time_s / windows / once))))
+    best = float("inf")
+    for _ in range(windows):
+        t0 = time.perf_counter()
+        out = None
+        for _ in range(iters):
+            out = compiled(data)
+        jax.block_until_ready(out)
+        best = min(best, (time.perf_counter() - t0) / iters)
+    return {"compile_s": round(compile_s, 3), "iters": iters, "s_per_call": best}
 
 
 def _batched_data(scene, n: int, seed: int):

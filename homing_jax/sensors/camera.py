@@ -200,17 +200,27 @@ def geom_rgb(model: mjx.Model) -> Array:
     return jnp.where((matid >= 0)[:, None], mat_rgb, rgb)
 
 
-def _shade(cam: Camera, model: mjx.Model, seg: Array, normal: Array, hit: Array) -> Array:
+def _shade(cam: Camera, model: mjx.Model, seg: Array, normal: Array, hit: Array):
+    """``(rgb [H, W, 3], grey [H, W])`` of the shaded image."""
     st = cam.static
     base = geom_rgb(model)
     if st.floor_rgb is not None:
         base = base.at[cam.floor_geom].set(jnp.asarray(st.floor_rgb, jnp.float32))
     light = np.asarray(st.light_dir, np.float32)
     light = light / np.linalg.norm(light)
-    lam = jnp.maximum(0.0, -jnp.sum(normal * light, axis=-1))
-    col = base[jnp.maximum(seg, 0)] * (st.ambient + st.diffuse * lam)[..., None]
+    lam = jnp.maximum(0.0, -sum(normal[..., i] * float(light[i]) for i in range(3)))
+    shade = st.ambient + st.diffuse * lam
+    idx = jnp.maximum(seg, 0)
+    col = base[idx] * shade[..., None]
     sky = jnp.asarray(st.sky_rgb, jnp.float32)
-    return jnp.where(hit[..., None], jnp.clip(col, 0.0, 1.0), sky)
+    rgb = jnp.where(hit[..., None], jnp.clip(col, 0.0, 1.0), sky)
+    if st.ambient + st.diffuse > 1.0:  # colours may clip: grey from the clipped rgb
+        return rgb, sum(rgb[..., i] * LUMA[i] for i in range(3))
+    # no clipping, so luma(base * shade) = luma(base) * shade: a grey-only consumer (the DQN
+    # frame) then needs one table lookup per pixel, not three
+    luma = sum(base[:, i] * LUMA[i] for i in range(3))
+    sky_luma = sum(st.sky_rgb[i] * LUMA[i] for i in range(3))
+    return rgb, jnp.where(hit, luma[idx] * shade, jnp.float32(sky_luma))
 
 
 def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
@@ -233,8 +243,7 @@ def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
     hit = (h.geom >= 0) & (z <= st.far_m)  # the far plane clips
     depth = jnp.where(hit, jnp.clip(z, st.near_m, st.far_m), st.far_m)
     seg = jnp.where(hit, h.geom, -1)
-    rgb = _shade(cam, model, seg, h.normal, hit)
-    grey = sum(rgb[..., i] * LUMA[i] for i in range(3))  # elementwise: no tiny matmul
+    rgb, grey = _shade(cam, model, seg, h.normal, hit)
     target = jnp.zeros(seg.shape, bool)
     for g in cam.target_geoms:
         target = target | (seg == g)

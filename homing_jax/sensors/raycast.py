@@ -130,6 +130,18 @@ def _vertical_axis(m: mujoco.MjModel, xmat: np.ndarray, g: int) -> int | None:
     return None
 
 
+def _auto_reduce(n_columns: int) -> str:
+    """Fastest column reduction measured per backend (benchmarks/render.py).
+
+    On XLA:CPU the unrolled chain wins with few prisms (room10: 9) and the packed reduction
+    with many (house: 17); on accelerators a reduction kernel computes the candidates on the
+    fly, so the carried (variadic) reduction is the default there.
+    """
+    if jax.default_backend() == "cpu":
+        return "unrolled" if n_columns <= 12 else "packed"
+    return "variadic"
+
+
 def make_caster_spec(
     m: mujoco.MjModel,
     exclude_geoms: Sequence[int] = (),
@@ -145,9 +157,8 @@ def make_caster_spec(
         group_mask: per geom group 0..5, whether it is seen (``mj_ray``'s ``geomgroup``); groups
             outside 0..5 are clamped as in ``mj_ray``. ``None`` sees every group.
         include_invisible: also hit geoms whose alpha is 0 (``mj_ray`` never does).
-        column_reduce: see :class:`CasterSpec`; ``"auto"`` picks ``"unrolled"`` on CPU and
-            ``"variadic"`` on accelerators (XLA's CPU reductions are slow; an accelerator
-            reduction kernel computes the candidates on the fly without storing them).
+        column_reduce: see :class:`CasterSpec`; ``"auto"`` picks by backend and scene
+            (:func:`_auto_reduce`).
 
     Returns:
         The :class:`CasterSpec`.
@@ -155,9 +166,7 @@ def make_caster_spec(
     Raises:
         UnsupportedGeomError: a selected geom is a mesh, height field or sdf.
     """
-    if column_reduce == "auto":
-        column_reduce = "unrolled" if jax.default_backend() == "cpu" else "variadic"
-    if column_reduce not in _REDUCERS:
+    if column_reduce not in (*_REDUCERS, "auto"):
         raise ValueError(f"column_reduce must be one of {_REDUCERS}, got {column_reduce!r}")
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
@@ -189,6 +198,8 @@ def make_caster_spec(
         else:
             cols.append((int(_KINDS[t] == "cylinder"), g, axis))
     cols.sort()
+    if column_reduce == "auto":
+        column_reduce = _auto_reduce(len(cols))
     pack = lambda dct: tuple((k, tuple(v)) for k, v in dct.items() if v)  # noqa: E731
     return CasterSpec(
         groups=pack(by_kind),
@@ -331,9 +342,11 @@ def _normal_local(kind: str, p, s):
     if kind == "ellipsoid":
         return _safe_unit(tuple(pi / (si * si) for pi, si in zip(p, s, strict=True)))
     if kind == "box":  # the face the point is closest to, relative to the box size
-        rel = jnp.stack([jnp.abs(pi) / si for pi, si in zip(p, s, strict=True)], -1)
-        k = jnp.argmax(rel, axis=-1)
-        return tuple(jnp.where(k == i, jnp.sign(p[i]) + (p[i] == 0), 0.0) for i in range(3))
+        rel = [jnp.abs(pi) / si for pi, si in zip(p, s, strict=True)]
+        is_x = (rel[0] >= rel[1]) & (rel[0] >= rel[2])
+        is_y = ~is_x & (rel[1] >= rel[2])
+        pick = (is_x, is_y, ~is_x & ~is_y)
+        return tuple(jnp.where(pick[i], jnp.sign(p[i]) + (p[i] == 0), 0.0) for i in range(3))
     if kind == "cylinder":
         rho = jnp.sqrt(p[0] * p[0] + p[1] * p[1])
         cap = jnp.abs(jnp.abs(p[2]) - s[1]) < jnp.abs(rho - s[0])
@@ -348,7 +361,7 @@ def _normal_local(kind: str, p, s):
 def _winner_normal(kind: str, pos, mat, size, hit_pt):
     """World normal at world points ``hit_pt`` [R, 3] on winners with ``pos``/``mat``/``size``."""
     dif = hit_pt - pos
-    p = tuple(jnp.sum(dif * mat[:, :, k], axis=-1) for k in range(3))
+    p = tuple(sum(dif[:, j] * mat[:, j, k] for j in range(3)) for k in range(3))
     s = tuple(size[:, k] for k in range(3))
     n = _normal_local(kind, p, s)
     return sum(mat[:, :, k] * n[k][:, None] for k in range(3))
