@@ -1,9 +1,10 @@
 """The report's homing task (001): drive to a green target hidden somewhere in a room.
 
-Robot and target spawn at two distinct ``spawn_*`` sites of the scene, the robot with a random
-yaw. Reaching the target (centre distance below ``hyper.target_radius_m``) is terminal (+100),
-a collision is terminal (-100), ``static.max_steps`` moves truncate (60 in room8, 100 in
-room10_partitions). The reward system is a registered name (see ``homing_jax.rewards``).
+Robot and target spawn at two distinct ``spawn_*`` sites of the scene (read from the traced
+``model.site_pos``, so per-env layouts bring their own), the robot with a random yaw. Reaching
+the target (centre distance below ``hyper.target_radius_m``) is terminal (+100), a collision is
+terminal (-100), ``static.max_steps`` moves truncate (60 in room8, 100 in room10_partitions).
+The reward system is a registered name (see ``homing_jax.rewards``).
 
 Observation modes (static ``obs``):
   * ``"state"``: privileged float vector ``[d/10, cos b, sin b, v, w]`` (distance and bearing of
@@ -30,6 +31,8 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import mujoco
+import numpy as np
 from flax import struct
 from mujoco import mjx
 
@@ -174,6 +177,12 @@ class HomingTask(RobotTask):
         self._observe_fn, spec_fn, self.renders = OBS_MODES[static.obs]
         self.obs_spec = spec_fn(static)
         self._spawns = jnp.asarray(scene.info.spawn_xy)
+        # spawn points are read from the traced model's spawn sites (site_pos), so per-env
+        # layouts (tasks/layouts.py) bring their own; same values as _spawns by default
+        self._spawn_sites = np.asarray(
+            [mujoco.mj_name2id(scene.mj_model, mujoco.mjtObj.mjOBJ_SITE, n)
+             for n in scene.info.spawn_names], np.int32,
+        )  # fmt: skip
         px = static.image_px
         self.lidar = make_lidar(scene, report_lidar(px)) if static.obs != "state" else None
         self.observer = None
@@ -194,12 +203,13 @@ class HomingTask(RobotTask):
 
     def spawn(self, key, hyper, model, data):
         k_i, k_j, k_yaw = jax.random.split(key, 3)
-        n = self._spawns.shape[0]
+        spawns = model.site_pos[self._spawn_sites, :2]
+        n = spawns.shape[0]
         i = jax.random.randint(k_i, (), 0, n)
         # a distinct target site: shift by 1..n-1
         j = (i + jax.random.randint(k_j, (), 1, n)) % n
         yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
-        xy, txy = self._spawns[i], self._spawns[j]
+        xy, txy = spawns[i], spawns[j]
         data = robot.set_pose(data, self.info, xy[0], xy[1], yaw, jnp.float32(0.0))
         mocap = data.mocap_pos.at[self.info.target_mocap].set(jnp.stack([txy[0], txy[1], 0.0]))
         data = data.replace(mocap_pos=mocap)

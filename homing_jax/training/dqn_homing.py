@@ -25,6 +25,12 @@ frozen carry keeps the model of "episode n" while the chunk count stays static).
 
 The epsilon schedule is global: ``linspace(eps_start, eps_end, n_episodes)`` indexed by the
 episodes counted over all streams, with the report's per-action decay per stream.
+
+*Procedural layouts.* ``layouts`` (default off) gives every robot its own room: ``init`` samples
+``n_envs`` layouts of the training scene from its key (``tasks/layouts.py``: partitions moved,
+stretched or removed, spawn points and wall colours redrawn), keeps them in the carry and
+steps the envs over the batched model fields (``in_axes``), so one program serves every
+layout; each robot keeps its room for the whole run.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ from flax import struct
 from homing_jax.learners import exploration as ex
 from homing_jax.learners import replay as rp
 from homing_jax.learners.dqn import DQN, DQNHyper, DQNState, DQNStatic, load_params_bytes
+from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.homing import HomingHyper, HomingTask, make_homing
 
 Array = jax.Array
@@ -67,6 +74,9 @@ class DQNHomingStatic:
         stop_at_budget: stop learning once the counted-episode budget is reached.
         loss, double_dqn, target_update, max_grad_norm: as in ``DQNStatic``.
         eval_episodes: greedy test episodes of :meth:`DQNHomingTrainer.evaluate`.
+        layouts: per-env procedural rooms (see module docstring): ``None``/``False`` (off),
+            ``True`` (``LayoutStatic()`` ranges), a dict of ``LayoutStatic`` fields (TOML) or
+            a ``LayoutStatic``.
     """
 
     scene: str = "room8"
@@ -92,8 +102,21 @@ class DQNHomingStatic:
     target_update: str = "hard"
     max_grad_norm: float | None = 10.0
     eval_episodes: int = 100
+    layouts: Any = None
 
     def __post_init__(self) -> None:
+        lo = self.layouts
+        if lo is True:
+            lo = lay.LayoutStatic()
+        elif isinstance(lo, dict):  # TOML tables give lists: LayoutStatic must stay hashable
+            lo = lay.LayoutStatic(
+                **{k: tuple(v) if isinstance(v, list) else v for k, v in lo.items()}
+            )
+        elif not lo:
+            lo = None
+        if lo is not None and not isinstance(lo, lay.LayoutStatic):
+            raise TypeError(f"layouts must be None, bool, dict or LayoutStatic, got {lo!r}")
+        object.__setattr__(self, "layouts", lo)
         kw = self.network_kwargs
         items = sorted(kw.items()) if isinstance(kw, dict) else list(kw)
         frozen = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in items)
@@ -127,6 +150,7 @@ class DQNHomingCarry:
     totals: Array  # float32 [4]: env_steps, episodes, successes, updates
     lr: Array
     key: Array
+    layout: Any = None  # lay.LayoutFields [n_envs, ...] when static.layouts, else None
 
 
 _TOTALS = ("env_steps", "episodes", "successes", "updates")
@@ -161,6 +185,8 @@ class DQNHomingTrainer:
             max_steps=static.max_steps,
         )
         self.model = self.env.scene.mjx_model
+        if static.layouts is not None:  # matids cleared once so geom_rgba colours are seen
+            self.model = lay.layout_model(self.env.scene, static.layouts)
         spec = self.env.obs_spec
         self.frame_shape = tuple(spec.shape)
         self.frame_dtype = jnp.dtype(spec.dtype).name
@@ -224,8 +250,13 @@ class DQNHomingTrainer:
         """Reset all robots, an empty replay, fresh (or loaded) params."""
         k_env, k_net, k_run = jax.random.split(key, 3)
         n = self.static.n_envs
-        env_state, ts = jax.vmap(self.env.reset, (0, None, None))(
-            jax.random.split(k_env, n), hyper.task, self.model
+        layout = None
+        if self.static.layouts is not None:  # a separate stream: the other keys stay as before
+            k_lay = jax.random.fold_in(key, 0x1A7)
+            layout = lay.sample_layouts(k_lay, self.env.scene, self.static.layouts, n)
+        model, m_axes = self._env_model(layout)
+        env_state, ts = jax.vmap(self.env.reset, (0, None, m_axes))(
+            jax.random.split(k_env, n), hyper.task, model
         )
         learner = self.init_learner(k_net, hyper)
         frame = ts.obs
@@ -240,7 +271,15 @@ class DQNHomingTrainer:
             totals=jnp.zeros((len(_TOTALS),), jnp.float32),
             lr=jnp.asarray(hyper.dqn.lr, jnp.float32),
             key=k_run,
+            layout=layout,
         )
+
+    def _env_model(self, layout: lay.LayoutFields | None) -> tuple[Any, Any]:
+        """``(model, in_axes)`` the envs step with: shared, or one layout per env."""
+        if layout is None:
+            return self.model, None
+        model = lay.apply_layout(self.model, layout)
+        return model, lay.model_axes(model)
 
     # -- one iteration ------------------------------------------------------------------------
 
@@ -251,8 +290,9 @@ class DQNHomingTrainer:
         warm = carry.replay.count * st.n_envs >= max(st.learning_starts, st.batch_size)
         eps = jnp.where(warm, carry.explore.epsilon, 1.0)  # uniform random until learning
         action = self.dqn.act(k_act, carry.learner, carry.stack, hyper.dqn, True, epsilon=eps)
-        env_state, ts = jax.vmap(self.env.step, (0, 0, 0, None, None))(
-            jax.random.split(k_env, st.n_envs), carry.env_state, action, hyper.task, self.model
+        model, m_axes = self._env_model(carry.layout)
+        env_state, ts = jax.vmap(self.env.step, (0, 0, 0, None, m_axes))(
+            jax.random.split(k_env, st.n_envs), carry.env_state, action, hyper.task, model
         )
         return action, eps, env_state, ts
 
@@ -328,8 +368,9 @@ class DQNHomingTrainer:
             [jnp.float32(st.n_envs), jnp.sum(done), jnp.sum(success), n_up]
         )
         new = DQNHomingCarry(
-            env_state, stack, ts.obs, replay, learner, explore, counted, totals, lr, key
-        )
+            env_state, stack, ts.obs, replay, learner, explore, counted, totals, lr, key,
+            layout=carry.layout,
+        )  # fmt: skip
         return new, self._step_metrics(ts, done, eps, lm, active)
 
     @staticmethod
