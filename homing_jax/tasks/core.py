@@ -121,8 +121,9 @@ class RobotTask:
     * ``spawn(key, hyper, model, data) -> (data, task_state)`` -- a fresh episode; only qpos
       and mocap need setting, kinematics is run afterwards;
     * ``observe(key, model, data, task_state, hyper) -> obs``;
-    * ``judge(state, data, task_state, action, collided, hyper) ->
-      (task_state, reward, terminated, metrics)``.
+    * ``judge(state, data, task_state, action, collided, hyper, model) ->
+      (task_state, reward, terminated, metrics)`` (``model`` is the traced model, so per-env
+      layouts are judged in their own geometry).
     """
 
     num_actions: int
@@ -148,7 +149,7 @@ class RobotTask:
     def observe(self, key, model, data, task_state, hyper) -> Any:
         raise NotImplementedError
 
-    def judge(self, state, data, task_state, action, collided, hyper):
+    def judge(self, state, data, task_state, action, collided, hyper, model):
         raise NotImplementedError
 
     def _fresh(self, key: Array, hyper: Any, model: mjx.Model) -> tuple[mjx.Data, Any]:
@@ -175,7 +176,7 @@ class RobotTask:
             k_drive, model, state.data, v, w, self.info, self.static.drive, hyper.drive
         )
         task, reward, terminated, metrics = self.judge(
-            state, data, state.task, action, collided, hyper
+            state, data, state.task, action, collided, hyper, model
         )
         metrics = {"collision": collided.astype(jnp.float32), **metrics}
         return data, task, reward.astype(jnp.float32), metrics, terminated

@@ -218,17 +218,17 @@ class HomingTask(RobotTask):
     def observe(self, key, model, data, task_state, hyper):
         return self._observe_fn(self, key, model, data, task_state, hyper)
 
-    def reward_inputs(self, state, data, task, action, collided, hyper) -> RewardInputs:
+    def reward_inputs(self, state, data, task, action, collided, hyper, model) -> RewardInputs:
         """Assemble :class:`RewardInputs` for the move that produced ``data``."""
         dist, bearing = target_geometry(data, task, self.info)
         half_fov = jnp.deg2rad(self.static.fov_deg) / 2
         in_sight = jnp.abs(bearing) < half_fov
         if self.renders:  # the report: the target is in sight when its pixels are in the image
-            in_sight = jnp.any(render(self.camera, self.scene.mjx_model, data).target)
-        # judge() gets no model argument (tasks/core.py), so the scene's model is used here
+            # same operands as the observation's render, so XLA computes the image once
+            in_sight = jnp.any(render(self.camera, model, data).target)
         lidar = jnp.zeros((0,), jnp.float32)
         if self.lidar is not None:
-            lidar = scan(self.lidar, self.scene.mjx_model, data)
+            lidar = scan(self.lidar, model, data)
         return RewardInputs(
             pose=robot.pose(data, self.info),
             velocity=robot.body_velocity(data, self.info),
@@ -244,8 +244,8 @@ class HomingTask(RobotTask):
             action=action,
         )
 
-    def judge(self, state, data, task, action, collided, hyper):
-        x = self.reward_inputs(state, data, task, action, collided, hyper)
+    def judge(self, state, data, task, action, collided, hyper, model):
+        x = self.reward_inputs(state, data, task, action, collided, hyper, model)
         reward, terms = self.reward_fn(x, hyper.reward)
         terminated = x.reached | x.collision
         metrics = {f"reward/{k}": v for k, v in terms.items()}
