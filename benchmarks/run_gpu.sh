@@ -2,6 +2,7 @@
 # The GPU benchmark runs recorded in RESULTS.md, in two parts that each fit a 10-minute call.
 #   bash benchmarks/run_gpu.sh sensors OUT_DIR   # render + DSOM-Q
 #   bash benchmarks/run_gpu.sh dqn OUT_DIR       # DQN throughput + time to 95 % in room8
+#   bash benchmarks/run_gpu.sh all OUT_DIR       # both, trimmed to one call
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
 set -u
 part=${1:?part}; out=${2:?out dir}
@@ -19,6 +20,13 @@ case $part in
     run render 240 benchmarks/render.py --n-envs 1024 4096 16384
     run dsom_q 60 benchmarks/dsom_q.py --agents 1 100 1000 10000 100000
     run dsom_q_study 120 benchmarks/dsom_q.py --study --seeds 100
+    ;;
+  all)  # everything in one 10-minute call, trimmed
+    run render 170 benchmarks/render.py --n-envs 1024 4096 16384
+    run dsom_q 45 benchmarks/dsom_q.py --agents 1 100 1000 10000 100000
+    run dsom_q_study 80 benchmarks/dsom_q.py --study --seeds 100
+    run dqn 130 benchmarks/dqn.py --n-envs 1024 4096 --batch-sizes 32 256
+    run dqn_skill 160 benchmarks/dqn.py --time-to-skill --n-envs 1024 --target 0.95 --budget-s 130
     ;;
   dqn)
     run dqn 200 benchmarks/dqn.py --n-envs 256 1024 4096 --batch-sizes 32 256
