@@ -176,7 +176,12 @@ def _cmd_rollout(args) -> int:
 def _cmd_render(args) -> int:
     from homing_jax.io.images import render_scene_png
 
-    path = render_scene_png(args.scene, args.out, width=args.width, height=args.height)
+    pose = None
+    if args.pose is not None:
+        import math
+
+        pose = (args.pose[0], args.pose[1], math.radians(args.pose[2]))
+    path = render_scene_png(args.scene, args.out, width=args.width, height=args.height, pose=pose)
     print(f"wrote {path}")
     return 0
 
@@ -260,6 +265,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="view.png")
     s.add_argument("--width", type=int, default=84)
     s.add_argument("--height", type=int, default=84)
+    s.add_argument(
+        "--pose",
+        type=float,
+        nargs=3,
+        metavar=("X_M", "Y_M", "YAW_DEG"),
+        help="robot pose (default: first spawn site, facing the target)",
+    )
     s.set_defaults(fn=_cmd_render)
     return p
 
