@@ -22,11 +22,11 @@ case $part in
     run dsom_q_study 120 benchmarks/dsom_q.py --study --seeds 100
     ;;
   all)  # everything in one 10-minute call, trimmed
-    run render 170 benchmarks/render.py --n-envs 1024 4096 16384
-    run dsom_q 45 benchmarks/dsom_q.py --agents 1 100 1000 10000 100000
-    run dsom_q_study 80 benchmarks/dsom_q.py --study --seeds 100
-    run dqn 130 benchmarks/dqn.py --n-envs 1024 4096 --batch-sizes 32 256
-    run dqn_skill 160 benchmarks/dqn.py --time-to-skill --n-envs 1024 --target 0.95 --budget-s 130
+    run render 150 benchmarks/render.py --n-envs 1024 4096 16384
+    run dqn 120 benchmarks/dqn.py --n-envs 1024 4096 --batch-sizes 32 256
+    run dsom_q 40 benchmarks/dsom_q.py --agents 1 100 1000 10000 100000
+    run dsom_q_study 70 benchmarks/dsom_q.py --study --seeds 100
+    run dqn_skill 150 benchmarks/dqn.py --time-to-skill --n-envs 1024 --target 0.95 --budget-s 120
     ;;
   dqn)
     run dqn 200 benchmarks/dqn.py --n-envs 256 1024 4096 --batch-sizes 32 256
