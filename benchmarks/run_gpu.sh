@@ -28,6 +28,12 @@ case $part in
     run dsom_q_study 70 benchmarks/dsom_q.py --study --seeds 100
     run dqn_skill 150 benchmarks/dqn.py --time-to-skill --n-envs 1024 --target 0.95 --budget-s 120
     ;;
+  core)  # the target figures only (no time-to-skill)
+    run render 150 benchmarks/render.py --n-envs 1024 4096 16384
+    run dqn 120 benchmarks/dqn.py --n-envs 1024 4096 --batch-sizes 32 256
+    run dsom_q_study 70 benchmarks/dsom_q.py --study --seeds 100
+    run dsom_q 40 benchmarks/dsom_q.py --agents 1 100 1000 10000 100000
+    ;;
   dqn)
     run dqn 200 benchmarks/dqn.py --n-envs 256 1024 4096 --batch-sizes 32 256
     run dqn_skill 330 benchmarks/dqn.py --time-to-skill --n-envs 1024 --target 0.95 --budget-s 280
