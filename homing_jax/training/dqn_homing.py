@@ -167,6 +167,8 @@ class DQNHomingTrainer:
     """
 
     name = "dqn_homing"
+    # the sweep summary (level, speed, stability) is computed on the training success rate
+    primary_metric = "success_rate"
 
     def __init__(
         self,
