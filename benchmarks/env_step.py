@@ -19,6 +19,7 @@ import time
 
 import jax
 import jax.numpy as jnp
+from mujoco import mjx
 
 
 def _time(fn, *args, repeats=2):
@@ -58,7 +59,7 @@ def bench(scene: str, variant: str, n_envs: int, steps: int) -> dict:
         data = state.data.replace(ctrl=state.data.ctrl + 5.0)  # drive forward-ish
 
         def body(d, _):
-            d = jax.vmap(lambda x: __import__("mujoco").mjx.step(model, x))(d)
+            d = jax.vmap(lambda x: mjx.step(model, x))(d)
             return d, d.qpos[:, 0].mean()
 
         return jax.lax.scan(body, data, None, length=steps * env.static.drive.substeps)[1]

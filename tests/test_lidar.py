@@ -2,31 +2,14 @@
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
+from sensor_helpers import posed_data, quick_jit
 
 from homing_jax.sensors.lidar import LidarHyper, LidarStatic, beam_angles, make_lidar, scan
 from homing_jax.sim.scene import load_scene
 
 POSES = [(1.5, 2.0, 0.0), (1.5, 2.0, np.pi / 2), (2.0, 2.8, 0.0)]  # last: target ahead
-
-
-def quick_jit(fn, *args):
-    """Compile for tiny test arrays (low XLA optimisation: half the compile time)."""
-    return jax.jit(fn).lower(*args).compile({"xla_backend_optimization_level": 0})
-
-
-def posed_data(scene, poses):
-    m, out = scene.mj_model, []
-    for x, y, yaw in poses:
-        d = mujoco.MjData(m)
-        a = scene.info.qpos_adr
-        d.qpos[a : a + 7] = [x, y, 0.0, np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
-        mujoco.mj_forward(m, d)
-        out.append(mjx.put_data(m, d))
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *out)
 
 
 @pytest.fixture(scope="module")
