@@ -483,10 +483,7 @@ def _cast_columns(spec: CasterSpec, model, data, o, hdir, vslope):
     zlo, zhi = _slab((o[2] - pos[:, 2])[None], vslope[:, None], size[np.arange(len(idx)), hz][None])
     cols = (tin.T, tout.T, jnp.moveaxis(nin, 1, 0), jnp.moveaxis(nout, 1, 0))  # [G, W(, 2)]
     rows = (zlo.T, zhi.T)  # [G, H]
-    if spec.column_reduce == "packed":
-        t, g, n = _nearest_packed(idx, cols, rows, vslope)
-    else:
-        t, g, n = _nearest_carried(idx, cols, rows, vslope, spec.column_reduce)
+    t, g, n = _nearest(idx, cols, rows, vslope, spec.column_reduce)
     return t.reshape(-1), g.reshape(-1), jnp.stack(n, -1).reshape(-1, 3)
 
 
@@ -509,24 +506,45 @@ def _prism_hit(tin, tout, nin, nout, zlo, zhi, v):
     return t, n
 
 
-def _nearest_packed(idx, cols, rows, vslope):
-    """Nearest prism per pixel by one integer running minimum over ``[G, H, W]`` keys.
-
-    A key is the bit pattern of ``t >= 0`` (monotonic as int32) with its low bits replaced by
-    the prism's index, so the minimum yields the winner; its exact ``t`` and normal are then
-    recomputed from its gathered bounds. Distances closer than ``2**bits`` ulps (about 1e-6
-    relative) count as ties and go to the lower index.
-    """
-    tin, tout, nin, nout = (c[:, None] for c in cols)  # [G, 1, W(, 2)]
+def _candidates(cols, rows, vslope):
+    """Hit ``t`` of every prism on every pixel, ``[G, H, W]`` (fused into its consumer)."""
+    tin, tout = (c[:, None] for c in cols[:2])  # [G, 1, W]
     zlo, zhi = (r[:, :, None] for r in rows)  # [G, H, 1]
-    t_all, _ = _prism_hit(tin, tout, nin, nout, zlo, zhi, vslope[None, :, None])
-    g_n = len(idx)
-    mask = (1 << max(1, (g_n - 1).bit_length())) - 1
-    key = jax.lax.bitcast_convert_type(t_all, jnp.int32) & ~mask
-    key = key | jnp.arange(g_n, dtype=jnp.int32)[:, None, None]
-    # a real reduction: XLA materialises its result instead of re-fusing the candidate
-    # computation into every consumer below
-    k = jnp.min(key, axis=0) & mask  # [H, W]
+    lo, hi = jnp.maximum(tin, zlo), jnp.minimum(tout, zhi)
+    t = jnp.abs(jnp.where(lo >= 0, lo, hi))  # abs: -0.0 -> 0.0 (it would lead an int32 min)
+    return jnp.where((lo <= hi) & (hi >= 0), t, _INF)
+
+
+def _winner_index(cols, rows, vslope, how: str):
+    """Index (into the column prisms) of the nearest prism per pixel, [H, W].
+
+    Only the winner's index is carried through the reduction; its exact ``t`` and normal are
+    recomputed from its gathered bounds afterwards (:func:`_nearest`), which keeps the per
+    prism work per pixel to a few min/max/select operations.
+    """
+    t_all = _candidates(cols, rows, vslope)
+    g_n = t_all.shape[0]
+    if how == "packed":
+        # the bit pattern of t >= 0 is monotonic as int32; its low bits carry the index, so one
+        # integer min yields the winner (distances within 2**bits ulps tie to the lower index)
+        mask = (1 << max(1, (g_n - 1).bit_length())) - 1
+        key = jax.lax.bitcast_convert_type(t_all, jnp.int32) & ~mask
+        key = key | jnp.arange(g_n, dtype=jnp.int32)[:, None, None]
+        return jnp.min(key, axis=0) & mask
+    if how == "variadic":
+        kk = jnp.broadcast_to(jnp.arange(g_n, dtype=jnp.int32)[:, None, None], t_all.shape)
+        init = (jnp.float32(_INF), jnp.int32(g_n))
+        return jax.lax.reduce((t_all, kk), init, _pick, (0,))[1]
+    best_t, best_k = t_all[0], jnp.zeros(t_all.shape[1:], jnp.int32)
+    for i in range(1, g_n):  # static unroll: one elementwise chain, nothing materialised
+        closer = t_all[i] < best_t  # strict: ties stay with the lower index
+        best_t, best_k = jnp.where(closer, t_all[i], best_t), jnp.where(closer, i, best_k)
+    return best_k
+
+
+def _nearest(idx, cols, rows, vslope, how: str):
+    """Nearest prism per pixel: ``(t [H, W], geom [H, W], normal (3 x [H, W]))``."""
+    k = jnp.minimum(_winner_index(cols, rows, vslope, how), len(idx) - 1)
     h, w = k.shape
     wi, hi_ = jnp.arange(w)[None, :], jnp.arange(h)[:, None]
     tin_k, tout_k, nin_k, nout_k = (c[k, wi] for c in cols)
@@ -535,31 +553,10 @@ def _nearest_packed(idx, cols, rows, vslope):
     return t, jnp.where(jnp.isfinite(t), jnp.asarray(idx)[k], -1), n
 
 
-def _nearest_carried(idx, cols, rows, vslope, how: str):
-    """Nearest prism per pixel by a min-reduction that carries (t, id, normal) candidates."""
-    tin, tout, nin, nout = (c[:, None] for c in cols)
-    zlo, zhi = (r[:, :, None] for r in rows)
-    t, n = _prism_hit(tin, tout, nin, nout, zlo, zhi, vslope[None, :, None])
-    g = jnp.broadcast_to(jnp.asarray(idx)[:, None, None], t.shape)
-    t, g, *n = _reduce_nearest((t, g, *(jnp.broadcast_to(c, t.shape) for c in n)), how)
-    return t, jnp.where(jnp.isfinite(t), g, -1), n
-
-
 def _pick(a, b):
     """Reducer: the nearer of two (t, geom, ...) candidates; ties go to the lower geom id."""
     take_a = (a[0] < b[0]) | ((a[0] == b[0]) & (a[1] <= b[1]))
     return tuple(jnp.where(take_a, x, y) for x, y in zip(a, b, strict=True))
-
-
-def _reduce_nearest(ops, how: str):
-    """Reduce candidate tuples over their leading (geom) axis with :func:`_pick`."""
-    if how == "variadic":
-        init = (jnp.float32(_INF), jnp.int32(2**31 - 1)) + (jnp.float32(0.0),) * (len(ops) - 2)
-        return jax.lax.reduce(ops, init, _pick, (0,))
-    best = tuple(x[0] for x in ops)
-    for i in range(1, ops[0].shape[0]):  # static unroll: elementwise only
-        best = _pick(best, tuple(x[i] for x in ops))
-    return best
 
 
 def _cast_row_planes(spec: CasterSpec, data, o, vslope, w: int):
