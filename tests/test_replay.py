@@ -162,3 +162,83 @@ def test_static_validation():
             zeros,
             final_frame=jnp.zeros((2, 2), jnp.uint8),
         )
+
+
+# -- next_step autoreset: the call after an episode end is a reset call, stored as a slot ------
+
+T2, CAP2 = 24, 10
+
+
+def _next_step_schedule():
+    """Episodes ``(length, end)`` per stream, each followed by one reset call (``autoreset``).
+
+    Returns per-slot ``term``, ``trunc``, ``auto`` [T2, N] and ``episode`` [T2, N]: the episode
+    that the slot's frame belongs to (a reset call's frame is the old episode's last one).
+    """
+    plans = (
+        [(3, "trunc"), (2, "term"), (4, "trunc"), (1, "term"), (3, "trunc"), (2, "term"), (9, "")],
+        [(1, "term"), (4, "trunc"), (2, "trunc"), (3, "term"), (2, "trunc"), (9, "")],
+    )
+    term, trunc, auto = (np.zeros((T2, N), bool) for _ in range(3))
+    episode = np.zeros((T2, N), np.int32)
+    for j, plan in enumerate(plans):
+        t = 0
+        for e, (length, end) in enumerate(plan):
+            for i in range(length):
+                if t >= T2:
+                    break
+                episode[t, j] = e
+                if i == length - 1 and end:
+                    (term if end == "term" else trunc)[t, j] = True
+                t += 1
+            if end and t < T2:
+                auto[t, j], episode[t, j] = True, e
+                t += 1
+    return term, trunc, auto, episode
+
+
+def test_next_step_autoreset_slots_bootstrap_and_never_cross_episodes():
+    term, trunc, auto, episode = _next_step_schedule()
+    static = ReplayStatic(
+        capacity=CAP2, n_streams=N, frame_shape=(2,), stack=K, batch_size=8, sample_tries=32
+    )
+    action = np.zeros((T2, N), np.int32)
+    reward = np.where(auto, 0.0, 1.0).astype(np.float32)
+
+    def body(carry, xs):
+        rb, frame, stack = carry
+        t, te, tr, au, a, r = xs
+        # the frame returned by call t is slot t+1's; a reset call returns a first frame
+        next_frame = jnp.stack(
+            [jnp.full((N,), t + 1, jnp.uint8), jnp.arange(N, dtype=jnp.uint8)], 1
+        )
+        rb = replay_add(static, rb, frame, a, r, te, tr, autoreset=au)
+        return (rb, next_frame, framestack_push(stack, next_frame, au)), stack
+
+    frames0 = jnp.asarray(np.stack([_frame(0, j) for j in range(N)]))
+    carry0 = (replay_init(static), frames0, framestack_init(frames0, K))
+    xs = (jnp.arange(T2, dtype=jnp.uint8), term, trunc, auto, action, reward)
+    (rb, _, _), acting = jax.jit(lambda c, x: jax.lax.scan(body, c, x))(carry0, xs)
+    acting = np.asarray(acting)
+
+    sample = jax.jit(lambda rb, k: replay_sample(static, rb, k))
+    batches = [sample(rb, k) for k in jax.random.split(jax.random.key(1), 64)]
+    b = jax.tree.map(lambda *x: np.concatenate(x), *batches)
+    seen = set()
+    for row in range(b.obs.shape[0]):
+        t, j = int(b.obs[row, 0, -1]), int(b.obs[row, 1, -1])
+        seen.add((t, j))
+        assert not auto[t, j], "a reset call is no transition"
+        np.testing.assert_array_equal(b.obs[row], acting[t, j])
+        assert b.reward[row] == 1.0
+        assert b.terminated[row] == term[t, j] and b.truncated[row] == trunc[t, j]
+        obs_t = b.obs[row, 0]
+        assert (episode[obs_t, j] == episode[t, j]).all(), "stack spans two episodes"
+        np.testing.assert_array_equal(b.next_obs[row][:, :-1], b.obs[row][:, 1:])
+        assert int(b.next_obs[row, 0, -1]) == t + 1  # truncated too: the true last frame
+        if not term[t, j]:
+            nxt = b.next_obs[row, 0]
+            assert (episode[nxt, j] == episode[t, j]).all(), "next stack spans two episodes"
+    window = range(T2 - 1 - (CAP2 - K), T2 - 1)
+    valid = {(t, j) for t in window for j in range(N) if not auto[t, j]}
+    assert seen == valid and any(trunc[t, j] for t, j in seen)

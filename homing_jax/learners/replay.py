@@ -2,12 +2,13 @@
 
 Each call to ``replay_add`` writes one *slot* per stream at the shared write pointer. Slot ``t``
 holds the newest frame ``f_t`` of the observation the action was taken on, the action, the
-reward, ``terminated`` and ``truncated``, and a ``start`` flag (``f_t`` is the first frame of an
-episode). k-frame stacks are rebuilt at sample time, Atari style: a stack never reaches back past
-its episode's first frame, which is repeated instead. The next observation of slot ``t`` is the
-stack of ``t`` shifted by one frame plus ``f_{t+1}`` (the frame of slot ``t+1``).
+reward, ``terminated`` and ``truncated``, a ``start`` flag (``f_t`` is the first frame of an
+episode) and an ``autoreset`` flag (the env step of slot ``t`` was a ``next_step`` reset call,
+no transition). k-frame stacks are rebuilt at sample time, Atari style: a stack never reaches
+back past its episode's first frame, which is repeated instead. The next observation of slot
+``t`` is the stack of ``t`` shifted by one frame plus ``f_{t+1}`` (the frame of slot ``t+1``).
 
-Contract for the training loop (the env autoresets in the same step, see ``tasks/core.py``;
+Contract for the training loop (``tasks/core.py`` describes the two autoreset modes;
 ``newest(o)`` is the single frame of an observation, ``[n, *frame_shape]`` over the streams)::
 
     rb = replay_init(static)
@@ -15,19 +16,27 @@ Contract for the training loop (the env autoresets in the same step, see ``tasks
     stack = framestack_init(frame, k)                     # what the learner acts on
     loop:
         a = learner.act(key, ls, stack, hyper, True, epsilon)
-        env_state, ts = env.step(key, env_state, a, ...)  # ts.obs: reset obs where done
+        env_state, ts = env.step(key, env_state, a, ...)
         rb = replay_add(static, rb, frame, a, ts.reward, ts.terminated, ts.truncated,
+                        autoreset=ts.first & ~ts.done,     # next_step: reset calls
                         final_frame=newest(ts.final_obs))  # only when final_capacity > 0
         frame = newest(ts.obs)
-        stack = framestack_push(stack, frame, ts.terminated | ts.truncated)
+        stack = framestack_push(stack, frame, ts.first)
 
 ``framestack_push`` pads exactly as sampling does, so the replayed ``obs`` of a step equals the
-stack the learner acted on. ``start`` flags are derived (a slot starts an episode when the
-previous slot of its stream was done, and the very first slot always does); pass ``is_start``
-only to force extra starts (e.g. after resetting envs by hand).
+stack the learner acted on. ``start`` flags are derived: a slot starts an episode when the
+previous slot of its stream was an autoreset, or was done and this slot is no autoreset (the
+very first slot always does); pass ``is_start`` only to force extra starts (e.g. after
+resetting envs by hand).
 
-Truncation: the frame after a truncated step is the reset frame, not the episode's true last
-frame, so a truncated transition can bootstrap only if that last frame is kept. With
+``next_step`` autoreset (the homing default). The call that ends an episode returns the frame it
+reached, so the next slot -- the reset call's, flagged ``autoreset`` -- holds the episode's
+true last frame: a truncated transition bootstraps from it with no side ring
+(``final_capacity = 0``). Autoreset slots are never sampled (their action was ignored) and the
+slot after one starts the next episode, so no stack spans two episodes.
+
+``same_step`` autoreset. The frame after a truncated step is the reset frame, not the episode's
+true last frame, so a truncated transition can bootstrap only if that last frame is kept. With
 ``final_capacity > 0`` the loop passes ``final_frame`` and truncated steps store it in a small
 per-stream side ring; ``final_capacity >= capacity // max_episode_steps + 1`` never loses one
 when only the time limit truncates (truncations of a stream are then ``max_episode_steps``
@@ -36,9 +45,9 @@ sampled* rather than given a wrong target. Terminated transitions need no next f
 
 Sampling is uniform over valid (slot, stream) pairs: the newest slot (its next frame is not
 written yet) and, once the ring has wrapped, the oldest ``k - 1`` slots (their stacks may reach
-overwritten frames) are excluded by the index range; unavailable truncated transitions are
-rejected and redrawn up to ``sample_tries`` times (with rejected fraction p the leftover chance
-of keeping one is p**sample_tries; it then bootstraps from the reset frame).
+overwritten frames) are excluded by the index range; autoreset slots and unavailable truncated
+transitions are rejected and redrawn up to ``sample_tries`` times (with rejected fraction p the
+leftover chance of keeping one is p**sample_tries, e.g. 0.2**8 = 3e-6).
 """
 
 from __future__ import annotations
@@ -66,8 +75,9 @@ class ReplayStatic:
         frame_dtype: dtype name of stored frames.
         stack: frames per observation (k).
         batch_size: transitions per ``replay_sample``.
-        final_capacity: true last frames of truncated episodes kept per stream (0: none kept,
-            truncated transitions are never sampled).
+        final_capacity: true last frames of truncated episodes kept per stream, for
+            ``same_step`` autoreset (0: none kept; a truncated transition is then sampled only
+            when the next slot is a ``next_step`` autoreset holding its last frame).
         sample_tries: draws per batch element when rejecting unavailable truncated transitions.
     """
 
@@ -116,6 +126,7 @@ class ReplayState:
     terminated: Array  # [cap, n] bool
     truncated: Array  # [cap, n] bool
     start: Array  # [cap, n] bool, frame is an episode's first
+    autoreset: Array  # [cap, n] bool, slot of a next_step reset call (never sampled)
     final_frames: Array  # [final_cap, n, *frame_shape]
     final_ref: Array  # [cap, n] int32, index of the slot's final frame write (per stream)
     final_count: Array  # [n] int32, final frames written per stream
@@ -134,6 +145,7 @@ def replay_init(static: ReplayStatic) -> ReplayState:
         terminated=jnp.zeros((cap, n), bool),
         truncated=jnp.zeros((cap, n), bool),
         start=jnp.zeros((cap, n), bool),
+        autoreset=jnp.zeros((cap, n), bool),
         final_frames=jnp.zeros((fcap, n, *static.frame_shape), dtype),
         final_ref=jnp.zeros((cap, n), jnp.int32),
         final_count=jnp.zeros((n,), jnp.int32),
@@ -152,6 +164,7 @@ def replay_add(
     truncated: Array,
     *,
     is_start: Array | None = None,
+    autoreset: Array | None = None,
     final_frame: Array | None = None,
 ) -> ReplayState:
     """Write one step of every stream (see the module docstring for the loop contract).
@@ -165,7 +178,10 @@ def replay_add(
         terminated: ``[n]`` episode ended in a terminal state (no bootstrap).
         truncated: ``[n]`` episode was cut (time limit); bootstraps from the true last frame.
         is_start: optional ``[n]`` extra episode-start marks for ``frame`` (e.g. after a manual
-            reset); starts after done steps are derived automatically.
+            reset); starts after done steps and autoresets are derived automatically.
+        autoreset: optional ``[n]``, the step was a ``next_step`` reset call (``ts.first &
+            ~ts.done``): ``frame`` is the previous episode's last frame, the slot is never
+            sampled and the next one starts an episode. ``None``: no autoresets.
         final_frame: ``[n, *frame_shape]`` pre-reset next frame; required iff
             ``static.final_capacity > 0`` (only its truncated rows are stored).
 
@@ -179,8 +195,12 @@ def replay_add(
         raise ValueError("pass final_frame exactly when static.final_capacity > 0")
     ptr = state.ptr
     prev = (ptr - 1) % cap
-    # A frame starts an episode when its stream's previous step ended one; the first slot always.
-    start = (state.terminated[prev] | state.truncated[prev]) | (state.count == 0)
+    autoreset = jnp.zeros((n,), bool) if autoreset is None else jnp.asarray(autoreset, bool)
+    # A frame starts an episode when its stream's previous step ended one (same_step) or was a
+    # reset call (next_step; the slot right after a done one is that call's, holding the old
+    # episode's last frame); the first slot always does.
+    prev_done = state.terminated[prev] | state.truncated[prev]
+    start = (prev_done & ~autoreset) | state.autoreset[prev] | (state.count == 0)
     if is_start is not None:
         start = start | is_start
     truncated = jnp.asarray(truncated, bool)
@@ -191,6 +211,7 @@ def replay_add(
         terminated=state.terminated.at[ptr].set(jnp.asarray(terminated, bool)),
         truncated=state.truncated.at[ptr].set(truncated),
         start=state.start.at[ptr].set(start),
+        autoreset=state.autoreset.at[ptr].set(autoreset),
         final_ref=state.final_ref.at[ptr].set(state.final_count),
         ptr=(ptr + 1) % cap,
         count=jnp.minimum(state.count + 1, cap),
@@ -219,8 +240,13 @@ def _slot_of_age(static: ReplayStatic, state: ReplayState, age: Array) -> Array:
     return (state.ptr - 1 - age) % static.capacity
 
 
+def _next_is_last_frame(static: ReplayStatic, state: ReplayState, age: Array, stream: Array):
+    """Whether the slot after ``age`` is a reset call's, holding the episode's last frame."""
+    return state.autoreset[_slot_of_age(static, state, age - 1), stream]
+
+
 def _final_available(static: ReplayStatic, state: ReplayState, slot: Array, stream: Array):
-    """Whether a (slot, stream) truncated transition still has its true last frame."""
+    """Whether a (slot, stream) truncated transition still has its side-ring last frame."""
     if static.final_capacity == 0:
         return jnp.zeros(slot.shape, bool)
     age = state.final_count[stream] - state.final_ref[slot, stream]
@@ -244,7 +270,12 @@ def _draw(static: ReplayStatic, state: ReplayState, key: Array) -> tuple[Array, 
     age = 1 + _uniform_below(bits[0], jnp.maximum(max_age, 1))
     stream = _uniform_below(bits[1], static.n_streams)
     slot = _slot_of_age(static, state, age)
-    ok = ~state.truncated[slot, stream] | _final_available(static, state, slot, stream)
+    has_next = (
+        ~state.truncated[slot, stream]
+        | _next_is_last_frame(static, state, age, stream)
+        | _final_available(static, state, slot, stream)
+    )
+    ok = has_next & ~state.autoreset[slot, stream]
     pick = jnp.where(ok.any(0), jnp.argmax(ok, 0), static.sample_tries - 1)
     cols = jnp.arange(static.batch_size)
     return age[pick, cols], stream[pick, cols]
@@ -281,9 +312,10 @@ def replay_sample(static: ReplayStatic, state: ReplayState, key: Array) -> Trans
     obs = _gather_stack(static, state, age, stream)
     truncated = state.truncated[slot, stream]
     next_frame = state.frames[_slot_of_age(static, state, age - 1), stream]
-    if static.final_capacity > 0:
+    if static.final_capacity > 0:  # same_step: the next slot holds the reset frame
         fpos = state.final_ref[slot, stream] % static.final_capacity
-        use = truncated.reshape(truncated.shape + (1,) * len(static.frame_shape))
+        use = truncated & ~_next_is_last_frame(static, state, age, stream)
+        use = use.reshape(truncated.shape + (1,) * len(static.frame_shape))
         next_frame = jnp.where(use, state.final_frames[fpos, stream], next_frame)
     next_obs = jnp.concatenate([obs[..., 1:], next_frame[..., None]], axis=-1)
     return Transition(
