@@ -86,6 +86,7 @@ def test_count_only_successful_episodes():
             reward=jnp.zeros(4),
             terminated=jnp.array([True, True, False, False]),
             truncated=jnp.array([False, False, True, False]),
+            first=jnp.zeros(4, bool),
             metrics={"success": jnp.array([1.0, 0, 0, 0]), "collision": jnp.array([0, 1.0, 0, 0])},
         )
         explore, counted = tr._schedule(carry, hyper, ts)
@@ -120,3 +121,41 @@ def test_transfer_loads_params_exactly_and_vmapped_seeds_differ(run):
     fresh = jax.vmap(tr.init_learner, (0, None))(keys, hyper)
     w = [x for x in jax.tree.leaves(fresh.params) if x.ndim == 3][0]  # a [seed, in, out] kernel
     assert not np.allclose(w[0], w[1])
+
+
+def test_reset_calls_leave_exploration_unchanged():
+    tr = DQNHomingTrainer(STATIC)
+    static = ex.ExplorationStatic(strategy="episodic_action", n_episodes=10)
+    tr.static = DQNHomingStatic(exploration=static, n_envs=2)
+    hyper = tr.default_hyper()
+    explore = ex.exploration_init(static, hyper.exploration, (2,)).replace(
+        epsilon=jnp.array([0.5, 0.5], jnp.float32)
+    )
+    no = jnp.zeros(2, bool)
+    ts = _FakeTs(
+        reward=jnp.array([0.0, -1.0]),
+        terminated=no,
+        truncated=no,
+        first=jnp.array([True, False]),  # stream 0: a next_step reset call, no action taken
+        metrics={"success": jnp.zeros(2), "collision": jnp.zeros(2)},
+    )
+    new, counted = tr._schedule(_FakeCarry(explore, jnp.int32(0)), hyper, ts)
+    assert int(counted) == 0
+    assert float(new.epsilon[0]) == 0.5 and float(new.episode_return[0]) == 0.0
+    assert float(new.epsilon[1]) < 0.5 and float(new.episode_return[1]) == -1.0
+
+
+def test_replay_slots_follow_the_next_step_autoreset(run):
+    """Every slot after a done one is the reset call's (autoreset, never sampled) and the slot
+    after that starts the next episode; truncations need no side ring."""
+    tr, carry, _ = run
+    assert tr.env.static.autoreset == "next_step" and tr.replay_static.final_capacity == 0
+    rb = jax.tree.map(np.asarray, carry.replay)
+    cap, count = tr.replay_static.capacity, int(rb.count)
+    order = (int(rb.ptr) - count + np.arange(count)) % cap  # written slots, oldest first
+    done = (rb.terminated | rb.truncated)[order]
+    auto, start = rb.autoreset[order], rb.start[order]
+    assert auto.any() and rb.truncated.any()
+    np.testing.assert_array_equal(auto[1:], done[:-1])
+    np.testing.assert_array_equal(start[1:], auto[:-1])
+    assert not (auto & done).any() and (rb.reward[order][auto] == 0).all()

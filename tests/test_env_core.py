@@ -68,20 +68,64 @@ def short_env(homing_env):
     return env, jax.jit(env.step)
 
 
-def test_truncation_and_autoreset(short_env):
+def _leaves_equal(a, b):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_truncation_and_next_step_autoreset(short_env):
     env, step = short_env
+    assert env.static.autoreset == "next_step"
     hyper = env.default_hyper().replace(speed_m_s=0.0)  # turn in place: never terminal
+    model = env.scene.mjx_model
+    state, ts = env.reset(jax.random.PRNGKey(0), hyper, model)
+    assert bool(ts.first) and not bool(state.done)
+    for i in range(2):
+        state, ts = step(jax.random.PRNGKey(i), state, jnp.int32(2), hyper, model)
+        assert not bool(ts.done) and not bool(ts.first) and int(state.step) == i + 1
+    state, ts = step(jax.random.PRNGKey(2), state, jnp.int32(2), hyper, model)
+    assert bool(ts.truncated) and not bool(ts.terminated) and not bool(ts.first)
+    assert float(ts.metrics["episode_return"]) == pytest.approx(-3.0)
+    # the episode's last observation, of the state kept until the next call resets it
+    assert bool(state.done) and int(state.step) == 3
+    last = np.asarray(env.observe(None, model, state.data, state.task, hyper))
+    np.testing.assert_array_equal(np.asarray(ts.obs), np.asarray(ts.final_obs))
+    np.testing.assert_allclose(np.asarray(ts.obs), last, rtol=1e-6)
+    # the reset call: the action is ignored, nothing is rewarded or counted
+    k = jax.random.PRNGKey(3)
+    s_a, t_a = step(k, state, jnp.int32(0), hyper, model)
+    s_b, t_b = step(k, state, jnp.int32(4), hyper, model)
+    _leaves_equal((s_a, t_a), (s_b, t_b))
+    assert bool(t_a.first) and not bool(t_a.done) and float(t_a.reward) == 0.0
+    assert all(float(v) == 0.0 for v in t_a.metrics.values())
+    assert int(s_a.step) == 0 and float(s_a.episode_return) == 0.0 and not bool(s_a.done)
+    fresh = np.asarray(env.observe(None, model, s_a.data, s_a.task, hyper))
+    np.testing.assert_allclose(np.asarray(t_a.obs), fresh, rtol=1e-6)
+    assert not np.allclose(np.asarray(t_a.obs), last)  # a new spawn
+    s_c, t_c = step(jax.random.PRNGKey(4), s_a, jnp.int32(2), hyper, model)
+    assert not bool(t_c.first) and int(s_c.step) == 1 and float(t_c.reward) == -1.0
+
+
+def test_truncation_and_same_step_autoreset(homing_env):
+    from homing_jax.tasks.homing import HomingStatic, HomingTask
+
+    static = HomingStatic(max_steps=3, reward="simple", autoreset="same_step")
+    env = HomingTask(homing_env.scene, static)
+    step = jax.jit(env.step)
+    hyper = env.default_hyper().replace(speed_m_s=0.0)
     model = env.scene.mjx_model
     state, _ = env.reset(jax.random.PRNGKey(0), hyper, model)
     for i in range(2):
         state, ts = step(jax.random.PRNGKey(i), state, jnp.int32(2), hyper, model)
         assert not bool(ts.done) and int(state.step) == i + 1
     state, ts = step(jax.random.PRNGKey(2), state, jnp.int32(2), hyper, model)
-    assert bool(ts.truncated) and not bool(ts.terminated)
-    assert int(state.step) == 0 and float(state.episode_return) == 0.0
+    assert bool(ts.truncated) and not bool(ts.terminated) and bool(ts.first)
+    assert int(state.step) == 0 and float(state.episode_return) == 0.0 and not bool(state.done)
     assert float(ts.metrics["episode_return"]) == pytest.approx(-3.0)
     # final_obs is the old episode's last observation, obs the new episode's first
     assert not np.allclose(np.asarray(ts.obs), np.asarray(ts.final_obs))
+    fresh = np.asarray(env.observe(None, model, state.data, state.task, hyper))
+    np.testing.assert_allclose(np.asarray(ts.obs), fresh, rtol=1e-6)
 
 
 def test_collision_terminates_with_penalty(short_env):

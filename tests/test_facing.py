@@ -89,8 +89,9 @@ def mjx_episodes(task):
         def move(c, k):
             st, obs = c
             a = policy(obs)
-            data, _, r, _, _ = task._advance(k, st, a, NOISE_FREE, model)
+            data, _ = task.move(k, model, st.data, a, NOISE_FREE)
             new_obs = task.observe(None, model, data, None, None)
+            r = F.reward_of(new_obs, a, NOISE_FREE.threshold)
             return (st.replace(data=data), new_obs), (F.yaw_of(task, data), new_obs, a, r)
 
         _, out = jax.lax.scan(move, (state, obs0), jax.random.split(jax.random.PRNGKey(1), 12))

@@ -12,6 +12,10 @@ Array = jax.Array
 class RewardInputs:
     """Everything a reward system sees about one transition (one robot, unbatched).
 
+    The sensor fields (``in_sight``, ``lidar``) are read from the same camera render and lidar
+    scan as the observation of the state the move reached (the task senses each state once),
+    so a reward costs no rendering of its own.
+
     Attributes:
         pose: ``[x_m, y_m, yaw_rad]`` of the robot after the move.
         velocity: ``[v_m_s, w_rad_s]`` body speeds after the move.

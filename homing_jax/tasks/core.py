@@ -8,10 +8,27 @@ reward name); everything traced is an argument:
 
 ``model`` is the ``mjx.Model`` (so per-env layouts or randomised physics are ``in_axes``),
 ``hyper`` the task's traced parameters. Both functions are written for one robot: batch with
-``jax.vmap`` and jit at the entry point. ``step`` resets finished episodes itself (cheap
-autoreset: a new spawn is drawn every step and selected with ``jnp.where``); the returned
-``Timestep.obs`` is then the first observation of the new episode and ``Timestep.final_obs`` the
-last one of the old, which a learner needs to bootstrap a truncated episode.
+``jax.vmap`` and jit at the entry point.
+
+Autoreset. ``step`` resets finished episodes itself, in one of two modes (the static
+``autoreset``, named as in Gymnasium's vector envs); a new spawn is drawn every step and selected
+with ``jnp.where`` (cheap pure functions, no branch):
+
+* ``"next_step"`` (default): the step that ends an episode returns the observation it reached
+  (``obs`` and ``final_obs`` are the same frame) and leaves the state marked ``done``; the *next*
+  call ignores its action, starts the new episode and returns its first observation with
+  ``first=True``, zero reward, no flags and zeroed metrics. Every call renders its sensors
+  exactly once, on the state it returns: under ``vmap`` both sides of a ``jnp.where`` run, so
+  rendering before selecting would render twice. The price is one call per episode that is no
+  transition (a consumer skips a Timestep with ``first & ~done``; see ``learners/replay.py``).
+* ``"same_step"``: the step that ends an episode already returns the first observation of the
+  next one in ``obs`` and the one it reached in ``final_obs`` (for bootstrapping a truncated
+  episode). Every call is a transition, but needs two observations per call -- two sensor
+  renders under ``vmap``. Kept for consumers that pair consecutive Timesteps blindly (the
+  facing task's trainers).
+
+In both modes the judge and the observation share one render: :meth:`RobotTask.sense` returns
+the observation and the raw readings (``Sensed``) and :meth:`RobotTask.judge` receives them.
 """
 
 from __future__ import annotations
@@ -30,17 +47,26 @@ from homing_jax.sim.scene import Scene
 
 Array = jax.Array
 
+AUTORESET_MODES = ("next_step", "same_step")
+
 
 @struct.dataclass
 class Timestep:
-    """What an env returns each step.
+    """What an env returns each call (see the module docstring for the two autoreset modes).
 
     Attributes:
-        obs: observation after the step (first obs of a new episode when one ended).
-        reward: float32 reward of the transition.
+        obs: observation the learner acts on next. ``next_step``: the one the call reached
+            (the last of its episode when ``done``, the first of a new one when ``first``);
+            ``same_step``: the first of the new episode when the call ended one.
+        reward: float32 reward of the transition (0 when ``first``).
         terminated: the episode reached a terminal state (no bootstrap).
         truncated: the episode hit its step limit (bootstrap from ``final_obs``).
-        final_obs: observation reached by the step, before any reset.
+        first: ``obs`` is the first observation of an episode. True from ``reset``; from
+            ``step`` on a ``next_step`` autoreset call (no transition: the action was ignored,
+            reward, flags and metrics are zero) or, in ``same_step``, on the call that ended
+            the previous episode. A call is a transition of the MDP unless ``first & ~done``.
+        final_obs: observation the call reached, before any reset: the frame a truncated
+            transition bootstraps from (``next_step``: always ``obs``, no extra render).
         metrics: named float32 scalars (``reward/<term>``, ``collision``, ``success``, ...).
     """
 
@@ -48,6 +74,7 @@ class Timestep:
     reward: Array
     terminated: Array
     truncated: Array
+    first: Array
     final_obs: Any
     metrics: dict[str, Array]
 
@@ -66,12 +93,29 @@ class EnvState:
         task: the task's own state pytree (target, previous distance, ...).
         step: moves taken in the current episode.
         episode_return: sum of rewards so far in the episode.
+        done: the last call ended the episode, so the next one resets (``next_step``
+            autoreset; always False with ``same_step``).
     """
 
     data: mjx.Data
     task: Any
     step: Array
     episode_return: Array
+    done: Array
+
+
+@struct.dataclass
+class Sensed:
+    """Everything the sensors produced for one state, computed once per call.
+
+    Attributes:
+        obs: the observation.
+        readings: task-specific raw readings the judge uses (e.g. target in sight, lidar
+            ranges); ``None`` when the judge needs only ``obs``.
+    """
+
+    obs: Any
+    readings: Any = None
 
 
 class Env(Protocol):
@@ -96,19 +140,30 @@ class RobotTaskStatic:
     Attributes:
         max_steps: moves per episode before truncation.
         drive: physics substeps per move.
+        autoreset: ``"next_step"`` (one sensor render per call) or ``"same_step"`` (two); see
+            the module docstring.
     """
 
     max_steps: int = 60
     drive: DriveStatic = DriveStatic()
+    autoreset: str = "next_step"
 
     def __post_init__(self):
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.autoreset not in AUTORESET_MODES:
+            raise ValueError(
+                f"unknown autoreset '{self.autoreset}'; known: {', '.join(AUTORESET_MODES)}"
+            )
 
 
 def tree_where(cond: Array, a: Any, b: Any) -> Any:
     """Leafwise ``jnp.where(cond, a, b)`` over two pytrees of the same structure."""
     return jax.tree.map(lambda x, y: jnp.where(cond, x, y), a, b)
+
+
+def _zeros_like(tree: Any) -> Any:
+    return jax.tree.map(jnp.zeros_like, tree)
 
 
 class RobotTask:
@@ -120,10 +175,15 @@ class RobotTask:
     * ``command(action, hyper) -> (v_m_s, w_rad_s)``;
     * ``spawn(key, hyper, model, data) -> (data, task_state)`` -- a fresh episode; only qpos
       and mocap need setting, kinematics is run afterwards;
-    * ``observe(key, model, data, task_state, hyper) -> obs``;
-    * ``judge(state, data, task_state, action, collided, hyper, model) ->
-      (task_state, reward, terminated, metrics)`` (``model`` is the traced model, so per-env
-      layouts are judged in their own geometry).
+    * ``sense(key, model, data, task_state, hyper) -> Sensed`` -- render every sensor of the
+      state once: the observation and the readings the judge needs;
+    * ``judge(state, data, task_state, action, collided, sensed, hyper, model) ->
+      (task_state, reward, terminated, metrics)`` -- ``sensed`` is what ``sense`` returned for
+      ``data`` (never render again here); ``model`` is the traced model, so per-env layouts
+      are judged in their own geometry.
+
+    ``move(key, model, data, action, hyper) -> (data, collided)`` drives the command for one
+    control period; override it for other motion (the facing task settles after turning).
     """
 
     num_actions: int
@@ -146,65 +206,119 @@ class RobotTask:
     def spawn(self, key, hyper, model, data) -> tuple[mjx.Data, Any]:
         raise NotImplementedError
 
-    def observe(self, key, model, data, task_state, hyper) -> Any:
+    def sense(self, key, model, data, task_state, hyper) -> Sensed:
         raise NotImplementedError
 
-    def judge(self, state, data, task_state, action, collided, hyper, model):
+    def judge(self, state, data, task_state, action, collided, sensed, hyper, model):
         raise NotImplementedError
+
+    def observe(self, key, model, data, task_state, hyper) -> Any:
+        """The observation of ``data`` alone (``sense(...).obs``)."""
+        return self.sense(key, model, data, task_state, hyper).obs
+
+    def move(self, key, model, data, action, hyper) -> tuple[mjx.Data, Array]:
+        """Hold the action's command for one control period: ``(data, collided)``."""
+        v, w = self.command(action, hyper)
+        return drive(key, model, data, v, w, self.info, self.static.drive, hyper.drive)
 
     def _fresh(self, key: Array, hyper: Any, model: mjx.Model) -> tuple[mjx.Data, Any]:
         data, task = self.spawn(key, hyper, model, self._data0)
         return mjx.kinematics(model, data), task
 
-    def reset(self, key: Array, hyper: Any, model: mjx.Model) -> tuple[EnvState, Timestep]:
-        """Start an episode. Returns the state and a Timestep with zero reward and metrics."""
-        k_spawn, k_obs = jax.random.split(key)
-        data, task = self._fresh(k_spawn, hyper, model)
-        obs = self.observe(k_obs, model, data, task, hyper)
-        state = EnvState(data=data, task=task, step=jnp.int32(0), episode_return=jnp.float32(0))
-        # the metrics of step(), zeroed, so reset and step Timesteps share one pytree structure
-        shapes = jax.eval_shape(lambda: self.step(key, state, jnp.int32(0), hyper, model)[1])
-        metrics = jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes.metrics)
-        zero = jnp.float32(0.0)
-        return state, Timestep(obs, zero, jnp.bool_(False), jnp.bool_(False), obs, metrics)
-
-    def _advance(self, key, state, action, hyper, model):
-        """Physics and judgement of one move, without reset."""
-        k_drive, _ = jax.random.split(key)
-        v, w = self.command(action, hyper)
-        data, collided = drive(
-            k_drive, model, state.data, v, w, self.info, self.static.drive, hyper.drive
-        )
+    def _respond(self, key, state, data, task, action, collided, hyper, model):
+        """Sense ``data`` once and judge it: ``(sensed, task, reward, terminated, metrics)``."""
+        sensed = self.sense(key, model, data, task, hyper)
         task, reward, terminated, metrics = self.judge(
-            state, data, state.task, action, collided, hyper, model
+            state, data, task, action, collided, sensed, hyper, model
         )
         metrics = {"collision": collided.astype(jnp.float32), **metrics}
-        return data, task, reward.astype(jnp.float32), metrics, terminated
+        return sensed, task, reward.astype(jnp.float32), terminated, metrics
+
+    @staticmethod
+    def _episode_metrics(metrics, done, episode_return, n):
+        return {
+            **metrics,
+            "episode_done": done.astype(jnp.float32),
+            "episode_return": jnp.where(done, episode_return, 0.0).astype(jnp.float32),
+            "episode_length": jnp.where(done, n, 0).astype(jnp.float32),
+        }
+
+    def reset(self, key: Array, hyper: Any, model: mjx.Model) -> tuple[EnvState, Timestep]:
+        """Start an episode. Returns the state and a ``first`` Timestep with zero reward and
+        metrics (judged once on the fresh state, without a second render or a traced step,
+        so reset and step Timesteps share one pytree structure)."""
+        k_spawn, k_sense = jax.random.split(key)
+        data, task = self._fresh(k_spawn, hyper, model)
+        false, zero = jnp.bool_(False), jnp.float32(0.0)
+        state = EnvState(data=data, task=task, step=jnp.int32(0), episode_return=zero, done=false)
+        sensed, _, _, _, metrics = self._respond(
+            k_sense, state, data, task, jnp.int32(0), false, hyper, model
+        )
+        metrics = _zeros_like(self._episode_metrics(metrics, false, zero, jnp.int32(0)))
+        ts = Timestep(sensed.obs, zero, false, false, jnp.bool_(True), sensed.obs, metrics)
+        return state, ts
 
     def step(
         self, key: Array, state: EnvState, action: Array, hyper: Any, model: mjx.Model
     ) -> tuple[EnvState, Timestep]:
-        """One move, then an automatic reset if the episode ended (see module docstring)."""
-        k_adv, k_reset, k_obs, k_obs0 = jax.random.split(key, 4)
-        data, task, reward, metrics, terminated = self._advance(k_adv, state, action, hyper, model)
+        """One move (or, after a ``next_step`` episode end, the reset); see module docstring."""
+        if self.static.autoreset == "same_step":
+            return self._step_same(key, state, action, hyper, model)
+        return self._step_next(key, state, action, hyper, model)
+
+    def _step_next(self, key, state, action, hyper, model):
+        """``next_step`` autoreset: choose the data first (moved, or fresh after an episode
+        end), then sense the chosen data once, so obs, reward and final_obs share one render."""
+        k_move, k_spawn, k_sense = jax.random.split(key, 3)
+        reset = state.done
+        live = ~reset
+        moved, collided = self.move(k_move, model, state.data, action, hyper)
+        fresh, task0 = self._fresh(k_spawn, hyper, model)
+        data = tree_where(reset, fresh, moved)
+        task_in = tree_where(reset, task0, state.task)
+        sensed, task, reward, terminated, metrics = self._respond(
+            k_sense, state, data, task_in, action, collided & live, hyper, model
+        )
+        # a reset call is no transition: its judgement of the fresh spawn is discarded
+        reward = jnp.where(live, reward, 0.0)
+        terminated = terminated & live
+        metrics = tree_where(live, metrics, _zeros_like(metrics))
+        n = jnp.where(reset, 0, state.step + 1).astype(jnp.int32)
+        truncated = live & (n >= self.static.max_steps) & ~terminated
+        done = terminated | truncated
+        ep_return = jnp.where(reset, 0.0, state.episode_return + reward).astype(jnp.float32)
+        new = EnvState(
+            data=data,
+            task=tree_where(reset, task0, task),
+            step=n,
+            episode_return=ep_return,
+            done=done,
+        )
+        metrics = self._episode_metrics(metrics, done, ep_return, n)
+        obs = sensed.obs
+        return new, Timestep(obs, reward, terminated, truncated, reset, obs, metrics)
+
+    def _step_same(self, key, state, action, hyper, model):
+        """``same_step`` autoreset: sense the moved data (obs reached, shared with the judge),
+        then sense a fresh spawn for the envs that ended -- the second render of this mode."""
+        k_move, k_spawn, k_sense, k_sense0 = jax.random.split(key, 4)
+        moved, collided = self.move(k_move, model, state.data, action, hyper)
+        sensed, task, reward, terminated, metrics = self._respond(
+            k_sense, state, moved, state.task, action, collided, hyper, model
+        )
         n = state.step + 1
         truncated = (n >= self.static.max_steps) & ~terminated
         done = terminated | truncated
-        final_obs = self.observe(k_obs, model, data, task, hyper)
         ep_return = state.episode_return + reward
-        metrics = {
-            **metrics,
-            "episode_done": done.astype(jnp.float32),
-            "episode_return": jnp.where(done, ep_return, 0.0),
-            "episode_length": jnp.where(done, n, 0).astype(jnp.float32),
-        }
-        data0, task0 = self._fresh(k_reset, hyper, model)
-        obs0 = self.observe(k_obs0, model, data0, task0, hyper)
+        metrics = self._episode_metrics(metrics, done, ep_return, n)
+        fresh, task0 = self._fresh(k_spawn, hyper, model)
+        obs0 = self.observe(k_sense0, model, fresh, task0, hyper)
         new = EnvState(
-            data=tree_where(done, data0, data),
+            data=tree_where(done, fresh, moved),
             task=tree_where(done, task0, task),
             step=jnp.where(done, 0, n).astype(jnp.int32),
             episode_return=jnp.where(done, 0.0, ep_return).astype(jnp.float32),
+            done=jnp.bool_(False),
         )
-        obs = tree_where(done, obs0, final_obs)
-        return new, Timestep(obs, reward, terminated, truncated, final_obs, metrics)
+        obs = tree_where(done, obs0, sensed.obs)
+        return new, Timestep(obs, reward, terminated, truncated, done, sensed.obs, metrics)

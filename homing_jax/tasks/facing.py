@@ -37,7 +37,7 @@ from homing_jax.sensors.retina import RetinaStatic, retina
 from homing_jax.sim import robot
 from homing_jax.sim.robot import DriveHyper, DriveStatic, drive
 from homing_jax.sim.scene import Scene, load_scene
-from homing_jax.tasks.core import RobotTask, RobotTaskStatic
+from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed
 
 Array = jax.Array
 
@@ -90,10 +90,14 @@ class FacingStatic(RobotTaskStatic):
             commanded over 1 s gives 32.97 deg at rest, 20 gives 19.42).
         camera: camera config (square 128 px, 62.2 deg; a grey sky so it is never blue).
         retina: stripes at +16/0/-16 deg (paper's B1, B2, B3), 2 deg wide, blue hue.
+        autoreset: ``"same_step"``: the facing trainers pair consecutive Timesteps into
+            transitions, which a ``next_step`` reset call would corrupt; the price is a second
+            render per call, the retina of the fresh spawn (see ``tasks/core.py``).
     """
 
     scene: str = "facing_arena"
     max_steps: int = 12
+    autoreset: str = "same_step"
     drive: DriveStatic = DriveStatic(substeps=25)
     settle_substeps: int = 10
     turn_gain: float = 1.031
@@ -155,9 +159,9 @@ class FacingTask(RobotTask):
         data = robot.set_pose(data, self.info, xy[0], xy[1], yaw, jnp.float32(REST_Z_M))
         return data, FacingState(start_yaw_rad=yaw)
 
-    def observe(self, key, model, data, task_state, hyper) -> Array:
+    def sense(self, key, model, data, task_state, hyper) -> Sensed:
         """Retina [3] of the camera image (deterministic: the key is unused)."""
-        return retina(render(self.camera, model, data).rgb, self.static.retina)
+        return Sensed(retina(render(self.camera, model, data).rgb, self.static.retina))
 
     def judge_obs(self, obs: Array, task: FacingState, action: Array, hyper: FacingHyper):
         """Reward of a move from the perception it reached (stop = no motion)."""
@@ -165,19 +169,18 @@ class FacingTask(RobotTask):
         metrics = {"success": reward, "facing_score": facing_score(obs)}
         return task, reward, reward > 0, metrics
 
-    def _advance(self, key, state, action, hyper, model):
-        """Turn, settle with zero command, then judge (the base class only turns)."""
+    def judge(self, state, data, task, action, collided, sensed, hyper, model):
+        return self.judge_obs(sensed.obs, task, action, hyper)
+
+    def move(self, key, model, data, action, hyper):
+        """Turn, then settle with zero command: ``(data, collided)``."""
         k_drive, _ = jax.random.split(key)
         v, w = self.command(action, hyper)
         st = self.static
-        data, hit = drive(k_drive, model, state.data, v, w, self.info, st.drive, hyper.drive)
+        data, hit = drive(k_drive, model, data, v, w, self.info, st.drive, hyper.drive)
         settle = DriveStatic(substeps=st.settle_substeps)
         data, hit2 = drive(k_drive, model, data, 0.0, 0.0, self.info, settle, DriveHyper())
-        collided = hit | hit2
-        obs = self.observe(None, model, data, state.task, hyper)
-        task, reward, terminated, metrics = self.judge_obs(obs, state.task, action, hyper)
-        metrics = {"collision": collided.astype(jnp.float32), **metrics}
-        return data, task, reward, metrics, terminated
+        return data, hit | hit2
 
 
 def make_facing(scene: str = "facing_arena", **static_kwargs) -> FacingTask:
@@ -283,7 +286,7 @@ def measure_turns(task: FacingTask, hyper: FacingHyper | None = None) -> np.ndar
     def one(action):
         state, _ = task.reset(key, hyper, model)
         state = state.replace(data=posed_data(task, model, jnp.float32(0.0)))
-        data = task._advance(key, state, action, hyper, model)[0]
+        data = task.move(key, model, state.data, action, hyper)[0]
         return jnp.rad2deg(wrap(yaw_of(task, data)))
 
     return np.asarray(jax.jit(jax.vmap(one))(jnp.arange(task.num_actions)))

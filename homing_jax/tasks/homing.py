@@ -20,8 +20,11 @@ Observation modes (static ``obs``):
 
 With a rendering mode ``in_sight`` is "the camera's target mask is non-empty" (else the field
 of view check), and ``RewardInputs.lidar`` carries the lidar ranges in metres (empty in
-``state``). The judge renders the same ``data`` as the final observation; XLA's common
-subexpression elimination can merge the two renders (no key enters the camera).
+``state``). Camera and lidar run once per state: :meth:`HomingTask.sense` returns the frame
+together with those readings (:class:`HomingReadings`) and the judge builds ``RewardInputs``
+from them, so no sensor is rendered a second time for the reward (nothing relies on XLA
+merging duplicate renders). With the default ``next_step`` autoreset (``tasks/core.py``) a
+call renders once; ``same_step`` renders the fresh spawn of an ended episode as well.
 """
 
 from __future__ import annotations
@@ -40,12 +43,11 @@ from homing_jax.learners.base import ObsSpec
 from homing_jax.rewards import RewardHyper, RewardInputs, get_reward
 from homing_jax.sensors.camera import CameraStatic, render
 from homing_jax.sensors.lidar import LidarStatic, make_lidar, scan
-from homing_jax.sensors.observation import DqnObsStatic, make_dqn_observer
-from homing_jax.sensors.observation import observe as observe_frame
+from homing_jax.sensors.observation import DqnObsStatic, encode_frame, make_dqn_observer
 from homing_jax.sim import robot
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.sim.scene import Scene, load_scene
-from homing_jax.tasks.core import RobotTask, RobotTaskStatic
+from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed
 
 Array = jax.Array
 
@@ -131,20 +133,51 @@ def target_geometry(data: mjx.Data, task: HomingState, info) -> tuple[Array, Arr
     return jnp.linalg.norm(d), _wrap(jnp.arctan2(d[1], d[0]) - p[2])
 
 
-def _obs_state(task_obj, key, model, data, task, hyper):
+@struct.dataclass
+class HomingReadings:
+    """Raw readings of one state that the reward sees besides the observation.
+
+    Attributes:
+        in_sight: bool, the target is visible (camera target mask non-empty when the task
+            renders; otherwise inside the horizontal field of view).
+        lidar_m: ``[n_beams]`` lidar ranges in m (``[0]`` in the ``state`` mode).
+    """
+
+    in_sight: Array
+    lidar_m: Array
+
+
+def _state_vector(task_obj, data, task):
     dist, bearing = target_geometry(data, task, task_obj.info)
     vel = robot.body_velocity(data, task_obj.info)
     return jnp.stack([dist / 10.0, jnp.cos(bearing), jnp.sin(bearing), vel[0], vel[1]])
 
 
-def _obs_lidar(task_obj, key, model, data, task, hyper):
+def _in_fov(task_obj, data, task):
+    _, bearing = target_geometry(data, task, task_obj.info)
+    return jnp.abs(bearing) < jnp.deg2rad(task_obj.static.fov_deg) / 2
+
+
+def _sense_state(task_obj, key, model, data, task, hyper) -> Sensed:
+    readings = HomingReadings(_in_fov(task_obj, data, task), jnp.zeros((0,), jnp.float32))
+    return Sensed(_state_vector(task_obj, data, task), readings)
+
+
+def _sense_lidar(task_obj, key, model, data, task, hyper) -> Sensed:
     ranges = scan(task_obj.lidar, model, data)
-    return jnp.concatenate([ranges / 10.0, _obs_state(task_obj, key, model, data, task, hyper)])
+    obs = jnp.concatenate([ranges / 10.0, _state_vector(task_obj, data, task)])
+    return Sensed(obs, HomingReadings(_in_fov(task_obj, data, task), ranges))
 
 
-def _obs_camera_lidar(task_obj, key, model, data, task, hyper):
-    frame = observe_frame(task_obj.observer, model, data)
-    return jnp.concatenate([frame[-1:], frame[:-1]], axis=0)  # lidar row on top, see docstring
+def _sense_camera_lidar(task_obj, key, model, data, task, hyper) -> Sensed:
+    # the DQN frame of sensors.observation, built here from one render and one scan so the
+    # reward gets the same target mask and ranges (the report: in sight = target pixels seen)
+    obs_static = task_obj.observer.static
+    img = render(task_obj.observer.camera, model, data)
+    ranges = scan(task_obj.observer.lidar, model, data)
+    frame = encode_frame(img.grey, img.target, ranges, obs_static)
+    frame = jnp.concatenate([frame[-1:], frame[:-1]], axis=0)  # lidar row on top, see docstring
+    return Sensed(frame, HomingReadings(jnp.any(img.target), ranges))
 
 
 def report_lidar(n_beams: int = 84) -> LidarStatic:
@@ -152,12 +185,12 @@ def report_lidar(n_beams: int = 84) -> LidarStatic:
     return LidarStatic(n_beams=n_beams, out_of_range=10.0, round_m=0.1)
 
 
-# name -> (observe fn, ObsSpec of a HomingStatic, renders the camera)
+# name -> (sense fn, ObsSpec of a HomingStatic, renders the camera)
 OBS_MODES: dict[str, Any] = {
-    "state": (_obs_state, lambda s: ObsSpec(shape=(5,), dtype=jnp.float32), False),
-    "lidar": (_obs_lidar, lambda s: ObsSpec(shape=(s.image_px + 5,), dtype=jnp.float32), False),
+    "state": (_sense_state, lambda s: ObsSpec(shape=(5,), dtype=jnp.float32), False),
+    "lidar": (_sense_lidar, lambda s: ObsSpec(shape=(s.image_px + 5,), dtype=jnp.float32), False),
     "camera_lidar": (
-        _obs_camera_lidar,
+        _sense_camera_lidar,
         lambda s: ObsSpec(shape=(s.image_px + 1, s.image_px), dtype=jnp.uint8),
         True,
     ),
@@ -174,7 +207,7 @@ class HomingTask(RobotTask):
         self.actions = jnp.asarray(get_action_set(static.action_set), jnp.float32)
         self.num_actions = int(self.actions.shape[0])
         self.reward_fn = get_reward(static.reward)
-        self._observe_fn, spec_fn, self.renders = OBS_MODES[static.obs]
+        self._sense_fn, spec_fn, self.renders = OBS_MODES[static.obs]
         self.obs_spec = spec_fn(static)
         self._spawns = jnp.asarray(scene.info.spawn_xy)
         # spawn points are read from the traced model's spawn sites (site_pos), so per-env
@@ -184,14 +217,14 @@ class HomingTask(RobotTask):
              for n in scene.info.spawn_names], np.int32,
         )  # fmt: skip
         px = static.image_px
-        self.lidar = make_lidar(scene, report_lidar(px)) if static.obs != "state" else None
+        self.lidar = make_lidar(scene, report_lidar(px)) if static.obs == "lidar" else None
         self.observer = None
         if self.renders:
             cam = CameraStatic(width=px, height=px, hfov_deg=static.fov_deg)
             self.observer = make_dqn_observer(
                 scene, DqnObsStatic(camera=cam, lidar=report_lidar(px))
             )
-            self.camera = self.observer.camera
+            self.camera, self.lidar = self.observer.camera, self.observer.lidar
 
     def default_hyper(self) -> HomingHyper:
         """The report's values."""
@@ -215,20 +248,16 @@ class HomingTask(RobotTask):
         data = data.replace(mocap_pos=mocap)
         return data, HomingState(target_xy=txy, prev_distance_m=jnp.linalg.norm(txy - xy))
 
-    def observe(self, key, model, data, task_state, hyper):
-        return self._observe_fn(self, key, model, data, task_state, hyper)
+    def sense(self, key, model, data, task_state, hyper) -> Sensed:
+        """The observation of ``data`` and its :class:`HomingReadings`, one render each."""
+        return self._sense_fn(self, key, model, data, task_state, hyper)
 
-    def reward_inputs(self, state, data, task, action, collided, hyper, model) -> RewardInputs:
-        """Assemble :class:`RewardInputs` for the move that produced ``data``."""
+    def reward_inputs(
+        self, state, data, task, action, collided, readings: HomingReadings, hyper
+    ) -> RewardInputs:
+        """Assemble :class:`RewardInputs` for the move that produced ``data`` (``readings``:
+        what :meth:`sense` returned for it)."""
         dist, bearing = target_geometry(data, task, self.info)
-        half_fov = jnp.deg2rad(self.static.fov_deg) / 2
-        in_sight = jnp.abs(bearing) < half_fov
-        if self.renders:  # the report: the target is in sight when its pixels are in the image
-            # same operands as the observation's render, so XLA computes the image once
-            in_sight = jnp.any(render(self.camera, model, data).target)
-        lidar = jnp.zeros((0,), jnp.float32)
-        if self.lidar is not None:
-            lidar = scan(self.lidar, model, data)
         return RewardInputs(
             pose=robot.pose(data, self.info),
             velocity=robot.body_velocity(data, self.info),
@@ -236,16 +265,16 @@ class HomingTask(RobotTask):
             target_distance_m=dist,
             prev_target_distance_m=task.prev_distance_m,
             target_bearing_rad=bearing,
-            in_sight=in_sight,
-            lidar=lidar,
+            in_sight=readings.in_sight,
+            lidar=readings.lidar_m,
             collision=collided,
             reached=dist < hyper.target_radius_m,
             step=state.step,
             action=action,
         )
 
-    def judge(self, state, data, task, action, collided, hyper, model):
-        x = self.reward_inputs(state, data, task, action, collided, hyper, model)
+    def judge(self, state, data, task, action, collided, sensed, hyper, model):
+        x = self.reward_inputs(state, data, task, action, collided, sensed.readings, hyper)
         reward, terms = self.reward_fn(x, hyper.reward)
         terminated = x.reached | x.collision
         metrics = {f"reward/{k}": v for k, v in terms.items()}

@@ -7,6 +7,14 @@ One *iteration* is one move of all ``n_envs`` robots; everything of it runs insi
     -> replay_add (uint8 or float frames, per-stream ring) -> frame stacks pushed
     -> exploration schedule step -> updates_per_step x (replay_sample -> DQN update)
 
+*Autoreset.* The homing env resets ``next_step`` (``tasks/core.py``): one sensor render per
+move, and the call after an episode's last move is a reset call whose action is ignored. It is
+stored as an ``autoreset`` replay slot -- it holds the episode's true last frame, which a
+truncated transition bootstraps from, and is never sampled -- and leaves the per-stream
+exploration state unchanged; the acting stack restarts on ``ts.first``. A ``same_step`` env
+(passed as ``env``) works too, with the side ring of final frames. ``env_steps`` counts env
+calls, reset calls included; ``reward/<term>`` are means over the moves that were transitions.
+
 Metrics leave the chunk as arrays of shape ``[1]`` (one evaluation point per chunk, see
 ``training/loop.py``):
 
@@ -206,6 +214,8 @@ class DQNHomingTrainer:
             )
         )
         cap = max(static.replay_size // static.n_envs, static.stack + 2)
+        # next_step: a truncated move's last frame is the next (autoreset) slot's frame
+        same_step = self.env.static.autoreset == "same_step"
         self.replay_static = rp.ReplayStatic(
             capacity=cap,
             n_streams=static.n_envs,
@@ -213,7 +223,7 @@ class DQNHomingTrainer:
             frame_dtype=self.frame_dtype,
             stack=static.stack,
             batch_size=static.batch_size,
-            final_capacity=cap // static.max_steps + 1,
+            final_capacity=cap // self.env.static.max_steps + 1 if same_step else 0,
         )
         self._init_params = init_params
         self._evaluator = None
@@ -299,7 +309,8 @@ class DQNHomingTrainer:
         return action, eps, env_state, ts
 
     def _schedule(self, carry: DQNHomingCarry, hyper: DQNHomingHyper, ts) -> tuple:
-        """Advance the global episodic epsilon schedule and the per-stream action decay."""
+        """Advance the global episodic epsilon schedule and the per-stream action decay (not on
+        reset calls: no action was taken)."""
         st = self.static.exploration
         success = ts.metrics["success"] > 0
         collided = ts.metrics["collision"] > 0
@@ -323,7 +334,10 @@ class DQNHomingTrainer:
         )
         # streams that just ended an episode start the new one at the global schedule value
         eps = jnp.where(done, eps_global, explore.epsilon)
-        return explore.replace(epsilon=eps.astype(jnp.float32)), counted
+        explore = explore.replace(epsilon=eps.astype(jnp.float32))
+        moved = ~ts.first | done  # False on next_step reset calls
+        kept = carry.explore.replace(episode=explore.episode)
+        return jax.tree.map(lambda a, b: jnp.where(moved, a, b), explore, kept), counted
 
     def _learn(self, learner: DQNState, replay: rp.ReplayState, hyper: DQNHyper, key, active):
         """``updates_per_step`` gradient updates, applied only where ``active``."""
@@ -344,6 +358,7 @@ class DQNHomingTrainer:
         st = self.static
         key, k_step, k_learn = jax.random.split(carry.key, 3)
         action, eps, env_state, ts = self._act_and_step(carry, hyper, k_step)
+        done = ts.terminated | ts.truncated
         replay = rp.replay_add(
             self.replay_static,
             carry.replay,
@@ -352,10 +367,10 @@ class DQNHomingTrainer:
             ts.reward,
             ts.terminated,
             ts.truncated,
-            final_frame=ts.final_obs,
+            autoreset=ts.first & ~done,
+            final_frame=ts.final_obs if self.replay_static.final_capacity else None,
         )
-        done = ts.terminated | ts.truncated
-        stack = rp.framestack_push(carry.stack, ts.obs, done)
+        stack = rp.framestack_push(carry.stack, ts.obs, ts.first)
         explore, counted = self._schedule(carry, hyper, ts)
         lr = ex.exploration_learning_rate(hyper.exploration, explore) if st.adaptive_lr else None
         lr = jnp.asarray(hyper.dqn.lr if lr is None else lr, jnp.float32)
@@ -378,6 +393,7 @@ class DQNHomingTrainer:
     @staticmethod
     def _step_metrics(ts, done, eps, lm, active) -> dict[str, Array]:
         m = ts.metrics
+        moves = jnp.maximum(jnp.sum(~ts.first | done), 1)  # transitions, not reset calls
         out = {
             "done": jnp.sum(done),
             "success": jnp.sum(m["success"] * done),
@@ -390,7 +406,7 @@ class DQNHomingTrainer:
         }
         for k in ("loss", "q_mean", "td_abs_mean"):
             out[k] = jnp.mean(lm[k]) if lm[k].size else jnp.float32(0.0)
-        out.update({k: jnp.mean(v) for k, v in m.items() if k.startswith("reward/")})
+        out.update({k: jnp.sum(v) / moves for k, v in m.items() if k.startswith("reward/")})
         return out
 
     # -- the chunk ----------------------------------------------------------------------------

@@ -3,7 +3,8 @@
 The report tests a model for 100 episodes (Table 1: 100/100 in room8; 52/100 for the room8
 model in room10_partitions; 63/100 after the Table 2 retrain). :func:`evaluate` runs
 ``n_episodes`` robots in parallel, each for exactly one episode with greedy actions (the env
-autoresets, so a robot's outcome is taken at its *first* ``done``), and returns:
+autoresets, so a robot's outcome is taken at its *first* ``done``; an episode ends within
+``max_steps`` calls in either autoreset mode), and returns:
 
 * ``success_rate``, ``collision_rate``, ``timeout_rate``;
 * ``mean_steps`` (moves per episode, all episodes) and ``mean_steps_success``;
@@ -203,12 +204,13 @@ def greedy_episodes(env: HomingTask, dqn: DQN, stack: int, n_episodes: int):
             done = ts.terminated | ts.truncated
             out = {
                 "state": st,
-                "stack": rp.framestack_push(c["stack"], ts.obs, done),
+                "stack": rp.framestack_push(c["stack"], ts.obs, ts.first),
                 "alive": a & ~done,
                 "success": c["success"] | (a & done & (ts.metrics["success"] > 0)),
                 "collision": c["collision"] | (a & ts.terminated & (ts.metrics["collision"] > 0)),
                 "steps": c["steps"] + a.astype(jnp.int32),
-                # the commanded arc length of the move (the autoreset hides the reached pose)
+                # the commanded arc length of the move (a same_step autoreset would hide the
+                # reached pose)
                 "path_m": c["path_m"] + jnp.where(a, jnp.abs(v) * move_s, 0.0),
             }
             return out, None
