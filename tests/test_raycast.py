@@ -25,6 +25,7 @@ from homing_jax.sensors.raycast import (
     NO_HIT,
     UnsupportedGeomError,
     cast_grid,
+    cast_grid_lit,
     cast_rays,
     make_caster_spec,
 )
@@ -286,3 +287,32 @@ def test_grid_reducers_agree():
         np.testing.assert_allclose(h.dist, out[0].dist, rtol=1e-6)
         np.testing.assert_allclose(h.normal, out[0].normal, atol=1e-6)
     assert (out[0].geom >= 0).mean() > 0.5
+
+
+def test_grid_lit_matches_grid_hits():
+    """The shading caster gives the grid caster's distances, geoms and lambert terms."""
+    m = mujoco.MjModel.from_xml_string(PRIMITIVES)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    rng = np.random.default_rng(11)
+    spec = make_caster_spec(m)
+    assert spec.column_ids and spec.row_planes  # prisms, the floor (and maybe fallbacks)
+    light = np.array([0.3, 0.2, -1.0], np.float32)
+    light /= np.linalg.norm(light)
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    for origin in (np.array([0.3, -0.2, 0.3], np.float32), np.array([-0.4, 0.5, 0.05], np.float32)):
+        hdir, vs, _ = _grid_rays(rng, origin)
+
+        def run(origin, hdir, vs):
+            return cast_grid(spec, mx, dx, origin, hdir, vs), cast_grid_lit(
+                spec, mx, dx, origin, hdir, vs, light
+            )
+
+        h, (t, g, lam) = jax.tree.map(
+            np.asarray, quick_compile(run, origin, hdir, vs)(origin, hdir, vs)
+        )
+        np.testing.assert_array_equal(g, h.geom)
+        np.testing.assert_allclose(t, h.dist, rtol=1e-6)
+        want = np.maximum(0.0, -(h.normal @ light))
+        np.testing.assert_allclose(lam, want, atol=1e-6)
+        assert np.isfinite(lam).all() and (g >= 0).mean() > 0.5

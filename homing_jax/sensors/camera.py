@@ -35,7 +35,14 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from homing_jax.sensors.raycast import CasterSpec, Hits, cast_grid, cast_rays, make_caster_spec
+from homing_jax.sensors.raycast import (
+    CasterSpec,
+    Hits,
+    cast_grid,
+    cast_grid_lit,
+    cast_rays,
+    make_caster_spec,
+)
 from homing_jax.sim.scene import Scene
 
 Array = jax.Array
@@ -200,15 +207,17 @@ def geom_rgb(model: mjx.Model) -> Array:
     return jnp.where((matid >= 0)[:, None], mat_rgb, rgb)
 
 
-def _shade(cam: Camera, model: mjx.Model, seg: Array, normal: Array, hit: Array):
-    """``(rgb [H, W, 3], grey [H, W])`` of the shaded image."""
+def _light(st: CameraStatic) -> np.ndarray:
+    light = np.asarray(st.light_dir, np.float32)
+    return light / np.linalg.norm(light)
+
+
+def _shade(cam: Camera, model: mjx.Model, seg: Array, lam: Array, hit: Array):
+    """``(rgb [H, W, 3], grey [H, W])`` of the shaded image; ``lam`` = max(0, -n . light)."""
     st = cam.static
     base = geom_rgb(model)
     if st.floor_rgb is not None:
         base = base.at[cam.floor_geom].set(jnp.asarray(st.floor_rgb, jnp.float32))
-    light = np.asarray(st.light_dir, np.float32)
-    light = light / np.linalg.norm(light)
-    lam = jnp.maximum(0.0, -sum(normal[..., i] * float(light[i]) for i in range(3)))
     shade = st.ambient + st.diffuse * lam
     idx = jnp.maximum(seg, 0)
     col = base[idx] * shade[..., None]
@@ -235,15 +244,23 @@ def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
         The :class:`CameraImage`.
     """
     st = cam.static
-    h = cast_camera(cam, model, data)
-    z = h.dist
+    if st.fast:  # shading terms straight from the column caster: no per-pixel normals
+        u, v = pixel_slopes(st)
+        o, fwd, left, _ = sensor_frame(data, cam.site, st.level)
+        hdir = fwd[None, :2] + u[:, None] * left[None, :2]
+        z, geom, lam = cast_grid_lit(cam.spec, model, data, o, hdir, v, _light(st))
+    else:
+        h = cast_camera(cam, model, data)
+        z, geom = h.dist, h.geom
+        light = _light(st)
+        lam = jnp.maximum(0.0, -sum(h.normal[..., i] * float(light[i]) for i in range(3)))
     if st.depth == "ray":
         u, v = pixel_slopes(st)
         z = z * np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2)
-    hit = (h.geom >= 0) & (z <= st.far_m)  # the far plane clips
+    hit = (geom >= 0) & (z <= st.far_m)  # the far plane clips
     depth = jnp.where(hit, jnp.clip(z, st.near_m, st.far_m), st.far_m)
-    seg = jnp.where(hit, h.geom, -1)
-    rgb, grey = _shade(cam, model, seg, h.normal, hit)
+    seg = jnp.where(hit, geom, -1)
+    rgb, grey = _shade(cam, model, seg, lam, hit)
     target = jnp.zeros(seg.shape, bool)
     for g in cam.target_geoms:
         target = target | (seg == g)

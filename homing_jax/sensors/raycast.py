@@ -466,8 +466,8 @@ def _cyl_footprints(spec: CasterSpec, size, dx, dy, hdir):
     return tin, tout, nrm[0], nrm[1]
 
 
-def _cast_columns(spec: CasterSpec, model, data, o, hdir, vslope):
-    """Hits of the level grid on the vertical prisms: (t, geom, normal) [H * W]."""
+def _column_bounds(spec: CasterSpec, model, data, o, hdir, vslope):
+    """Per-column ``(tin, tout, nin, nout)`` [G, W(, 2)] and per-row ``(zlo, zhi)`` [G, H]."""
     idx = np.asarray(spec.column_ids, np.int32)
     nb = spec.n_column_boxes
     pos, mat, size = data.geom_xpos[idx], data.geom_xmat[idx], model.geom_size[idx]
@@ -482,7 +482,12 @@ def _cast_columns(spec: CasterSpec, model, data, o, hdir, vslope):
     hz = np.asarray(spec.column_axis[:nb] + (1,) * (len(idx) - nb))
     zlo, zhi = _slab((o[2] - pos[:, 2])[None], vslope[:, None], size[np.arange(len(idx)), hz][None])
     cols = (tin.T, tout.T, jnp.moveaxis(nin, 1, 0), jnp.moveaxis(nout, 1, 0))  # [G, W(, 2)]
-    rows = (zlo.T, zhi.T)  # [G, H]
+    return idx, cols, (zlo.T, zhi.T)
+
+
+def _cast_columns(spec: CasterSpec, model, data, o, hdir, vslope):
+    """Hits of the level grid on the vertical prisms: (t, geom, normal) [H * W]."""
+    idx, cols, rows = _column_bounds(spec, model, data, o, hdir, vslope)
     t, g, n = _nearest(idx, cols, rows, vslope, spec.column_reduce)
     return t.reshape(-1), g.reshape(-1), jnp.stack(n, -1).reshape(-1, 3)
 
@@ -613,3 +618,85 @@ def cast_grid(
         ob = jnp.broadcast_to(o, (r, 3))
         best = _merge(best, _cast_groups(spec.fallback, model, data, ob, v.reshape(r, 3)))
     return _finish(*best, (nh, nw))
+
+
+def _lambert(n, light) -> Array:
+    """``max(0, -n . light)`` of normals given as a tuple of components."""
+    return jnp.maximum(0.0, -sum(c * float(lc) for c, lc in zip(n, light, strict=False)))
+
+
+def cast_grid_lit(
+    spec: CasterSpec,
+    model: mjx.Model,
+    data: mjx.Data,
+    pnt: Array,
+    hdir: Array,
+    vslope: Array,
+    light: Sequence[float],
+) -> tuple[Array, Array, Array]:
+    """:func:`cast_grid` for shading: ``(dist, geom, lambert)`` [H, W], no normals.
+
+    ``lambert = max(0, -normal . light)`` of the hit (``light``: unit direction the light
+    travels), 0 with no hit; ``dist`` and ``geom`` follow :class:`Hits`. The prisms are reduced
+    by one running minimum (a static loop over geoms) that carries the distance, the geom and
+    its lambert term, looked up from per-column side tables and per-geom cap constants, so no
+    per-pixel normal is formed and nothing is gathered per pixel. Same hits as
+    :func:`cast_grid` (tested).
+    """
+    light = np.asarray(light, np.float32)
+    o = jnp.asarray(pnt, jnp.float32)
+    hdir, vslope = jnp.asarray(hdir, jnp.float32), jnp.asarray(vslope, jnp.float32)
+    nh, nw = vslope.shape[0], hdir.shape[0]
+    t = jnp.full((nh, nw), _INF)
+    g = jnp.full((nh, nw), -1, jnp.int32)
+    lam = jnp.zeros((nh, nw))
+    if spec.column_ids:
+        idx, (tin, tout, nin, nout), (zlo, zhi) = _column_bounds(spec, model, data, o, hdir, vslope)
+        lam_in, lam_out = (_lambert((n[..., 0], n[..., 1]), light[:2]) for n in (nin, nout))
+        lam_top, lam_bot = max(0.0, -float(light[2])), max(0.0, float(light[2]))
+        v = vslope[:, None]
+        down, up = v < 0, v > 0
+        for i in range(len(idx)):  # static unroll: one elementwise chain
+            ti, to, zl, zh = tin[i][None], tout[i][None], zlo[i][:, None], zhi[i][:, None]
+            lo, hi = jnp.maximum(ti, zl), jnp.minimum(to, zh)
+            entry = lo >= 0
+            ok = (lo <= hi) & (hi >= 0)
+            t_i = jnp.where(ok, jnp.abs(jnp.where(entry, lo, hi)), _INF)
+            side = jnp.where(entry, ti >= zl, to <= zh)
+            top = jnp.where(entry, down, up)
+            l_side = jnp.where(entry, lam_in[i][None], lam_out[i][None])
+            l_i = jnp.where(side, l_side, jnp.where(top, lam_top, lam_bot))
+            closer = t_i < t  # strict: ties stay with the earlier (lower) column geom
+            t, g, lam = (
+                jnp.where(closer, t_i, t),
+                jnp.where(closer, int(idx[i]), g),
+                jnp.where(closer, l_i, lam),
+            )
+        g = jnp.where(jnp.isfinite(t), g, -1)
+    best = (t.reshape(-1), g.reshape(-1), lam.reshape(-1))
+    if spec.row_planes:
+        tr, gr, nr = _cast_row_planes(spec, data, o, vslope, nw)
+        best = _merge_lit(best, (tr, gr, _lambert((nr[:, 2],), light[2:])))
+    if spec.fallback:
+        vv = jnp.stack(
+            jnp.broadcast_arrays(hdir[None, :, 0], hdir[None, :, 1], vslope[:, None]), -1
+        )
+        ob = jnp.broadcast_to(o, (nh * nw, 3))
+        tf, gf, nf = _cast_groups(spec.fallback, model, data, ob, vv.reshape(-1, 3))
+        best = _merge_lit(best, (tf, gf, _lambert(tuple(nf[:, k] for k in range(3)), light)))
+    t, g, lam = best
+    hit = jnp.isfinite(t) & (g >= 0)
+    shape = (nh, nw)
+    return (
+        jnp.where(hit, t, NO_HIT).reshape(shape),
+        jnp.where(hit, g, -1).astype(jnp.int32).reshape(shape),
+        jnp.where(hit, lam, 0.0).reshape(shape),
+    )
+
+
+def _merge_lit(best, cand):
+    """:func:`_merge` for (t, geom, scalar) triples."""
+    t0, g0, l0 = best
+    t1, g1, l1 = cand
+    better = (t1 < t0) | ((t1 == t0) & (g1 >= 0) & ((g0 < 0) | (g1 < g0)))
+    return jnp.where(better, t1, t0), jnp.where(better, g1, g0), jnp.where(better, l1, l0)
