@@ -21,11 +21,10 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
+from homing_jax.sensors.grid import cast_grid, cast_grid_lit
 from homing_jax.sensors.raycast import (
     NO_HIT,
     UnsupportedGeomError,
-    cast_grid,
-    cast_grid_lit,
     cast_rays,
     make_caster_spec,
 )

@@ -13,6 +13,7 @@ from homing_jax.sensors.camera import (
     make_camera,
     render,
 )
+from homing_jax.sensors.grid import cast_grid, cast_grid_lit
 from homing_jax.sensors.lidar import Lidar, LidarHyper, LidarStatic, beam_angles, make_lidar, scan
 from homing_jax.sensors.observation import (
     DqnObserver,
@@ -29,7 +30,6 @@ from homing_jax.sensors.raycast import (
     CasterSpec,
     Hits,
     UnsupportedGeomError,
-    cast_grid,
     cast_rays,
     make_caster_spec,
 )
@@ -52,6 +52,7 @@ __all__ = [
     "beam_angles",
     "cast_camera",
     "cast_grid",
+    "cast_grid_lit",
     "cast_rays",
     "decode_frame",
     "encode_frame",

@@ -18,7 +18,7 @@ Pixel ``(r, c)`` (row 0 at the top, column 0 at the left) looks along
 ``level=True`` (default) models the camera as level: its frame is the site position and the
 heading of the site's x axis, ignoring the small roll and pitch a flat robot picks up in the
 physics. That makes every column a vertical plane, which the fast 2.5-D caster
-(:func:`~homing_jax.sensors.raycast.cast_grid`) exploits; ``fast=False`` casts every pixel
+(:func:`~homing_jax.sensors.grid.cast_grid`) exploits; ``fast=False`` casts every pixel
 exactly instead (same image up to float rounding), and ``level=False`` uses the full site
 orientation (always per pixel). The robot's own geoms are never seen.
 """
@@ -35,14 +35,8 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from homing_jax.sensors.raycast import (
-    CasterSpec,
-    Hits,
-    cast_grid,
-    cast_grid_lit,
-    cast_rays,
-    make_caster_spec,
-)
+from homing_jax.sensors.grid import cast_grid, cast_grid_lit
+from homing_jax.sensors.raycast import CasterSpec, Hits, cast_rays, make_caster_spec
 from homing_jax.sim.scene import Scene
 
 Array = jax.Array

@@ -27,7 +27,8 @@ from flax import struct
 from mujoco import mjx
 
 from homing_jax.sensors.camera import sensor_frame
-from homing_jax.sensors.raycast import CasterSpec, Hits, cast_grid, cast_rays, make_caster_spec
+from homing_jax.sensors.grid import cast_grid
+from homing_jax.sensors.raycast import CasterSpec, Hits, cast_rays, make_caster_spec
 from homing_jax.sim.scene import Scene
 
 Array = jax.Array
