@@ -8,6 +8,7 @@ under a second each.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -297,3 +298,19 @@ def test_progress_line_reports_rates():
     quiet = io.StringIO()
     ProgressBar(2, quiet=True, stream=quiet).update(2)
     assert quiet.getvalue() == ""
+
+
+def test_chunk_traced_once_and_host_time_recorded(tmp_path, monkeypatch):
+    traces = []
+    run_chunk = ToyTrainer.run_chunk
+
+    def counted(self, carry, hyper):
+        traces.append(1)
+        return run_chunk(self, carry, hyper)
+
+    monkeypatch.setattr(ToyTrainer, "run_chunk", counted)
+    spec = {"preset": "toy", "seeds": 2, "overrides": {"n_arms": 7}}  # a fresh trainer
+    res = sweep.run_sweep(spec, tmp_path / "t", quiet=True)
+    assert len(traces) == 1  # the primary-metric check's trace is the one that gets compiled
+    timing = json.loads((res.run_dir / "timing.json").read_text())["chunks"]
+    assert len(timing) == 3 and all(0 <= t["host_s"] <= t["seconds"] for t in timing)

@@ -22,6 +22,7 @@ checkpoints are all-gathered and written by process 0 only, so ``--out`` must be
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -44,10 +45,11 @@ from homing_jax.training.sweep_spec import (
     plan,
 )
 
-# In-process caches, so that repeated sweeps (notebooks, resume, tests) do not recompile:
-# (trainer, sharding) -> jitted programs, (trainer, metric) -> primary metric checked.
+# In-process caches, so that repeated sweeps (notebooks, resume, tests) do not recompile or
+# retrace: (trainer, sharding) -> jitted programs; (trainer, metric, sharding, batch size) ->
+# primary metric checked.
 _PROGRAMS: dict[tuple[int, Any], tuple[Trainer, Any, Any]] = {}
-_CHECKED: dict[tuple[int, str], Trainer] = {}
+_CHECKED: dict[tuple[int, str, Any, int], Trainer] = {}
 
 
 def _auto_batch(trainer: Trainer, hyper: Any, n_devices: int) -> int | None:
@@ -107,6 +109,13 @@ def _stack_inputs(group: Group, runs, seed: int) -> tuple[np.ndarray, Any]:
     return keys, hyper
 
 
+def _layout(g: Group, spec: SweepSpec, n_dev: int):
+    max_batch = spec.max_batch
+    if max_batch == "auto":
+        max_batch = _auto_batch(g.trainer, g.hypers[0], n_dev)
+    return _batches(g, spec.seeds, max_batch, n_dev)
+
+
 def _batch_inputs(group: Group, runs, size: int, seed: int, sharding: NamedSharding):
     padded = runs + [runs[-1]] * (size - len(runs))  # pad lanes repeat a real run, then dropped
     keys, hyper = _stack_inputs(group, padded, seed)
@@ -140,26 +149,39 @@ def run_sweep(
     groups, records = plan(spec)
     trainer = groups[0].trainer
     metric = spec.primary_metric or getattr(trainer, "primary_metric", None) or "eval/score"
-    for g in groups:
-        _cached(_CHECKED, (id(g.trainer), metric), lambda g=g: _check_metric(g, metric))
-    store = results.RunStore(Path(out) if out else Path("runs") / spec.name)
-    store.begin(spec.to_dict(), records, spec.seeds, resume=resume)
     devices = list(devices) if devices is not None else jax.devices()
     sharding = NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs"))
+    layouts = [_layout(g, spec, len(devices)) for g in groups]
+    for g, (_, size) in zip(groups, layouts, strict=True):
+        check = functools.partial(_check_metric, g, metric, sharding, size)
+        _cached(_CHECKED, (id(g.trainer), metric, sharding, size), check)
+    store = results.RunStore(Path(out) if out else Path("runs") / spec.name)
+    store.begin(spec.to_dict(), records, spec.seeds, resume=resume)
     budget = [max_chunks if max_chunks is not None else math.inf]
     complete = True
-    for g in groups:
-        complete &= _run_group(g, spec, store, sharding, len(devices), quiet, budget)
+    for g, layout in zip(groups, layouts, strict=True):
+        complete &= _run_group(g, layout, spec, store, sharding, quiet, budget)
         if not complete:
             break
     return store.finish(groups, metric, trainer, complete, quiet=quiet)
 
 
-def _check_metric(g: Group, metric: str) -> Trainer:
-    # Trace (no compile) one run's chunk to learn the metric names before anything is written.
+def _abstract_inputs(g: Group, size: int, sharding: NamedSharding):
+    # (keys, hyper) of a batch as sharded shapes: what _batch_inputs gives, without the data.
+    def sds(x):
+        return jax.ShapeDtypeStruct((size, *x.shape[1:]), x.dtype, sharding=sharding)
+
     keys, hyper = _stack_inputs(g, [(g.config_ids[0], 0)], 0)
-    carry = jax.eval_shape(jax.vmap(g.trainer.init), keys, hyper)
-    _, m = jax.eval_shape(jax.vmap(g.trainer.run_chunk), carry, hyper)
+    return jax.tree.map(sds, keys), jax.tree.map(sds, hyper)
+
+
+def _check_metric(g: Group, metric: str, sharding: NamedSharding, size: int) -> Trainer:
+    # Trace (no compile) the group's programs to learn the metric names before anything is
+    # written. Traced through the jitted programs at the batch's exact shapes and sharding, so
+    # the first real call reuses these traces (tracing a DQN chunk alone takes ~10 s on CPU).
+    init, chunk = _programs(g.trainer, sharding)
+    keys, hyper = _abstract_inputs(g, size, sharding)
+    _, m = chunk.eval_shape(init.eval_shape(keys, hyper), hyper)
     if metric not in m:
         raise KeyError(
             f"primary metric '{metric}' is not among the metrics of {g.trainer.name}: "
@@ -168,12 +190,9 @@ def _check_metric(g: Group, metric: str) -> Trainer:
     return g.trainer  # kept in the cache so that its id stays unique
 
 
-def _run_group(g: Group, spec: SweepSpec, store, sharding, n_dev: int, quiet: bool, budget):
+def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, budget):
     tr = g.trainer
-    max_batch = spec.max_batch
-    if max_batch == "auto":
-        max_batch = _auto_batch(tr, g.hypers[0], n_dev)
-    batches, size = _batches(g, spec.seeds, max_batch, n_dev)
+    batches, size = layout
     done = [store.chunks_done(g.index, b) for b in range(len(batches))]
     bar = ProgressBar(
         len(batches) * tr.n_chunks, f"group {g.index} ({len(batches)}x{size} runs)",
@@ -188,14 +207,14 @@ def _run_group(g: Group, spec: SweepSpec, store, sharding, n_dev: int, quiet: bo
             if done[b] == 0:
                 carry, metrics = init(keys, hyper), {}
             else:
-                template = jax.eval_shape(init, keys, hyper)
+                template = init.eval_shape(keys, hyper)
                 carry_np, metrics = store.load_batch(g.index, b, template)
                 carry = _put(carry_np, sharding)
             for k in range(done[b], tr.n_chunks):
                 if budget[0] <= 0:
                     return False
                 t0 = time.perf_counter()
-                carry, metrics, env_steps = _step(chunk, carry, hyper, metrics, len(runs))
+                carry, metrics, env_steps, wait_s = _step(chunk, carry, hyper, metrics, len(runs))
                 if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
                     host = _get(carry)
                     store.save_batch(g.index, b, host, metrics, k + 1, runs)
@@ -203,7 +222,7 @@ def _run_group(g: Group, spec: SweepSpec, store, sharding, n_dev: int, quiet: bo
                 budget[0] -= 1
                 store.timings.append(
                     {"group": g.index, "batch": b, "chunk": k, "runs": size,
-                     "seconds": time.perf_counter() - t0}
+                     "seconds": (dt := time.perf_counter() - t0), "host_s": dt - wait_s}
                 )  # fmt: skip
                 bar.update(1, env_steps)
         return True
@@ -212,12 +231,16 @@ def _run_group(g: Group, spec: SweepSpec, store, sharding, n_dev: int, quiet: bo
 
 
 def _step(chunk, carry, hyper, metrics: dict, n_real: int):
-    # One compiled chunk; metrics come to the host (this also waits for the device).
+    # One compiled chunk, then its metrics to the host. Also returns the seconds spent
+    # dispatching and waiting for the device: the rest of a chunk step is launcher overhead.
+    t0 = time.perf_counter()
     carry, m = chunk(carry, hyper)
+    jax.block_until_ready(m)
+    wait_s = time.perf_counter() - t0
     m = {name: np.asarray(v) for name, v in _get(m).items()}
     env_steps = _env_steps_delta(m, metrics, n_real)
     metrics = {n: np.concatenate([metrics[n], v], 1) if n in metrics else v for n, v in m.items()}
-    return carry, metrics, env_steps
+    return carry, metrics, env_steps, wait_s
 
 
 def _env_steps_delta(m: dict, previous: dict, n_real: int) -> float:
