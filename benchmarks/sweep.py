@@ -11,7 +11,14 @@ Two ways to train the same runs on the same devices and sharding:
 
 ``overhead = launcher steady chunk time / direct steady chunk time - 1`` (compile excluded on
 both sides: the first chunk of each is left out); the target is < 5% when checkpoints are not
-written every chunk of a tiny program. Prints one JSON object with the device named.
+written every chunk of a tiny program. The two sides take turns ``--rounds`` times, in the
+order launcher, direct, direct, launcher, ... (each compiles once), so that load from other
+processes on a shared machine, and its drift, fall on both; steady times are minima over all
+rounds. ``launcher_host_pct`` is the share of the launcher's steady chunk
+steps spent on the host (metrics to host, checkpoints, bookkeeping: not waiting on the device),
+an overhead figure that such load barely moves. ``total_overhead_pct`` compares the first
+round end to end (planning, tracing, compiling, every chunk, checkpoints and result files
+against tracing, compiling and every chunk). Prints one JSON object with the device named.
 """
 
 from __future__ import annotations
@@ -82,7 +89,7 @@ def _spec(args, overrides: dict) -> dict:
             "checkpoint_every": args.checkpoint_every, "axes": {"grid": {key: values}}}  # fmt: skip
 
 
-def _direct(spec: dict) -> tuple[float, list[float]]:
+def _direct(spec: dict, programs: dict) -> tuple[float, list[float]]:
     groups, _ = sweep.plan(sweep.parse_spec(spec))
     g = groups[0]
     devices = jax.devices()
@@ -90,10 +97,13 @@ def _direct(spec: dict) -> tuple[float, list[float]]:
     sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("runs"))
     batches, size = sweep._batches(g, spec["seeds"], None, len(devices))
     keys, hyper = sweep._batch_inputs(g, batches[0], size, 0, sharding)
-    # Own jit objects (not the launcher's cache), so this side pays its own compile too.
-    init = jax.jit(jax.vmap(g.trainer.init), out_shardings=sharding)
-    chunk = jax.jit(jax.vmap(g.trainer.run_chunk), donate_argnums=0, out_shardings=sharding)
     t0 = time.perf_counter()
+    if not programs:  # own jit objects (not the launcher's cache): this side compiles too
+        programs["init"] = jax.jit(jax.vmap(g.trainer.init), out_shardings=sharding)
+        programs["chunk"] = jax.jit(
+            jax.vmap(g.trainer.run_chunk), donate_argnums=0, out_shardings=sharding
+        )
+    init, chunk = programs["init"], programs["chunk"]
     carry = init(keys, hyper)
     times = []
     for _ in range(g.trainer.n_chunks):
@@ -111,17 +121,27 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=4)
     p.add_argument("--axis", default=None, help="hyper key to vary (default: first *lr* leaf)")
     p.add_argument("--checkpoint-every", type=int, default=1000)
+    p.add_argument("--rounds", type=int, default=2, help="launcher/direct turns (>= 1)")
     p.add_argument("overrides", nargs="*", metavar="key=value")
     args = p.parse_args()
     presets.register_preset("bench_bandit", BanditTrainer, overwrite=True)
     spec = _spec(args, parse_assignments(args.overrides))
-    with tempfile.TemporaryDirectory() as out:
-        t0 = time.perf_counter()
-        res = sweep.run_sweep(spec, Path(out) / "run", quiet=True)
-        total_s = time.perf_counter() - t0
-        timing = json.loads((res.run_dir / "timing.json").read_text())["chunks"]
-    first_direct, direct = _direct(spec)
-    launcher = [t["seconds"] for t in timing[1:]]
+    launcher, host, direct, programs = [], [], [], {}
+    for r in range(args.rounds):
+        if r % 2:  # direct first in odd rounds: a steady drift in load then favours neither
+            first, rest = _direct(spec, programs)
+        with tempfile.TemporaryDirectory() as out:
+            t0 = time.perf_counter()
+            res = sweep.run_sweep(spec, Path(out) / "run", quiet=True)
+            round_s = time.perf_counter() - t0
+            timing = json.loads((res.run_dir / "timing.json").read_text())["chunks"]
+        if r % 2 == 0:
+            first, rest = _direct(spec, programs)
+        launcher += [t["seconds"] for t in timing[1:]]
+        host += [t.get("host_s", math.nan) for t in timing[1:]]
+        direct += rest
+        if r == 0:
+            total_s, first_direct, direct_total_s = round_s, first, first + sum(rest)
     n_runs = args.configs * args.seeds
     # Min over chunks: the machine is shared and noise only ever adds time.
     steady = min(launcher) if launcher else float("nan")
@@ -131,14 +151,22 @@ def main() -> None:
         "benchmark": "sweep", "device": str(jax.devices()[0]), "n_devices": len(jax.devices()),
         "preset": args.preset, "overrides": args.overrides, "configs": args.configs,
         "seeds": args.seeds, "batch": n_runs, "chunks": n_steps,
-        "checkpoint_every": args.checkpoint_every,
+        "checkpoint_every": args.checkpoint_every, "rounds": args.rounds,
         "compile_plus_first_chunk_s": round(first_direct, 3),
         "launcher_total_s": round(total_s, 3),
+        "direct_total_s": round(direct_total_s, 3),
+        "total_overhead_pct": round(100 * (total_s / direct_total_s - 1), 2),
         "launcher_steady_chunk_s": round(steady, 5),
         "direct_steady_chunk_s": round(steady_direct, 5),
         "launcher_median_chunk_s": round(statistics.median(launcher or [math.nan]), 5),
         "direct_median_chunk_s": round(statistics.median(direct or [math.nan]), 5),
         "overhead_pct": round(100 * (steady / steady_direct - 1), 2),
+        "median_overhead_pct": round(
+            100 * (statistics.median(launcher) / statistics.median(direct) - 1), 2
+        ) if launcher and direct else math.nan,
+        "launcher_host_pct": round(100 * sum(host) / sum(launcher), 3) if launcher else math.nan,
+        "launcher_chunk_s": [round(x, 4) for x in launcher],
+        "direct_chunk_s": [round(x, 4) for x in direct],
         "runs_per_hour_total": round(n_runs * 3600 / total_s, 1),
         "runs_per_hour_steady": round(n_runs * 3600 / (steady * n_steps), 1),
     }, indent=1))  # fmt: skip
