@@ -210,37 +210,62 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                 template = init.eval_shape(keys, hyper)
                 carry_np, metrics = store.load_batch(g.index, b, template)
                 carry = _put(carry_np, sharding)
+            flight = _InFlight(g.index, b, size, len(runs), metrics, store, bar)
             for k in range(done[b], tr.n_chunks):
                 if budget[0] <= 0:
+                    flight.collect()
                     return False
-                t0 = time.perf_counter()
-                carry, metrics, env_steps, wait_s = _step(chunk, carry, hyper, metrics, len(runs))
-                if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
-                    host = _get(carry)
-                    store.save_batch(g.index, b, host, metrics, k + 1, runs)
-                    store.save_learner(g.index, b, k + 1, tr.learner_state(host), runs)
+                # dispatch chunk k first, then pull chunk k-1's metrics while it runs: the
+                # launcher's host work overlaps the device instead of idling it
+                carry, m = chunk(carry, hyper)
+                flight.collect()
+                flight.push(k, m)
                 budget[0] -= 1
-                store.timings.append(
-                    {"group": g.index, "batch": b, "chunk": k, "runs": size,
-                     "seconds": (dt := time.perf_counter() - t0), "host_s": dt - wait_s}
-                )  # fmt: skip
-                bar.update(1, env_steps)
+                if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
+                    flight.collect()  # the carry is donated to the next chunk: save it first
+                    host = _get(carry)
+                    store.save_batch(g.index, b, host, flight.metrics, k + 1, runs)
+                    store.save_learner(g.index, b, k + 1, tr.learner_state(host), runs)
         return True
     finally:
         bar.close()
 
 
-def _step(chunk, carry, hyper, metrics: dict, n_real: int):
-    # One compiled chunk, then its metrics to the host. Also returns the seconds spent
-    # dispatching and waiting for the device: the rest of a chunk step is launcher overhead.
-    t0 = time.perf_counter()
-    carry, m = chunk(carry, hyper)
-    jax.block_until_ready(m)
-    wait_s = time.perf_counter() - t0
-    m = {name: np.asarray(v) for name, v in _get(m).items()}
-    env_steps = _env_steps_delta(m, metrics, n_real)
-    metrics = {n: np.concatenate([metrics[n], v], 1) if n in metrics else v for n, v in m.items()}
-    return carry, metrics, env_steps, wait_s
+class _InFlight:
+    """The one chunk whose metrics are still on the device, and the batch's host metrics.
+
+    ``collect`` waits for them, appends them to ``metrics``, advances the progress bar and
+    records the chunk's period (time since the previous chunk's metrics arrived) and the
+    launcher's host time in it (the period minus the wait for the device) in ``timing.json``.
+    """
+
+    def __init__(self, group: int, batch: int, size: int, n_real: int, metrics, store, bar):
+        self.group, self.batch, self.size, self.n_real = group, batch, size, n_real
+        self.metrics, self.store, self.bar = metrics, store, bar
+        self.pending: tuple[int, dict] | None = None
+        self.last = time.perf_counter()
+
+    def push(self, k: int, m: dict) -> None:
+        self.pending = (k, m)
+
+    def collect(self) -> None:
+        if self.pending is None:
+            return
+        (k, m), self.pending = self.pending, None
+        t0 = time.perf_counter()
+        jax.block_until_ready(m)
+        wait_s = time.perf_counter() - t0
+        m = {name: np.asarray(v) for name, v in _get(m).items()}
+        env_steps = _env_steps_delta(m, self.metrics, self.n_real)
+        old = self.metrics
+        self.metrics = {n: np.concatenate([old[n], v], 1) if n in old else v for n, v in m.items()}
+        now = time.perf_counter()
+        dt, self.last = now - self.last, now
+        self.store.timings.append(
+            {"group": self.group, "batch": self.batch, "chunk": k, "runs": self.size,
+             "seconds": dt, "host_s": max(0.0, dt - wait_s)}
+        )  # fmt: skip
+        self.bar.update(1, env_steps)
 
 
 def _env_steps_delta(m: dict, previous: dict, n_real: int) -> float:
