@@ -145,6 +145,7 @@ def _cmd_rollout(args) -> int:
     agent_steps = args.n_envs * args.steps
     m = {k: np.asarray(v) for k, v in tss.metrics.items()}
     episodes = float(m["episode_done"].sum())
+    real = ~(np.asarray(tss.first) & ~np.asarray(tss.done))
     summary = {
         "scene": args.scene,
         "device": str(jax.devices()[0]),
@@ -156,7 +157,8 @@ def _cmd_rollout(args) -> int:
         "episodes": int(episodes),
         "success_rate": float(m["success"].sum() / max(episodes, 1)),
         "collision_rate": float(m["collision"].sum() / max(episodes, 1)),
-        "mean_reward": float(np.asarray(tss.reward).mean()),
+        # a next_step autoreset call (first & ~done) is no transition: its reward is no sample
+        "mean_reward": float(np.asarray(tss.reward)[real].mean()) if real.any() else 0.0,
     }
     print(json.dumps(summary, indent=1))
     out_dir = Path(args.out)
@@ -168,6 +170,7 @@ def _cmd_rollout(args) -> int:
         np.asarray(poses),
         np.asarray(tss.done),
         title=f"random policy in {args.scene}",
+        first=np.asarray(tss.first),
     )
     print(f"wrote {png}")
     return 0

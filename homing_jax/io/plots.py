@@ -40,15 +40,25 @@ def scene_patches(ax, mj_model, info) -> None:
 
 
 def plot_trajectories(
-    path: str | Path, scene, poses: np.ndarray, done: np.ndarray, title: str = ""
+    path: str | Path,
+    scene,
+    poses: np.ndarray,
+    done: np.ndarray,
+    title: str = "",
+    first: np.ndarray | None = None,
 ) -> Path:
     """Top-down map of the scene with robot paths.
 
     Args:
         path: output PNG.
         scene: a loaded :class:`~homing_jax.sim.scene.Scene`.
-        poses: ``[T + 1, n, 3]`` poses; ``done``: ``[T, n]`` episode ends (paths break there).
+        poses: ``[T + 1, n, 3]`` poses (``poses[j + 1]`` after step ``j``).
+        done: ``[T, n]`` episode ends; without ``first`` the paths break after them (a
+            ``same_step`` autoreset: the ending step already returns the new episode's pose).
         title: figure title.
+        first: ``[T, n]`` ``Timestep.first`` of the steps; when given, paths break where a new
+            episode starts (a ``next_step`` autoreset keeps the last pose of an episode and
+            starts the next one on the following call).
     """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
@@ -57,7 +67,8 @@ def plot_trajectories(
     colors = plt.cm.viridis(np.linspace(0, 1, max(n, 2)))
     for i in range(min(n, 16)):
         seg_start = 0
-        ends = list(np.nonzero(done[:, i])[0] + 1) + [poses.shape[0] - 1]
+        breaks = first if first is not None else done
+        ends = list(np.nonzero(breaks[:, i])[0] + 1) + [poses.shape[0]]
         for e in ends:
             ax.plot(poses[seg_start:e, i, 0], poses[seg_start:e, i, 1], color=colors[i], lw=1)
             seg_start = e
