@@ -42,7 +42,7 @@ from homing_jax.training.loop import Trainer
 
 PRESET_MODULES: tuple[str, ...] = (
     "homing_jax.training.facing",
-    "homing_jax.training.dqn_homing",
+    "homing_jax.training.dqn_presets",
 )
 """Modules imported (when present) before the preset registry is read; they register theirs."""
 
