@@ -3,6 +3,7 @@
 #   bash benchmarks/run_gpu.sh sensors OUT_DIR   # render + DSOM-Q
 #   bash benchmarks/run_gpu.sh dqn OUT_DIR       # DQN throughput + time to 95 % in room8
 #   bash benchmarks/run_gpu.sh all OUT_DIR       # both, trimmed to one call
+#   bash benchmarks/run_gpu.sh study OUT_DIR     # the procedural-room DQN study (train/run_dqn_gpu.py)
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
 set -u
 part=${1:?part}; out=${2:?out dir}
@@ -36,6 +37,16 @@ case $part in
     ;;
   dqn)
     run dqn 200 benchmarks/dqn.py --n-envs 256 1024 4096 --batch-sizes 32 256
-    run dqn_skill 330 benchmarks/dqn.py --time-to-skill --n-envs 1024 --target 0.95 --budget-s 280
+    run dqn_skill_cnn 230 benchmarks/dqn.py --time-to-skill --n-envs 1024 --batch-sizes 256 \
+      --updates-per-step 4 --target 0.95 --budget-s 190
+    run dqn_skill_mlp 150 benchmarks/dqn.py --time-to-skill --obs lidar --network mlp \
+      --n-envs 1024 --batch-sizes 256 --updates-per-step 4 --budget-s 100
+    ;;
+  study)
+    echo "== study" >&2
+    timeout 560 python3 train/run_dqn_gpu.py --stages layouts --obs lidar --n-envs 1024 \
+      --updates-per-step 4 --target 1.01 --budget-s 380 --total-s 550 --out "$out/layouts" \
+      > "$out/study.log" 2>&1
+    tail -n 8 "$out/study.log"
     ;;
 esac
