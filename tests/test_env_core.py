@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from sensor_helpers import jit_quick
 
 N, T = 3, 6
 
@@ -28,7 +29,7 @@ def rollout(homing_env):
         _, tss = jax.lax.scan(body, state, (jax.random.split(key, T), actions))
         return ts0, tss
 
-    fn = jax.jit(run, static_argnums=4)
+    fn = jit_quick(run, static_argnums=4)
     return env, hyper, model, fn
 
 
@@ -61,11 +62,19 @@ def test_same_key_reproduces_and_no_recompile(rollout):
 
 
 @pytest.fixture(scope="module")
+def reset(homing_env):
+    """One compiled reset for the single-env tests below. Their envs differ from
+    ``homing_env`` only in ``max_steps`` and ``autoreset``, which reset never reads; and its
+    state is committed to a device, as a stepped one is, so each jitted step compiles once."""
+    return jit_quick(homing_env.reset)
+
+
+@pytest.fixture(scope="module")
 def short_env(homing_env):
     from homing_jax.tasks.homing import HomingStatic, HomingTask
 
     env = HomingTask(homing_env.scene, HomingStatic(max_steps=3, reward="simple"))
-    return env, jax.jit(env.step)
+    return env, jit_quick(env.step)
 
 
 def _leaves_equal(a, b):
@@ -73,12 +82,12 @@ def _leaves_equal(a, b):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_truncation_and_next_step_autoreset(short_env):
+def test_truncation_and_next_step_autoreset(short_env, reset):
     env, step = short_env
     assert env.static.autoreset == "next_step"
     hyper = env.default_hyper().replace(speed_m_s=0.0)  # turn in place: never terminal
     model = env.scene.mjx_model
-    state, ts = env.reset(jax.random.PRNGKey(0), hyper, model)
+    state, ts = reset(jax.random.PRNGKey(0), hyper, model)
     assert bool(ts.first) and not bool(state.done)
     for i in range(2):
         state, ts = step(jax.random.PRNGKey(i), state, jnp.int32(2), hyper, model)
@@ -106,15 +115,15 @@ def test_truncation_and_next_step_autoreset(short_env):
     assert not bool(t_c.first) and int(s_c.step) == 1 and float(t_c.reward) == -1.0
 
 
-def test_truncation_and_same_step_autoreset(homing_env):
+def test_truncation_and_same_step_autoreset(homing_env, reset):
     from homing_jax.tasks.homing import HomingStatic, HomingTask
 
     static = HomingStatic(max_steps=3, reward="simple", autoreset="same_step")
     env = HomingTask(homing_env.scene, static)
-    step = jax.jit(env.step)
+    step = jit_quick(env.step)
     hyper = env.default_hyper().replace(speed_m_s=0.0)
     model = env.scene.mjx_model
-    state, _ = env.reset(jax.random.PRNGKey(0), hyper, model)
+    state, _ = reset(jax.random.PRNGKey(0), hyper, model)
     for i in range(2):
         state, ts = step(jax.random.PRNGKey(i), state, jnp.int32(2), hyper, model)
         assert not bool(ts.done) and int(state.step) == i + 1
@@ -128,7 +137,7 @@ def test_truncation_and_same_step_autoreset(homing_env):
     np.testing.assert_allclose(np.asarray(ts.obs), fresh, rtol=1e-6)
 
 
-def test_collision_terminates_with_penalty(short_env):
+def test_collision_terminates_with_penalty(short_env, reset):
     from mujoco import mjx
 
     from homing_jax.sim.robot import set_pose
@@ -136,9 +145,14 @@ def test_collision_terminates_with_penalty(short_env):
     env, step = short_env
     hyper = env.default_hyper()
     model = env.scene.mjx_model
-    state, _ = env.reset(jax.random.PRNGKey(0), hyper, model)
-    d = set_pose(state.data, env.info, jnp.float32(3.7), jnp.float32(0.0), jnp.float32(0.0), 0.0)
-    state = state.replace(data=mjx.kinematics(model, d))
+    state, _ = reset(jax.random.PRNGKey(0), hyper, model)
+
+    @jit_quick
+    def place(data):
+        d = set_pose(data, env.info, jnp.float32(3.7), jnp.float32(0.0), jnp.float32(0.0), 0.0)
+        return mjx.kinematics(model, d)
+
+    state = state.replace(data=place(state.data))
     state, ts = step(jax.random.PRNGKey(0), state, jnp.int32(2), hyper, model)
     assert bool(ts.terminated) and not bool(ts.truncated)
     assert float(ts.metrics["collision"]) == 1.0 and float(ts.reward) == -100.0
