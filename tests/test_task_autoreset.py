@@ -6,14 +6,17 @@ sides of a ``jnp.where`` run, so each trace is one render of every env per call.
 """
 
 import collections
+import types
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from mujoco import mjx
+from sensor_helpers import jit_quick
 
 from homing_jax.sensors import camera, lidar, observation
+from homing_jax.sim import robot
 from homing_jax.tasks import core, facing, homing
 
 N = 2
@@ -39,6 +42,10 @@ def counts(monkeypatch):
             monkeypatch.setattr(mod, "scan", counting("scan", mod.scan))
     for mod in (core, facing):
         monkeypatch.setattr(mod, "drive", counting("drive", mod.drive))
+    # Only the counts matter here: drive runs its own code, but MJX's physics step is the
+    # identity. Tracing the solver's substep loop is most of these tests' time (7 of 8 s for
+    # a facing step) and holds no sensor call.
+    monkeypatch.setattr(robot, "mjx", types.SimpleNamespace(step=lambda model, data: data))
     return c
 
 
@@ -94,25 +101,32 @@ def test_facing_defaults_to_same_step():
 
 def test_one_frame_feeds_obs_and_reward(room8):
     """The shared render gives the frame of ``sensors.observation`` and the reward's readings."""
-    from homing_jax.sim import robot
-
     env = homing.HomingTask(room8, homing.HomingStatic(obs="camera_lidar", image_px=16))
     hyper, model = env.default_hyper(), env.scene.mjx_model
-    state, _ = env.reset(jax.random.PRNGKey(1), hyper, model)
+
+    @jit_quick  # one compile for every yaw: a loop over single-robot probes
+    def probe(key, yaws):
+        state, _ = env.reset(key, hyper, model)
+
+        def at(yaw):
+            xy = robot.pose(state.data, env.info)[:2]
+            d = robot.set_pose(state.data, env.info, xy[0], xy[1], yaw, 0.0)
+            data = mjx.kinematics(model, d)
+            sensed = env.sense(None, model, data, state.task, hyper)
+            frame = observation.observe(env.observer, model, data)
+            img = camera.render(env.camera, model, data)
+            return sensed, frame, img.target, lidar.scan(env.lidar, model, data)
+
+        return jax.lax.map(at, yaws)
+
+    yaws = jnp.asarray(np.linspace(-np.pi, np.pi, 8, endpoint=False), jnp.float32)
+    sensed, frames, targets, scans = jax.tree.map(np.asarray, probe(jax.random.PRNGKey(1), yaws))
     seen = []
-    for yaw in np.linspace(-np.pi, np.pi, 8, endpoint=False):  # facing the target at some yaw
-        xy = robot.pose(state.data, env.info)[:2]
-        d = robot.set_pose(state.data, env.info, xy[0], xy[1], jnp.float32(yaw), 0.0)
-        data = mjx.kinematics(model, d)
-        sensed = jax.jit(env.sense)(None, model, data, state.task, hyper)
-        frame = np.asarray(observation.observe(env.observer, model, data))
-        np.testing.assert_array_equal(np.asarray(sensed.obs), np.roll(frame, 1, axis=0))
-        img = camera.render(env.camera, model, data)
-        in_sight = bool(sensed.readings.in_sight)
-        assert in_sight == bool(np.asarray(img.target).any())
-        assert in_sight == bool((np.asarray(sensed.obs)[1:] == 255).any())
-        np.testing.assert_array_equal(
-            np.asarray(sensed.readings.lidar_m), np.asarray(lidar.scan(env.lidar, model, data))
-        )
+    for i in range(len(yaws)):  # facing the target at some yaw
+        np.testing.assert_array_equal(sensed.obs[i], np.roll(frames[i], 1, axis=0))
+        in_sight = bool(sensed.readings.in_sight[i])
+        assert in_sight == bool(targets[i].any())
+        assert in_sight == bool((sensed.obs[i][1:] == 255).any())
+        np.testing.assert_array_equal(sensed.readings.lidar_m[i], scans[i])
         seen.append(in_sight)
     assert any(seen) and not all(seen)
