@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from mujoco import mjx
+from sensor_helpers import jit_quick
 
 from homing_jax.learners import exploration as ex
 from homing_jax.sensors.camera import CameraStatic, make_camera, render
@@ -24,10 +25,32 @@ def env():
     return make_homing(SCENE, obs="lidar", reward="simple", image_px=16, max_steps=20)
 
 
+_SAMPLERS = {}
+
+
 def _sample(env, static, key, n=None):
-    if n is None:
-        return jax.jit(lambda k: lay.sample_layout(k, env.scene, static))(key)
-    return jax.jit(lambda k: lay.sample_layouts(k, env.scene, static, n))(key)
+    """Sample with one compiled sampler per ``(env, static, n)``, shared by the tests."""
+    fn = _SAMPLERS.get((env, static, n))
+    if fn is None:
+        if n is None:
+            fn = jax.jit(lambda k: lay.sample_layout(k, env.scene, static))
+        else:
+            fn = jax.jit(lambda k: lay.sample_layouts(k, env.scene, static, n))
+        _SAMPLERS[env, static, n] = fn
+    return fn(key)
+
+
+def _committed(model):
+    """``model`` with every array committed to the device, like ``scene.mjx_model``: layout
+    models hold a few uncommitted arrays, and jit compiles again for a committed/uncommitted
+    mix it has not seen."""
+    return jax.device_put(model, jax.devices()[0])
+
+
+@pytest.fixture(scope="module")
+def reset(env):
+    """One compiled vmapped reset (keys batched, the model shared) for the render tests."""
+    return jit_quick(jax.vmap(env.reset, (0, None, None)))
 
 
 def test_two_layouts_differ_and_keep_shapes(env):
@@ -45,15 +68,16 @@ def test_two_layouts_differ_and_keep_shapes(env):
     np.testing.assert_allclose(a.geom_pos[walls], m.geom_pos[walls])
 
 
-def test_layout_model_renders_like_the_scene(env):
+def test_layout_model_renders_like_the_scene(env, reset):
     st = lay.LayoutStatic()
     cam = make_camera(env.scene, CameraStatic(width=12, height=12))
-    data = jax.vmap(env.reset, (0, None, None))(
+    data = reset(
         jax.random.split(jax.random.PRNGKey(3), 2), env.default_hyper(), env.scene.mjx_model
     )[0].data
-    base = lay.layout_model(env.scene, st)
-    f = jax.jit(jax.vmap(lambda m, d: render(cam, m, d).grey, (None, 0)))
+    base = _committed(lay.layout_model(env.scene, st))
+    f = jit_quick(jax.vmap(lambda m, d: render(cam, m, d).grey, (None, 0)))
     np.testing.assert_allclose(f(base, data), f(env.scene.mjx_model, data), atol=1e-6)
+    assert f._cache_size() == 1
 
 
 def test_removed_partition_is_not_hit_nor_collided(env):
@@ -63,11 +87,11 @@ def test_removed_partition_is_not_hit_nor_collided(env):
     assert bool(jnp.all(fields.removed))
     parts = set(lay.partition_geoms(env.scene, st))
     base = lay.layout_model(env.scene, st)
-    removed_model = lay.apply_layout(base, fields)
+    removed_model = _committed(lay.apply_layout(base, fields))
     info, hyper = env.info, env.default_hyper()
     cam = make_camera(env.scene, CameraStatic(width=16, height=16))
 
-    @jax.jit
+    @jit_quick
     def probe(model, x, y, yaw):
         data = robot.set_pose(env._data0, info, x, y, yaw, jnp.float32(0.0))
         data = mjx.kinematics(model, data)
@@ -88,6 +112,7 @@ def test_removed_partition_is_not_hit_nor_collided(env):
     assert not parts & set(np.asarray(g1).tolist())
     assert not parts & set(np.asarray(seg1).ravel().tolist())
     assert not bool(probe(removed_model, *on)[2])
+    assert probe._cache_size() == 1  # the scene and the layout model share one program
 
 
 def test_spawn_points_are_never_inside_an_obstacle(env):
@@ -106,14 +131,16 @@ def test_spawn_points_are_never_inside_an_obstacle(env):
         assert d.min() > env.default_hyper().target_radius_m
 
 
-def test_column_fast_path_stays_exact_on_layouts(env):
+def test_column_fast_path_stays_exact_on_layouts(env, reset):
     st = lay.LayoutStatic()
     fields, _ = _sample(env, st, jax.random.PRNGKey(5))
-    model = lay.apply_layout(lay.layout_model(env.scene, st), fields)
+    model = _committed(lay.apply_layout(lay.layout_model(env.scene, st), fields))
     fast = make_camera(env.scene, CameraStatic(width=12, height=12))
     slow = make_camera(env.scene, CameraStatic(width=12, height=12, fast=False))
-    data = env.reset(jax.random.PRNGKey(2), env.default_hyper(), model)[0].data
-    a, b = jax.jit(lambda m, d: (render(fast, m, d), render(slow, m, d)))(model, data)
+    # the batched reset with the one key PRNGKey(2): that key's single-env reset
+    data = reset(jax.random.PRNGKey(2)[None], env.default_hyper(), model)[0].data
+    data = jax.tree.map(lambda x: x[0], data)
+    a, b = jit_quick(lambda m, d: (render(fast, m, d), render(slow, m, d)))(model, data)
     np.testing.assert_array_equal(a.seg, b.seg)
     np.testing.assert_allclose(a.depth, b.depth, rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(a.grey, b.grey, atol=1e-4)
@@ -124,7 +151,7 @@ def test_vmapped_step_over_layouts_compiles_once(env):
     base = lay.layout_model(env.scene, st)
     hyper, n = env.default_hyper(), 4
 
-    @jax.jit
+    @jit_quick
     def reset_and_step(key, fields):
         model = lay.apply_layout(base, fields)
         axes = lay.model_axes(model)
@@ -171,9 +198,9 @@ def test_trainer_with_layouts_runs_a_chunk():
     )
     tr = DQNHomingTrainer(static)
     hyper = as_arrays(tr.default_hyper())
-    carry = tr.init(jax.random.PRNGKey(0), hyper)
+    carry = jit_quick(tr.init)(jax.random.PRNGKey(0), hyper)  # compiled: not op by op
     assert carry.layout.geom_pos.shape[0] == 4
-    carry, m = jax.jit(tr.run_chunk)(carry, hyper)
+    carry, m = jit_quick(tr.run_chunk)(carry, hyper)  # a 10-move chunk: cheap to run
     for k, v in m.items():
         assert np.isfinite(np.asarray(v)).all(), k
     assert float(m["env_steps"][0]) == 40.0 and float(m["updates"][0]) > 0
