@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from sensor_helpers import jit_quick
 
 from homing_jax.learners.dsom import DSOMStatic
 from homing_jax.learners.dsom_q import DSOMQStatic
@@ -98,7 +99,7 @@ def mjx_episodes(task):
         return out
 
     starts = jnp.deg2rad(jnp.array([14.0, -12.0]))
-    return starts, jax.tree.map(np.asarray, jax.jit(jax.vmap(episode))(starts))
+    return starts, jax.tree.map(np.asarray, jit_quick(jax.vmap(episode))(starts))
 
 
 def test_turns_calibrated(mjx_episodes):
@@ -139,8 +140,9 @@ def test_trainer_chunk_shapes_and_seeds(tiny_trainers, regime):
     tr = tiny_trainers[regime]
     hyper = as_arrays(T.scenario_hyper("dev", 0.1, 0.01, n_b=20.0))
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
-    carry = jax.jit(jax.vmap(tr.init, (0, None)))(keys, hyper)
-    carry, m = jax.jit(jax.vmap(tr.run_chunk, (0, None)))(carry, hyper)
+    carry = jit_quick(jax.vmap(tr.init, (0, None)))(keys, hyper)
+    run_chunk = jit_quick(jax.vmap(tr.run_chunk, (0, None)))  # one compile for both chunks
+    carry, m = run_chunk(carry, hyper)
     expected = {"eval/score", "eval/success", "eval/reward_per_move", "eval/success_unique",
                 "iteration", "train/td_abs", "train/reward", "train/num_allowed"}  # fmt: skip
     assert set(m) == expected
@@ -150,7 +152,8 @@ def test_trainer_chunk_shapes_and_seeds(tiny_trainers, regime):
     assert np.all(np.asarray(m["iteration"]) == 20)
     w = np.asarray(tr.learner_state(carry).dsom.weights)
     assert not np.allclose(w[0], w[1])  # vmapped seeds differ
-    carry, m = jax.jit(jax.vmap(tr.run_chunk, (0, None)))(carry, hyper)
+    carry, m = run_chunk(carry, hyper)
+    assert run_chunk._cache_size() == 1
     assert np.all(np.asarray(m["train/num_allowed"]) == 5)  # grown at n_b = 20
 
 
