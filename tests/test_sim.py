@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from mujoco import mjx
+from sensor_helpers import jit_quick
 
 from homing_jax.sim.robot import DriveHyper, DriveStatic, drive, pose, set_pose
 from homing_jax.sim.scene import SceneError, list_scenes, load_scene
@@ -37,7 +38,7 @@ def drive_fn(room8):
     m, info = room8.mjx_model, room8.info
     st = DriveStatic(substeps=25)
 
-    @jax.jit
+    @jit_quick  # four moves per call: the compile is what costs
     def run(key, x, y, yaw, v, w, n_moves):
         d = set_pose(mjx.make_data(m), info, x, y, yaw, jnp.float32(0.0))
         d = mjx.kinematics(m, d)
