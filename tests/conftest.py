@@ -1,9 +1,22 @@
 """Test setup: CPU only, shared compiled functions."""
 
 import os
+from importlib.metadata import version
+
+
+def _xla_flags() -> str:
+    flags = ["--xla_force_host_platform_device_count=4"]
+    # XLA:CPU's older (LLVM IR) fusion emitters compile the MJX programs of these tests about
+    # a third faster than the default MLIR emitters (a chunk of the DQN homing trainer: 19 s
+    # against 29 s on 2 cores) and run them about as fast. A jaxlib without the flag would
+    # abort on it, so it is passed only to the pinned series.
+    if version("jaxlib").startswith("0.10."):
+        flags.append("--xla_cpu_use_fusion_emitters=false")
+    return " ".join(flags)
+
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
+os.environ.setdefault("XLA_FLAGS", _xla_flags())
 
 import pytest  # noqa: E402
 
