@@ -99,7 +99,10 @@ def mjx_episodes(task):
         return out
 
     starts = jnp.deg2rad(jnp.array([14.0, -12.0]))
-    return starts, jax.tree.map(np.asarray, jit_quick(jax.vmap(episode))(starts))
+    # lax.map, not vmap: the same episodes, and batching the solver's nested loops would
+    # double the trace time
+    run = jit_quick(lambda s: jax.lax.map(episode, s))
+    return starts, jax.tree.map(np.asarray, run(starts))
 
 
 def test_turns_calibrated(mjx_episodes):
