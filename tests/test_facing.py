@@ -16,6 +16,9 @@ from homing_jax.training.facing_data import CACHE_DIR, collect_samples_table
 from homing_jax.training.loop import as_arrays
 
 NOISE_FREE = F.FacingHyper(drive=DriveHyper())
+# The table-based protocol compiled, not run op by op (the policy is a static argument)
+evaluate = jit_quick(E.evaluate, static_argnums=1)
+episode_from = jit_quick(E.episode_from, static_argnums=1)
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +64,8 @@ def test_table_geometry(table):
 def test_rule3_scores_deterministic_and_by_hand(table):
     key = jax.random.PRNGKey(0)
     policy = E.rule_policy(3)
-    m1 = E.evaluate(key, policy, table, NOISE_FREE)
-    m2 = E.evaluate(jax.random.PRNGKey(5), policy, table, NOISE_FREE)
+    m1 = evaluate(key, policy, table, NOISE_FREE)
+    m2 = evaluate(jax.random.PRNGKey(5), policy, table, NOISE_FREE)
     np.testing.assert_array_equal(np.asarray(m1["per_start"]), np.asarray(m2["per_start"]))
     # By hand, 34-degree turns and a +-3.3 degree window: 0 and +-2 stop at once; +-30 land at
     # -+4 and bounce back and forth. At +-35 the stripes see no blue, so the blind action (turn
@@ -72,7 +75,7 @@ def test_rule3_scores_deterministic_and_by_hand(table):
     won = set(starts[np.asarray(m1["per_start"]) > 0].tolist())
     assert won == {0.0, 2.0, -2.0, 35.0, -90.0}
     assert float(m1["success"]) == pytest.approx(6 / 42)
-    r, moves = E.episode_from(key, policy, table, NOISE_FREE, jnp.deg2rad(35.0))
+    r, moves = episode_from(key, policy, table, NOISE_FREE, jnp.deg2rad(35.0))
     assert float(r) == 1.0 and int(moves) == 2
 
 
@@ -120,7 +123,7 @@ def test_table_matches_mjx(table, mjx_episodes):
     np.testing.assert_allclose(from_table, obs, atol=0.03)
     policy = E.rule_policy(5, slow_below=0.7)
     for i, y0 in enumerate(np.asarray(starts)):
-        r, moves = E.episode_from(jax.random.PRNGKey(0), policy, table, NOISE_FREE, y0)
+        r, moves = episode_from(jax.random.PRNGKey(0), policy, table, NOISE_FREE, y0)
         first = np.flatnonzero(rewards[i] > 0)
         assert float(r) == float(first.size > 0)
         if first.size:
