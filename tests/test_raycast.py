@@ -299,17 +299,18 @@ def test_grid_lit_matches_grid_hits():
     light = np.array([0.3, 0.2, -1.0], np.float32)
     light /= np.linalg.norm(light)
     mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+
+    def run(origin, hdir, vs):
+        return cast_grid(spec, mx, dx, origin, hdir, vs), cast_grid_lit(
+            spec, mx, dx, origin, hdir, vs, light
+        )
+
+    compiled = None  # one program for both origins (same shapes)
     for origin in (np.array([0.3, -0.2, 0.3], np.float32), np.array([-0.4, 0.5, 0.05], np.float32)):
         hdir, vs, _ = _grid_rays(rng, origin)
-
-        def run(origin, hdir, vs):
-            return cast_grid(spec, mx, dx, origin, hdir, vs), cast_grid_lit(
-                spec, mx, dx, origin, hdir, vs, light
-            )
-
-        h, (t, g, lam) = jax.tree.map(
-            np.asarray, quick_compile(run, origin, hdir, vs)(origin, hdir, vs)
-        )
+        if compiled is None:
+            compiled = quick_compile(run, origin, hdir, vs)
+        h, (t, g, lam) = jax.tree.map(np.asarray, compiled(origin, hdir, vs))
         np.testing.assert_array_equal(g, h.geom)
         np.testing.assert_allclose(t, h.dist, rtol=1e-6)
         want = np.maximum(0.0, -(h.normal @ light))
