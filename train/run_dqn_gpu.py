@@ -25,6 +25,10 @@ excluded). ``--total-s`` guards the whole run (stages are cut or skipped, keepin
         --set n_episodes=300 --total-s 3000 --out results/dqn_gpu_cpu   # CPU smoke run
     python train/run_dqn_gpu.py --plot-only results/dqn_gpu/summary.json
 
+``--obs``: ``lidar`` (MLP), ``lidar_pose`` (MLP; ``lidar`` plus the odometry pose, so a fixed
+room's routes around partitions can be learned), ``state`` (MLP) or ``camera_lidar`` (CNN,
+stack 4); see ``homing_jax/tasks/homing.py``.
+
 ``--set [STAGE:]KEY=VALUE`` passes overrides to ``presets.resolve`` (static fields such as
 ``replay_size`` or dotted hyper keys such as ``dqn.gamma``), for all stages or one. The
 periodic greedy test runs in the stage's training scene (for ``layouts``: the fixed
@@ -55,7 +59,7 @@ STAGES = {  # stage -> (training scene, extra static overrides)
     "partitions": ("room10_partitions", {}),
     "layouts": ("room10_partitions", {"layouts": True}),
 }
-NETWORK = {"state": "mlp", "lidar": "mlp", "camera_lidar": "nature_cnn"}
+NETWORK = {"state": "mlp", "lidar": "mlp", "lidar_pose": "mlp", "camera_lidar": "nature_cnn"}
 REPORT = {"report room8": 1.0, "report partitions retrain": 0.63,
           "report room8 model in partitions": 0.52}  # fmt: skip
 LEVELS = (0.95, 0.99)

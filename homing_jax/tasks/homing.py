@@ -12,6 +12,13 @@ Observation modes (static ``obs``):
   * ``"lidar"``: float ``[n_beams + 5]``: the report's 84-beam lidar (full circle, 3.5 m range,
     10 m beyond, 0.1 m rounding) divided by 10, then the ``state`` vector (a lidar alone cannot
     see the green target): the MLP head's input.
+  * ``"lidar_pose"``: float ``[n_beams + 9]``: the ``lidar`` vector, then the robot's odometry
+    pose ``[x/5, y/5, cos yaw, sin yaw]`` (world frame, metres, read from the MJX free joint:
+    exact, drift-free odometry). A TurtleBot3 has wheel odometry, so this is privileged like the
+    ``state`` vector. With it an MLP can tell *where* in a fixed room it is and learn routes
+    around partitions, which a reactive lidar + target policy cannot (same state, different
+    side of a wall). Only meaningful in the frame of the training room: other scenes put their
+    origin elsewhere.
   * ``"camera_lidar"``: the report's uint8 85x84 frame from ``sensors.observation`` (grey image,
     target pixels 255, lidar row in 0.1 m units) with the lidar row moved to **row 0 (top)**:
     the Nature CNN's first conv (8x8, stride 4, VALID) covers rows 0..83 of 85 rows, so a
@@ -169,6 +176,16 @@ def _sense_lidar(task_obj, key, model, data, task, hyper) -> Sensed:
     return Sensed(obs, HomingReadings(_in_fov(task_obj, data, task), ranges))
 
 
+def _pose_vector(task_obj, data):
+    p = robot.pose(data, task_obj.info)
+    return jnp.stack([p[0] / 5.0, p[1] / 5.0, jnp.cos(p[2]), jnp.sin(p[2])])
+
+
+def _sense_lidar_pose(task_obj, key, model, data, task, hyper) -> Sensed:
+    sensed = _sense_lidar(task_obj, key, model, data, task, hyper)
+    return sensed.replace(obs=jnp.concatenate([sensed.obs, _pose_vector(task_obj, data)]))
+
+
 def _sense_camera_lidar(task_obj, key, model, data, task, hyper) -> Sensed:
     # the DQN frame of sensors.observation, built here from one render and one scan so the
     # reward gets the same target mask and ranges (the report: in sight = target pixels seen)
@@ -185,10 +202,18 @@ def report_lidar(n_beams: int = 84) -> LidarStatic:
     return LidarStatic(n_beams=n_beams, out_of_range=10.0, round_m=0.1)
 
 
+# modes that scan the lidar without the camera (HomingTask builds its own lidar for them)
+LIDAR_MODES = ("lidar", "lidar_pose")
+
 # name -> (sense fn, ObsSpec of a HomingStatic, renders the camera)
 OBS_MODES: dict[str, Any] = {
     "state": (_sense_state, lambda s: ObsSpec(shape=(5,), dtype=jnp.float32), False),
     "lidar": (_sense_lidar, lambda s: ObsSpec(shape=(s.image_px + 5,), dtype=jnp.float32), False),
+    "lidar_pose": (
+        _sense_lidar_pose,
+        lambda s: ObsSpec(shape=(s.image_px + 9,), dtype=jnp.float32),
+        False,
+    ),
     "camera_lidar": (
         _sense_camera_lidar,
         lambda s: ObsSpec(shape=(s.image_px + 1, s.image_px), dtype=jnp.uint8),
@@ -217,7 +242,7 @@ class HomingTask(RobotTask):
              for n in scene.info.spawn_names], np.int32,
         )  # fmt: skip
         px = static.image_px
-        self.lidar = make_lidar(scene, report_lidar(px)) if static.obs == "lidar" else None
+        self.lidar = make_lidar(scene, report_lidar(px)) if static.obs in LIDAR_MODES else None
         self.observer = None
         if self.renders:
             cam = CameraStatic(width=px, height=px, hfov_deg=static.fov_deg)

@@ -65,7 +65,7 @@ class DQNHomingStatic:
 
     Attributes:
         scene: scene name.
-        obs: homing observation mode ('state', 'lidar', 'camera_lidar').
+        obs: homing observation mode ('state', 'lidar', 'lidar_pose', 'camera_lidar').
         action_set: homing action set.
         reward: reward system name.
         max_steps: moves per episode (60 room8, 100 room10_partitions).
