@@ -30,7 +30,8 @@ room's routes around partitions can be learned), ``state`` (MLP) or ``camera_lid
 stack 4); see ``homing_jax/tasks/homing.py``.
 
 ``--set [STAGE:]KEY=VALUE`` passes overrides to ``presets.resolve`` (static fields such as
-``replay_size`` or dotted hyper keys such as ``dqn.gamma``), for all stages or one. The
+``replay_size`` or dotted hyper keys such as ``dqn.gamma``; a JSON object or list value such as
+``network_kwargs={"hidden_sizes":[256,256]}``), for all stages or one. The
 periodic greedy test runs in the stage's training scene (for ``layouts``: the fixed
 room10_partitions). Compiled programs go to a persistent XLA cache (``--jax-cache``), so later
 stages reuse the test programs of the first.
@@ -66,8 +67,14 @@ LEVELS = (0.95, 0.99)
 
 
 def _value(s: str):
-    """A ``--set`` value: bool, None, int, float (``1e4`` -> int) or the string itself."""
+    """A ``--set`` value: JSON object/list, bool, None, int, float (``1e4`` -> int) or the
+    string itself (``network_kwargs={"hidden_sizes":[256,256]}``: a wider MLP)."""
     low = s.strip().lower()
+    if low and low[0] in "{[":
+        try:
+            return json.loads(s)
+        except json.JSONDecodeError as e:
+            raise SystemExit(f"--set value {s!r}: bad JSON ({e})") from None
     if low in ("true", "false"):
         return low == "true"
     if low in ("none", "null"):
