@@ -1,10 +1,15 @@
 """Success vs replay batch size, next to the report's table (section 2.2.2.1).
 
-Reads a finished ``dqn_batch_size`` sweep directory and writes ``batch_size.png`` and
-``batch_size.json`` into it (or into ``--out``)::
+Reads a finished ``dqn_batch_size`` sweep directory and writes ``<name>.png`` (success vs
+batch size, titled with the device and the scale of the sweep) and ``<name>.json`` into it (or
+into ``--out``); ``<name>`` is ``--name``, default the spec's name. With ``--out`` elsewhere,
+the run's ``summary.csv`` and ``curves.png`` are copied there as ``<name>_summary.csv`` and
+``<name>_curves.png``::
 
     homing-jax sweep train/sweeps/dqn_batch_size_cpu.toml --out runs/dqn_batch_size_cpu
     python train/plot_batch_size.py runs/dqn_batch_size_cpu --out docs/figures
+    homing-jax sweep train/sweeps/dqn_batch_size_gpu.toml --out runs/dqn_batch_size_gpu
+    python train/plot_batch_size.py runs/dqn_batch_size_gpu --out docs/figures --device "1x H100"
 
 Per run, the training success fraction is successes / episodes at the end of the training
 budget (the first chunk with ``training_done``; the report counted successful : unsuccessful
@@ -15,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -39,10 +45,33 @@ def success_fractions(res: SweepResults) -> dict[int, np.ndarray]:
     return dict(sorted(out.items()))
 
 
+def describe(res: SweepResults, device: str | None = None) -> str:
+    """One line on where and at what scale the sweep ran (the figure's title)."""
+    ov = res.spec.get("overrides", {})
+    if device is None:  # timing.json records str(jax.devices()[0]), e.g. "cpu:0", "cuda:0"
+        path = Path(res.run_dir) / "timing.json"
+        device = json.loads(path.read_text()).get("device") if path.exists() else None
+    n_envs, stack = ov.get("n_envs"), ov.get("stack")
+    obs = f"{ov.get('obs', '?')}" + (f" x{stack}" if stack and stack > 1 else "")
+    moves = ov.get("steps_per_chunk", 0) * ov.get("n_chunks", 0)
+    parts = [
+        str(device or "device ?"),
+        f"{obs}, {ov.get('network', '?')}",
+        f"{n_envs} robot{'s' if n_envs != 1 else ''}/run" if n_envs else None,
+        f"{moves:,} moves/run" if moves else None,
+        f"{ov['n_episodes']} episodes/run" if "n_episodes" in ov else None,
+    ]
+    return " | ".join(p for p in parts if p)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("run_dir")
     p.add_argument("--out", default=None, help="folder for the PNG and JSON (default: run_dir)")
+    p.add_argument("--name", default=None, help="output file stem (default: the spec's name)")
+    p.add_argument(
+        "--device", default=None, help="device named in the title (default: timing.json's)"
+    )
     a = p.parse_args(argv)
     res = SweepResults(a.run_dir)
     fr = success_fractions(res)
@@ -53,8 +82,12 @@ def main(argv=None) -> int:
             "seeds": len(v), "report": REPORT[b][0] / sum(REPORT[b]) if b in REPORT else None}
         for b, v in fr.items()
     }  # fmt: skip
-    name = res.spec.get("name", "batch_size")
+    name = a.name or res.spec.get("name", "batch_size")
     (out / f"{name}.json").write_text(json.dumps(table, indent=1))
+    if out.resolve() != Path(a.run_dir).resolve():
+        for src, dst in (("summary.csv", "_summary.csv"), ("curves.png", "_curves.png")):
+            if (Path(a.run_dir) / src).exists():
+                shutil.copyfile(Path(a.run_dir) / src, out / f"{name}{dst}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,6 +109,7 @@ def main(argv=None) -> int:
     ax.set_xlabel("replay batch size")
     ax.set_ylabel("training success fraction")
     ax.set_ylim(0, 1)
+    ax.set_title(describe(res, a.device), fontsize=8)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
