@@ -8,6 +8,8 @@ site):
 * ``depth_rgb``      -- 84x84 depth + RGB (the column fast path);
 * ``dqn_obs``        -- the report's 85x84 uint8 DQN frame (grey + target mark + lidar row);
 * ``lidar``          -- the 84-beam lidar alone;
+* ``dqn_obs_lit``    -- (``--ab``) the DQN frame the previous way: the float image of
+  ``render`` (``cast_grid_lit``), then ``encode_frame`` (same bytes, tested);
 * ``depth_rgb_exact``-- (``--with-exact``) depth + RGB with every pixel cast exactly;
 * ``mjx_ray_depth``  -- the same 84x84 depth images from ``mjx.ray`` vmapped over pixels and
   envs (the baseline; it misses cylinders, so in scenes with cylinders its image differs);
@@ -116,6 +118,17 @@ def _workloads(scene, args):
         "dqn_obs": lambda d: jax.vmap(lambda x: observe(obs, mx, x))(d),
         "lidar": lambda d: jax.vmap(lambda x: scan(lidar, mx, x))(d),
     }
+    if args.ab:  # the previous DQN frame: render()'s float image (cast_grid_lit), then encode
+        from homing_jax.sensors.observation import encode_frame
+
+        def dqn_obs_lit(d):
+            def one(x):
+                img = render(obs.camera, mx, x)
+                return encode_frame(img.grey, img.target, scan(obs.lidar, mx, x), obs.static)
+
+            return jax.vmap(one)(d)
+
+        out["dqn_obs_lit"] = dqn_obs_lit
     if args.with_exact:
         out["depth_rgb_exact"] = depth_rgb(
             make_camera(scene, CameraStatic(width=args.width, height=args.height, fast=False))
@@ -150,6 +163,11 @@ def main(argv=None) -> int:
     )
     p.add_argument("--with-exact", action="store_true", help="also time the per-pixel caster")
     p.add_argument("--no-baseline", action="store_true", help="skip mjx.ray")
+    p.add_argument(
+        "--ab",
+        action="store_true",
+        help="also time the previous DQN frame path (float render + encode) as dqn_obs_lit",
+    )
     args = p.parse_args(argv)
 
     with contextlib.redirect_stdout(sys.stderr):  # mujoco.mjx prints import notes: keep JSON clean
@@ -185,8 +203,8 @@ def main(argv=None) -> int:
                 m = {"error": f"{type(e).__name__}: {str(e)[:200]}"}
             row[name] = m
         base = row.get("mjx_ray_depth", {}).get("frames_per_s")
-        for name in ("depth_rgb", "dqn_obs"):
-            fps = row[name].get("frames_per_s")
+        for name in ("depth_rgb", "dqn_obs", "dqn_obs_lit"):
+            fps = row.get(name, {}).get("frames_per_s")
             if base and fps:
                 row[f"ratio_{name}_vs_mjx_ray"] = round(fps / base, 2)
         report["results"].append(row)

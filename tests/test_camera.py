@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 from sensor_helpers import posed_data, quick_jit
 
-from homing_jax.sensors.camera import CameraStatic, make_camera, pixel_slopes, render
+from homing_jax.sensors.camera import (
+    CameraStatic,
+    make_camera,
+    pixel_slopes,
+    render,
+    render_grey_u8,
+)
 from homing_jax.sensors.lidar import LidarStatic
 from homing_jax.sensors.observation import (
     DqnObsStatic,
@@ -108,6 +114,45 @@ def test_fast_path_equals_exact(name):
         assert a.seg[e, r, c] in nb
     np.testing.assert_allclose(a.depth[same], b.depth[same], rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(a.rgb[same], b.rgb[same], atol=1e-4)
+
+
+@pytest.mark.parametrize("name", ["room8", "house"])
+def test_packed_grey_equals_encoded_render(name):
+    # the one-key reduction (cast_grid_payload) gives the bytes of encoding render()'s image;
+    # house brings per-pixel fallback geoms (sphere, capsule), the room8 pose inside the east
+    # wall exits through a box, and far_m=3 clips part of every image to sky
+    sc = load_scene(name)
+    rng = np.random.default_rng(2)
+    spawns = sc.info.spawn_xy[rng.choice(len(sc.info.spawn_xy), 2)]
+    goal = sc.mj_model.body_pos[sc.info.target_body][:2]
+    poses = [(x, y, rng.uniform(-np.pi, np.pi)) for x, y in spawns] + [(3.98, 0.0, 0.3)]
+    poses.append((goal[0] - 0.8, goal[1], 0.0))  # facing the target from 0.8 m
+    data = posed_data(sc, poses)
+    cams = [
+        make_camera(sc, CameraStatic(width=24, height=17)),
+        make_camera(sc, CameraStatic(width=24, height=17, depth="ray", far_m=3.0, ambient=0.6)),
+    ]
+
+    def both(d):
+        out = []
+        for cam in cams:
+            img = render(cam, sc.mjx_model, d)
+            for mark in (True, False):
+                g = jnp.round((254.0 if mark else 255.0) * jnp.clip(img.grey, 0.0, 1.0))
+                ref = jnp.where(img.target, 255.0, g) if mark else g
+                out.append(
+                    (ref.astype(jnp.uint8), img.target, *render_grey_u8(cam, sc.mjx_model, d, mark))
+                )
+        return out
+
+    seen = 0
+    for ref, tref, grey, tgt in quick_jit(jax.vmap(both), data)(data):
+        ref, grey = np.asarray(ref), np.asarray(grey)
+        assert grey.dtype == np.uint8 and grey.shape == (len(poses), 17, 24)
+        assert (ref != grey).mean() <= 1e-3, (ref != grey).sum()
+        np.testing.assert_array_equal(np.asarray(tgt), np.asarray(tref))
+        seen += int(np.asarray(tref).sum())
+    assert seen > 0  # the last robot faces the target
 
 
 def test_ray_depth_definition():

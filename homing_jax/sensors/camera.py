@@ -35,7 +35,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from homing_jax.sensors.grid import cast_grid, cast_grid_lit
+from homing_jax.sensors.grid import cast_grid, cast_grid_lit, cast_grid_payload
 from homing_jax.sensors.raycast import CasterSpec, Hits, cast_rays, make_caster_spec
 from homing_jax.sim.scene import Scene
 
@@ -206,12 +206,18 @@ def _light(st: CameraStatic) -> np.ndarray:
     return light / np.linalg.norm(light)
 
 
+def _base_rgb(cam: Camera, model: mjx.Model) -> Array:
+    """Unshaded colour of every geom as this camera sees it, [ngeom, 3]."""
+    base = geom_rgb(model)
+    if cam.static.floor_rgb is not None:
+        base = base.at[cam.floor_geom].set(jnp.asarray(cam.static.floor_rgb, jnp.float32))
+    return base
+
+
 def _shade(cam: Camera, model: mjx.Model, seg: Array, lam: Array, hit: Array):
     """``(rgb [H, W, 3], grey [H, W])`` of the shaded image; ``lam`` = max(0, -n . light)."""
     st = cam.static
-    base = geom_rgb(model)
-    if st.floor_rgb is not None:
-        base = base.at[cam.floor_geom].set(jnp.asarray(st.floor_rgb, jnp.float32))
+    base = _base_rgb(cam, model)
     shade = st.ambient + st.diffuse * lam
     idx = jnp.maximum(seg, 0)
     col = base[idx] * shade[..., None]
@@ -259,3 +265,61 @@ def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
     for g in cam.target_geoms:
         target = target | (seg == g)
     return CameraImage(depth=depth, rgb=rgb, seg=seg, grey=grey, target=target)
+
+
+def _grey_of(st: CameraStatic, base: Array, geom: Array, lam: Array) -> Array:
+    """Grey in [0, 1] of geoms ``geom`` lit by ``lam``, as :func:`render` computes it."""
+    shade = st.ambient + st.diffuse * lam
+    if st.ambient + st.diffuse > 1.0:  # colours may clip: grey from the clipped rgb
+        rgb = jnp.clip(base[geom] * shade[..., None], 0.0, 1.0)
+        return sum(rgb[..., i] * LUMA[i] for i in range(3))
+    luma = sum(base[:, i] * LUMA[i] for i in range(3))
+    return luma[geom] * shade
+
+
+def render_grey_u8(
+    cam: Camera, model: mjx.Model, data: mjx.Data, mark_target: bool = True
+) -> tuple[Array, Array]:
+    """The grey image as uint8 and the target mask, [H, W] each (vmap over envs).
+
+    Grey ``g`` in [0, 1] of :func:`render` is stored as ``round(254 g)`` with target pixels
+    255 (``mark_target``, the DQN report's encoding) or as ``round(255 g)``. With the fast
+    level camera the grey byte and the target flag of every candidate hit are resolved per
+    image column and per geom, then packed under its distance and reduced by one integer
+    minimum (:func:`~homing_jax.sensors.grid.cast_grid_payload`): one fused pass per pixel
+    and no per-pixel colour lookup. Equal to encoding :func:`render`'s image except where two
+    surfaces lie within a relative 6e-5 of each other in depth (tested).
+    """
+    st = cam.static
+    scale = 254.0 if mark_target else 255.0
+    if not st.fast:
+        img = render(cam, model, data)
+        g = jnp.round(scale * jnp.clip(img.grey, 0.0, 1.0))
+        if mark_target:
+            g = jnp.where(img.target, 255.0, g)
+        return g.astype(jnp.uint8), img.target
+    base = _base_rgb(cam, model)
+    targets = np.asarray(cam.target_geoms, np.int32)
+
+    def payload_of(geom, lam):
+        geom = jnp.asarray(geom, jnp.int32)
+        val = jnp.round(scale * jnp.clip(_grey_of(st, base, geom, lam), 0.0, 1.0))
+        is_t = jnp.zeros(jnp.shape(geom), bool)
+        for g in targets:
+            is_t = is_t | (geom == int(g))
+        if mark_target:
+            val = jnp.where(is_t, 255.0, val)
+        return val.astype(jnp.int32) | (is_t.astype(jnp.int32) << 8)
+
+    u, v = pixel_slopes(st)
+    o, fwd, left, _ = sensor_frame(data, cam.site, st.level)
+    hdir = fwd[None, :2] + u[:, None] * left[None, :2]
+    z, payload, hit = cast_grid_payload(
+        cam.spec, model, data, o, hdir, v, _light(st), payload_of, bits=9
+    )
+    if st.depth == "ray":  # the far plane clips along the ray
+        z = z * np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2)
+    hit = hit & (z <= st.far_m)
+    sky = round(scale * min(1.0, max(0.0, sum(st.sky_rgb[i] * LUMA[i] for i in range(3)))))
+    grey = jnp.where(hit, payload & 0xFF, sky).astype(jnp.uint8)
+    return grey, hit & ((payload >> 8) == 1)

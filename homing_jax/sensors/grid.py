@@ -174,8 +174,8 @@ def _pick(a, b):
     return tuple(jnp.where(take_a, x, y) for x, y in zip(a, b, strict=True))
 
 
-def _cast_row_planes(spec: CasterSpec, data, o, vslope, w: int):
-    """Infinite horizontal planes: one intersection per row, [H * W]."""
+def _row_planes(spec: CasterSpec, data, o, vslope):
+    """Infinite horizontal planes, one intersection per row: ``(t [H], geom [H], normal z [H])``."""
     idx = np.asarray(spec.row_planes, np.int32)
     s = jnp.sign(data.geom_xmat[idx, 2, 2])  # +1: front face up
     lv = s[None, :] * vslope[:, None]  # [H, P]
@@ -184,8 +184,13 @@ def _cast_row_planes(spec: CasterSpec, data, o, vslope, w: int):
     t = jnp.where((lv < -_MINVAL) & (t >= 0), t, _INF)
     k = jnp.argmin(t, axis=1)
     tk = jnp.min(t, axis=1)
-    g = jnp.where(jnp.isfinite(tk), jnp.asarray(idx)[k], -1)
-    n = jnp.stack([jnp.zeros_like(tk), jnp.zeros_like(tk), s[k]], -1)
+    return tk, jnp.where(jnp.isfinite(tk), jnp.asarray(idx)[k], -1), s[k]
+
+
+def _cast_row_planes(spec: CasterSpec, data, o, vslope, w: int):
+    """Infinite horizontal planes: one intersection per row, [H * W]."""
+    tk, g, s = _row_planes(spec, data, o, vslope)
+    n = jnp.stack([jnp.zeros_like(tk), jnp.zeros_like(tk), s], -1)
 
     def rep(x):  # the row's value for every column
         return jnp.broadcast_to(x[:, None], (x.shape[0], w, *x.shape[1:])).reshape(-1, *x.shape[1:])
@@ -310,3 +315,101 @@ def _merge_lit(best, cand):
     t1, g1, l1 = cand
     better = (t1 < t0) | ((t1 == t0) & (g1 >= 0) & ((g0 < 0) | (g1 < g0)))
     return jnp.where(better, t1, t0), jnp.where(better, g1, g0), jnp.where(better, l1, l0)
+
+
+_KEY_NONE = 0x7FFFFFFF  # above the key of every finite distance
+
+
+def _pack(t: Array, payload: Array, mask: int) -> Array:
+    """Sort key of a hit: the bits of ``t >= 0`` (monotonic as int32) with the low ``mask``
+    bits replaced by ``payload``."""
+    return (jax.lax.bitcast_convert_type(t, jnp.int32) & ~mask) | payload
+
+
+def cast_grid_payload(
+    spec: CasterSpec,
+    model: mjx.Model,
+    data: mjx.Data,
+    pnt: Array,
+    hdir: Array,
+    vslope: Array,
+    light: Sequence[float],
+    payload_of,
+    bits: int,
+) -> tuple[Array, Array, Array]:
+    """The level grid reduced to ``(dist, payload, hit)`` [H, W] by one integer minimum.
+
+    Every candidate hit becomes one int32 key: the bit pattern of its distance (monotonic for
+    ``t >= 0``) with the low ``bits`` bits replaced by a payload the caller computes from the
+    hit geom and its lambert term, ``payload_of(geom, lam) -> int32 in [0, 2**bits)`` (called on
+    per-column and per-geom tables, once per fallback hit; ``geom`` may be -1 there, masked).
+    The nearest hit is then the minimum key: a single running ``jnp.minimum`` over the prisms,
+    one value carried per pixel, which XLA fuses into one elementwise kernel with the payload
+    already resolved (a shading camera needs no per-pixel gather or second pass).
+
+    The price is precision: distances are compared with ``bits`` fewer mantissa bits
+    (relative ``2**(bits - 23)``; 6e-5 for 9 bits), so of two surfaces closer together than
+    that the one with the lower payload wins, and ``dist`` is rounded down by as much. Use
+    :func:`cast_grid_lit` where exact depth matters.
+
+    Args:
+        spec, model, data, pnt, hdir, vslope: as :func:`cast_grid`.
+        light: the direction the light travels (unit), for the lambert term.
+        payload_of: ``(geom, lam) -> payload`` (jnp, elementwise, broadcasting).
+        bits: payload width, 0..16.
+
+    Returns:
+        ``dist`` (``NO_HIT`` with no hit), ``payload`` (0 with no hit), ``hit`` (bool).
+    """
+    if not 0 <= bits <= 16:
+        raise ValueError(f"payload bits must be in 0..16, got {bits}")
+    light = np.asarray(light, np.float32)
+    mask = (1 << bits) - 1
+    o = jnp.asarray(pnt, jnp.float32)
+    hdir, vslope = jnp.asarray(hdir, jnp.float32), jnp.asarray(vslope, jnp.float32)
+    nh, nw = vslope.shape[0], hdir.shape[0]
+    none = jnp.int32(_KEY_NONE)
+    key = jnp.full((nh, nw), none)
+    if spec.column_ids:
+        idx, (tin, tout, nin, nout), (zlo, zhi) = _column_bounds(spec, model, data, o, hdir, vslope)
+        gid = jnp.asarray(idx)
+        lam_in, lam_out = (_lambert((n[..., 0], n[..., 1]), light[:2]) for n in (nin, nout))
+        p_in, p_out = (payload_of(gid[:, None], lam) for lam in (lam_in, lam_out))  # [G, W]
+        lam_top, lam_bot = max(0.0, -float(light[2])), max(0.0, float(light[2]))
+        p_top = payload_of(gid, jnp.full(gid.shape, lam_top, jnp.float32))  # [G]
+        p_bot = payload_of(gid, jnp.full(gid.shape, lam_bot, jnp.float32))
+        v = vslope[:, None]
+        down, up = v < 0, v > 0
+        for i in range(len(idx)):  # static unroll: one elementwise chain, one carried key
+            ti, to, zl, zh = tin[i][None], tout[i][None], zlo[i][:, None], zhi[i][:, None]
+            lo, hi = jnp.maximum(ti, zl), jnp.minimum(to, zh)
+            entry = lo >= 0
+            ok = (lo <= hi) & (hi >= 0)
+            t_i = jnp.abs(jnp.where(entry, lo, hi))  # abs: -0.0 -> 0.0
+            side = jnp.where(entry, ti >= zl, to <= zh)
+            p_side = jnp.where(entry, p_in[i][None], p_out[i][None])
+            p_cap = jnp.where(jnp.where(entry, down, up), p_top[i], p_bot[i])
+            k_i = _pack(t_i, jnp.where(side, p_side, p_cap), mask)
+            key = jnp.minimum(key, jnp.where(ok, k_i, none))
+    if spec.row_planes:
+        tr, gr, sr = _row_planes(spec, data, o, vslope)
+        pr = payload_of(jnp.maximum(gr, 0), _lambert((sr,), light[2:]))
+        kr = jnp.where(
+            jnp.isfinite(tr) & (gr >= 0),
+            _pack(jnp.where(jnp.isfinite(tr), tr, 0.0), pr, mask),
+            none,
+        )
+        key = jnp.minimum(key, kr[:, None])
+    if spec.fallback:
+        vv = jnp.stack(
+            jnp.broadcast_arrays(hdir[None, :, 0], hdir[None, :, 1], vslope[:, None]), -1
+        )
+        ob = jnp.broadcast_to(o, (nh * nw, 3))
+        tf, gf, nf = _cast_groups(spec.fallback, model, data, ob, vv.reshape(-1, 3))
+        hit_f = jnp.isfinite(tf) & (gf >= 0)
+        pf = payload_of(jnp.maximum(gf, 0), _lambert(tuple(nf[:, k] for k in range(3)), light))
+        kf = jnp.where(hit_f, _pack(jnp.where(hit_f, tf, 0.0), pf, mask), none)
+        key = jnp.minimum(key, kf.reshape(nh, nw))
+    hit = key < jnp.int32(0x7F800000)
+    dist = jax.lax.bitcast_convert_type(key & ~mask, jnp.float32)
+    return jnp.where(hit, dist, NO_HIT), jnp.where(hit, key & mask, 0), hit

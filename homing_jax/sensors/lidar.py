@@ -27,7 +27,7 @@ from flax import struct
 from mujoco import mjx
 
 from homing_jax.sensors.camera import sensor_frame
-from homing_jax.sensors.grid import cast_grid
+from homing_jax.sensors.grid import cast_grid, cast_grid_payload
 from homing_jax.sensors.raycast import CasterSpec, Hits, cast_rays, make_caster_spec
 from homing_jax.sim.scene import Scene
 
@@ -141,12 +141,29 @@ def scan(
         Ranges in metres, ``out_of_range`` where there is no valid return. Never NaN.
     """
     st = lidar.static
-    _, h = cast_lidar(lidar, model, data)
-    r = h.dist
+    if st.level:  # distances only: one float minimum per beam (payload-free keys are exact)
+        a = beam_angles(st)
+        o, fwd, left, _ = sensor_frame(data, lidar.site, True)
+        hdir = np.cos(a)[:, None] * fwd[None, :2] + np.sin(a)[:, None] * left[None, :2]
+        dist, _, hit = cast_grid_payload(
+            lidar.spec,
+            model,
+            data,
+            o,
+            hdir,
+            jnp.zeros((1,), jnp.float32),
+            (0.0, 0.0, -1.0),
+            lambda g, lam: jnp.zeros(jnp.shape(lam), jnp.int32),
+            bits=0,
+        )
+        r, found = dist[0], hit[0]
+    else:
+        _, h = cast_lidar(lidar, model, data)
+        r, found = h.dist, h.geom >= 0
     if key is not None:
         std = (hyper or LidarHyper()).noise_std_m
         r = r + std * jax.random.normal(key, r.shape, r.dtype)
-    valid = (h.geom >= 0) & (r <= st.max_range_m) & (r >= st.min_range_m)
+    valid = found & (r <= st.max_range_m) & (r >= st.min_range_m)
     r = jnp.maximum(r, 0.0)
     if st.round_m is not None:
         r = jnp.round(r / st.round_m) * st.round_m

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 from mujoco import mjx
 
-from homing_jax.sensors.camera import Camera, CameraStatic, make_camera, render
+from homing_jax.sensors.camera import Camera, CameraStatic, make_camera, render_grey_u8
 from homing_jax.sensors.lidar import Lidar, LidarHyper, LidarStatic, make_lidar, scan
 from homing_jax.sim.scene import Scene
 
@@ -127,9 +127,27 @@ def observe(
         key: PRNG key for lidar noise (``None``: noise-free).
         lidar_hyper: lidar noise level.
     """
-    img = render(obs.camera, model, data)
+    return observe_parts(obs, model, data, key, lidar_hyper)[0]
+
+
+def observe_parts(
+    obs: DqnObserver,
+    model: mjx.Model,
+    data: mjx.Data,
+    key: Array | None = None,
+    lidar_hyper: LidarHyper | None = None,
+) -> tuple[Array, Array, Array]:
+    """``(frame uint8 [H + 1, W], target mask [H, W], lidar ranges [W] m)`` of one robot.
+
+    The frame equals :func:`encode_frame` of :func:`~homing_jax.sensors.camera.render`'s grey
+    image, target mask and the scan (see :func:`~homing_jax.sensors.camera.render_grey_u8`
+    for the one exception: surfaces within a relative 6e-5 in depth). A reward that needs
+    "target in sight" or the ranges gets them from the same render.
+    """
+    grey, target = render_grey_u8(obs.camera, model, data, obs.static.mark_target)
     ranges = scan(obs.lidar, model, data, key, lidar_hyper)
-    return encode_frame(img.grey, img.target, ranges, obs.static)
+    row = jnp.clip(jnp.round(ranges / obs.static.lidar_unit_m), 0.0, 255.0).astype(jnp.uint8)
+    return jnp.concatenate([grey, row[None, :]], axis=0), target, ranges
 
 
 def stack_reset(frame: Array, n: int = 4) -> Array:
