@@ -1,6 +1,6 @@
 """Sensor work per env call: counted render and scan traces, and one frame for obs and reward.
 
-The counters wrap every binding of the camera's ``render`` and the lidar's ``scan`` and count
+The counters wrap every binding of the camera's ``render`` (and ``render_grey_u8``) and the lidar's ``scan`` and count
 Python calls while a vmapped ``reset`` / ``step`` is traced (no compile): under ``vmap`` both
 sides of a ``jnp.where`` run, so each trace is one render of every env per call.
 """
@@ -35,8 +35,9 @@ def counts(monkeypatch):
         return wrapped
 
     for mod in (camera, observation, homing, facing):
-        if hasattr(mod, "render"):
-            monkeypatch.setattr(mod, "render", counting("render", mod.render))
+        for name in ("render", "render_grey_u8"):  # the float image or the packed grey frame
+            if hasattr(mod, name):
+                monkeypatch.setattr(mod, name, counting("render", getattr(mod, name)))
     for mod in (lidar, observation, homing):
         if hasattr(mod, "scan"):
             monkeypatch.setattr(mod, "scan", counting("scan", mod.scan))

@@ -48,9 +48,9 @@ from mujoco import mjx
 
 from homing_jax.learners.base import ObsSpec
 from homing_jax.rewards import RewardHyper, RewardInputs, get_reward
-from homing_jax.sensors.camera import CameraStatic, render
+from homing_jax.sensors.camera import CameraStatic
 from homing_jax.sensors.lidar import LidarStatic, make_lidar, scan
-from homing_jax.sensors.observation import DqnObsStatic, encode_frame, make_dqn_observer
+from homing_jax.sensors.observation import DqnObsStatic, make_dqn_observer, observe_parts
 from homing_jax.sim import robot
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.sim.scene import Scene, load_scene
@@ -189,12 +189,9 @@ def _sense_lidar_pose(task_obj, key, model, data, task, hyper) -> Sensed:
 def _sense_camera_lidar(task_obj, key, model, data, task, hyper) -> Sensed:
     # the DQN frame of sensors.observation, built here from one render and one scan so the
     # reward gets the same target mask and ranges (the report: in sight = target pixels seen)
-    obs_static = task_obj.observer.static
-    img = render(task_obj.observer.camera, model, data)
-    ranges = scan(task_obj.observer.lidar, model, data)
-    frame = encode_frame(img.grey, img.target, ranges, obs_static)
+    frame, target, ranges = observe_parts(task_obj.observer, model, data)
     frame = jnp.concatenate([frame[-1:], frame[:-1]], axis=0)  # lidar row on top, see docstring
-    return Sensed(frame, HomingReadings(jnp.any(img.target), ranges))
+    return Sensed(frame, HomingReadings(jnp.any(target), ranges))
 
 
 def report_lidar(n_beams: int = 84) -> LidarStatic:
