@@ -235,6 +235,21 @@ def cast_grid(
     return _finish(*best, (nh, nw))
 
 
+def _pixel_candidate(tin, tout, zlo, zhi):
+    """One prism's hit on every pixel from its column bounds [W] and row bounds [H].
+
+    Returns ``(ok, t, entry, side)`` [H, W]: a hit at all; its ``t`` (valid where ``ok``; the
+    entry point from outside, the exit from inside, as mj_ray); entered from outside; through
+    a side face (else through a cap).
+    """
+    ti, to, zl, zh = tin[None], tout[None], zlo[:, None], zhi[:, None]
+    lo, hi = jnp.maximum(ti, zl), jnp.minimum(to, zh)
+    entry = lo >= 0
+    ok = (lo <= hi) & (hi >= 0)
+    t = jnp.abs(jnp.where(entry, lo, hi))  # abs: -0.0 -> 0.0
+    return ok, t, entry, jnp.where(entry, ti >= zl, to <= zh)
+
+
 def _lambert(n, light) -> Array:
     """``max(0, -n . light)`` of normals given as a tuple of components."""
     return jnp.maximum(0.0, -sum(c * float(lc) for c, lc in zip(n, light, strict=False)))
@@ -272,12 +287,8 @@ def cast_grid_lit(
         v = vslope[:, None]
         down, up = v < 0, v > 0
         for i in range(len(idx)):  # static unroll: one elementwise chain
-            ti, to, zl, zh = tin[i][None], tout[i][None], zlo[i][:, None], zhi[i][:, None]
-            lo, hi = jnp.maximum(ti, zl), jnp.minimum(to, zh)
-            entry = lo >= 0
-            ok = (lo <= hi) & (hi >= 0)
-            t_i = jnp.where(ok, jnp.abs(jnp.where(entry, lo, hi)), _INF)
-            side = jnp.where(entry, ti >= zl, to <= zh)
+            ok, t_i, entry, side = _pixel_candidate(tin[i], tout[i], zlo[i], zhi[i])
+            t_i = jnp.where(ok, t_i, _INF)
             top = jnp.where(entry, down, up)
             l_side = jnp.where(entry, lam_in[i][None], lam_out[i][None])
             l_i = jnp.where(side, l_side, jnp.where(top, lam_top, lam_bot))
@@ -381,12 +392,7 @@ def cast_grid_payload(
         v = vslope[:, None]
         down, up = v < 0, v > 0
         for i in range(len(idx)):  # static unroll: one elementwise chain, one carried key
-            ti, to, zl, zh = tin[i][None], tout[i][None], zlo[i][:, None], zhi[i][:, None]
-            lo, hi = jnp.maximum(ti, zl), jnp.minimum(to, zh)
-            entry = lo >= 0
-            ok = (lo <= hi) & (hi >= 0)
-            t_i = jnp.abs(jnp.where(entry, lo, hi))  # abs: -0.0 -> 0.0
-            side = jnp.where(entry, ti >= zl, to <= zh)
+            ok, t_i, entry, side = _pixel_candidate(tin[i], tout[i], zlo[i], zhi[i])
             p_side = jnp.where(entry, p_in[i][None], p_out[i][None])
             p_cap = jnp.where(jnp.where(entry, down, up), p_top[i], p_bot[i])
             k_i = _pack(t_i, jnp.where(side, p_side, p_cap), mask)
