@@ -23,6 +23,8 @@ RUNS = (
     ("dqn_skill_mlp_h100.json", "room8, lidar+state MLP (H100)", None),
     ("dqn_gpu_layouts_h200.json", "procedural partition rooms, MLP, test room10_partitions (H200)",
      "layouts"),
+    ("dqn_gpu_partitions_pose_h200.json",
+     "room10_partitions, lidar+state+pose MLP 256-256, gamma .99 (H200)", "partitions"),
 )  # fmt: skip
 REPORT = {"report room8 (100/100)": 1.0, "report partitions (63 %)": 0.63}
 
