@@ -13,6 +13,12 @@ Targets on one H100: >= 100,000 env steps/s with learning; < 5 min to 95 % succe
 
 from __future__ import annotations
 
+import contextlib
+import sys
+
+with contextlib.redirect_stdout(sys.stderr):  # mujoco.mjx prints import notes: keep the JSON clean
+    from mujoco import mjx  # noqa: F401
+
 import argparse
 import json
 import time

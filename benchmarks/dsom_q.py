@@ -16,9 +16,14 @@ Fig. 4/5 study end to end (8 settings x ``--seeds`` runs x 20,000 iterations, on
 
 from __future__ import annotations
 
+import contextlib
+import sys
+
+with contextlib.redirect_stdout(sys.stderr):  # mujoco.mjx prints import notes: keep the JSON clean
+    from mujoco import mjx  # noqa: F401
+
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 

@@ -23,6 +23,12 @@ against tracing, compiling and every chunk). Prints one JSON object with the dev
 
 from __future__ import annotations
 
+import contextlib
+import sys
+
+with contextlib.redirect_stdout(sys.stderr):  # mujoco.mjx prints import notes: keep the JSON clean
+    from mujoco import mjx  # noqa: F401
+
 import argparse
 import json
 import math
