@@ -4,6 +4,9 @@
 #   bash benchmarks/run_gpu.sh dqn OUT_DIR       # DQN throughput + time to 95 % in room8
 #   bash benchmarks/run_gpu.sh all OUT_DIR       # both, trimmed to one call
 #   bash benchmarks/run_gpu.sh study OUT_DIR     # the procedural-room DQN study (train/run_dqn_gpu.py)
+#   bash benchmarks/run_gpu.sh packed OUT_DIR    # render with the previous DQN frame path (A/B) + launcher
+#   bash benchmarks/run_gpu.sh partitions OUT_DIR  # fixed room10_partitions, lidar + pose MLP
+#   bash benchmarks/run_gpu.sh batch OUT_DIR     # the report's batch-size table, camera CNN, one GPU
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
 set -u
 part=${1:?part}; out=${2:?out dir}
@@ -41,6 +44,27 @@ case $part in
       --updates-per-step 4 --target 0.95 --budget-s 190
     run dqn_skill_mlp 150 benchmarks/dqn.py --time-to-skill --obs lidar --network mlp \
       --n-envs 1024 --batch-sizes 256 --updates-per-step 4 --budget-s 100
+    ;;
+  packed)
+    run render 110 benchmarks/render.py --n-envs 1024 4096 16384 --ab --min-time 2
+    run sweep_facing 120 benchmarks/sweep.py --preset facing_5a_eps0.1 --configs 8 --seeds 100 --rounds 1
+    ;;
+  partitions)
+    echo "== partitions" >&2
+    timeout 560 python3 train/run_dqn_gpu.py --stages partitions --obs lidar_pose --n-envs 1024 \
+      --updates-per-step 4 --batch-size 1024 --budget-s 600 --total-s 500 --reserve-s 90 \
+      --eval-every 6 --set dqn.gamma=0.99 --set adaptive_lr=false --set dqn.lr=3e-4 \
+      --set replay_size=2000000 --set 'network_kwargs={"hidden_sizes":[256,256]}' \
+      --out "$out/partitions_pose" > "$out/partitions.log" 2>&1
+    tail -n 8 "$out/partitions.log"
+    ;;
+  batch)
+    echo "== batch-size sweep" >&2
+    timeout -s INT 480 python3 -m homing_jax.cli sweep train/sweeps/dqn_batch_size_gpu.toml \
+      --out "$out/dqn_batch_size_gpu" > "$out/batch.log" 2>&1
+    tail -n 12 "$out/batch.log"
+    python3 train/plot_batch_size.py "$out/dqn_batch_size_gpu" --out "$out" \
+      --device "1x $(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)"
     ;;
   study)
     echo "== study" >&2
