@@ -16,8 +16,10 @@ order launcher, direct, direct, launcher, ... (each compiles once), so that load
 processes on a shared machine, and its drift, fall on both; steady times are minima over all
 rounds. ``launcher_host_pct`` is the share of the launcher's steady chunk
 steps spent on the host (metrics to host, checkpoints, bookkeeping: not waiting on the device),
-an overhead figure that such load barely moves. ``total_overhead_pct`` compares the first
-round end to end (planning, tracing, compiling, every chunk, checkpoints and result files
+an overhead figure that such load barely moves; ``launcher_dispatch_pct`` the share spent
+inside the chunk's dispatch (near zero while dispatch is asynchronous; large when it waits
+for the device, so that the host work no longer overlaps it). ``total_overhead_pct`` compares
+the first round end to end (planning, tracing, compiling, every chunk, checkpoints and result files
 against tracing, compiling and every chunk). Prints one JSON object with the device named.
 """
 
@@ -132,7 +134,8 @@ def main() -> None:
     args = p.parse_args()
     presets.register_preset("bench_bandit", BanditTrainer, overwrite=True)
     spec = _spec(args, parse_assignments(args.overrides))
-    launcher, host, direct, programs = [], [], [], {}
+    launcher, host, dispatch, direct, programs = [], [], [], [], {}
+    jax.block_until_ready(jnp.zeros(8) + 1.0)  # backend start-up is paid by neither side
     for r in range(args.rounds):
         if r % 2:  # direct first in odd rounds: a steady drift in load then favours neither
             first, rest = _direct(spec, programs)
@@ -145,6 +148,7 @@ def main() -> None:
             first, rest = _direct(spec, programs)
         launcher += [t["seconds"] for t in timing[1:]]
         host += [t.get("host_s", math.nan) for t in timing[1:]]
+        dispatch += [t.get("dispatch_s", math.nan) for t in timing[1:]]
         direct += rest
         if r == 0:
             total_s, first_direct, direct_total_s = round_s, first, first + sum(rest)
@@ -171,6 +175,8 @@ def main() -> None:
             100 * (statistics.median(launcher) / statistics.median(direct) - 1), 2
         ) if launcher and direct else math.nan,
         "launcher_host_pct": round(100 * sum(host) / sum(launcher), 3) if launcher else math.nan,
+        "launcher_dispatch_pct": round(100 * sum(dispatch) / sum(launcher), 3)
+        if launcher else math.nan,
         "launcher_chunk_s": [round(x, 4) for x in launcher],
         "direct_chunk_s": [round(x, 4) for x in direct],
         "runs_per_hour_total": round(n_runs * 3600 / total_s, 1),

@@ -217,9 +217,11 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                     return False
                 # dispatch chunk k first, then pull chunk k-1's metrics while it runs: the
                 # launcher's host work overlaps the device instead of idling it
+                t_dispatch = time.perf_counter()
                 carry, m = chunk(carry, hyper)
+                dispatch_s = time.perf_counter() - t_dispatch
                 flight.collect()
-                flight.push(k, m)
+                flight.push(k, m, dispatch_s)
                 budget[0] -= 1
                 if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
                     flight.collect()  # the carry is donated to the next chunk: save it first
@@ -235,23 +237,25 @@ class _InFlight:
     """The one chunk whose metrics are still on the device, and the batch's host metrics.
 
     ``collect`` waits for them, appends them to ``metrics``, advances the progress bar and
-    records the chunk's period (time since the previous chunk's metrics arrived) and the
-    launcher's host time in it (the period minus the wait for the device) in ``timing.json``.
+    records in ``timing.json`` the chunk's period (time since the previous chunk's metrics
+    arrived), the launcher's host time in it (the period minus the wait for the device) and
+    the time its dispatch took (``dispatch_s``: near zero while dispatch is asynchronous; a
+    dispatch that waits for the device shows up here, not as overlap).
     """
 
     def __init__(self, group: int, batch: int, size: int, n_real: int, metrics, store, bar):
         self.group, self.batch, self.size, self.n_real = group, batch, size, n_real
         self.metrics, self.store, self.bar = metrics, store, bar
-        self.pending: tuple[int, dict] | None = None
+        self.pending: tuple[int, dict, float] | None = None
         self.last = time.perf_counter()
 
-    def push(self, k: int, m: dict) -> None:
-        self.pending = (k, m)
+    def push(self, k: int, m: dict, dispatch_s: float = 0.0) -> None:
+        self.pending = (k, m, dispatch_s)
 
     def collect(self) -> None:
         if self.pending is None:
             return
-        (k, m), self.pending = self.pending, None
+        (k, m, dispatch_s), self.pending = self.pending, None
         t0 = time.perf_counter()
         jax.block_until_ready(m)
         wait_s = time.perf_counter() - t0
@@ -263,7 +267,7 @@ class _InFlight:
         dt, self.last = now - self.last, now
         self.store.timings.append(
             {"group": self.group, "batch": self.batch, "chunk": k, "runs": self.size,
-             "seconds": dt, "host_s": max(0.0, dt - wait_s)}
+             "seconds": dt, "host_s": max(0.0, dt - wait_s), "dispatch_s": dispatch_s}
         )  # fmt: skip
         self.bar.update(1, env_steps)
 
