@@ -1,8 +1,9 @@
 """Sensor work per env call: counted render and scan traces, and one frame for obs and reward.
 
-The counters wrap every binding of the camera's ``render`` (and ``render_grey_u8``) and the lidar's ``scan`` and count
-Python calls while a vmapped ``reset`` / ``step`` is traced (no compile): under ``vmap`` both
-sides of a ``jnp.where`` run, so each trace is one render of every env per call.
+The counters wrap every binding of the camera's ``render`` (and ``render_grey_u8``) and the
+lidar's ``scan`` and count Python calls while a vmapped ``reset`` / ``step`` is traced (no
+compile): under ``vmap`` both sides of a ``jnp.where`` run, so each trace is one render of
+every env per call.
 """
 
 import collections
