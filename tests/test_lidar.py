@@ -90,3 +90,19 @@ def test_beam_angles():
     np.testing.assert_allclose(np.rad2deg(beam_angles(LidarStatic(n_beams=84)))[1], 360 / 84)
     with pytest.raises(ValueError):
         LidarStatic(n_beams=0)
+
+
+def test_level_scan_equals_exact_rays_in_house():
+    # the level scan reduces prisms, floor and fallback geoms (house: sphere, capsule) by one
+    # float minimum; the tilted lidar casts every beam exactly (cast_rays): same ranges
+    sc = load_scene("house")
+    rng = np.random.default_rng(3)
+    spawns = sc.info.spawn_xy[rng.choice(len(sc.info.spawn_xy), 3, replace=False)]
+    data = posed_data(sc, [(x, y, rng.uniform(-np.pi, np.pi)) for x, y in spawns])
+    kw = dict(n_beams=84, max_range_m=20.0)
+    level = make_lidar(sc, LidarStatic(**kw))
+    exact = make_lidar(sc, LidarStatic(level=False, **kw))
+    both = jax.vmap(lambda d: (scan(level, sc.mjx_model, d), scan(exact, sc.mjx_model, d)))
+    a, b = (np.asarray(x) for x in quick_jit(both, data)(data))
+    assert np.isfinite(a).all() and (a < 20.0).mean() > 0.5
+    np.testing.assert_allclose(a, b, atol=1e-4)
