@@ -14,13 +14,15 @@ both sides: the first chunk of each is left out); the target is < 5% when checkp
 written every chunk of a tiny program. The two sides take turns ``--rounds`` times, in the
 order launcher, direct, direct, launcher, ... (each compiles once), so that load from other
 processes on a shared machine, and its drift, fall on both; steady times are minima over all
-rounds. ``launcher_host_pct`` is the share of the launcher's steady chunk
-steps spent on the host (metrics to host, checkpoints, bookkeeping: not waiting on the device),
-an overhead figure that such load barely moves; ``launcher_dispatch_pct`` the share spent
-inside the chunk's dispatch (near zero while dispatch is asynchronous; large when it waits
-for the device, so that the host work no longer overlaps it). ``total_overhead_pct`` compares
-the first round end to end (planning, tracing, compiling, every chunk, checkpoints and result files
-against tracing, compiling and every chunk). Prints one JSON object with the device named.
+rounds. ``launcher_host_pct`` is the share of the launcher's steady chunk steps spent on the
+host (metrics to host, checkpoints, bookkeeping: not waiting on the device), an overhead figure
+that such load barely moves; ``launcher_dispatch_pct`` the share spent inside the chunk's
+dispatch (near zero while dispatch is asynchronous; large when it waits for the device, so that
+the host work no longer overlaps it); ``launcher_get_pct`` the share spent copying ready
+metrics to the host (large if that copy queues behind the next chunk). ``total_overhead_pct``
+compares the first round end to end (planning, tracing, compiling, every chunk, checkpoints and
+result files against tracing, compiling and every chunk). Prints one JSON object with the
+device named.
 """
 
 from __future__ import annotations
@@ -134,7 +136,7 @@ def main() -> None:
     args = p.parse_args()
     presets.register_preset("bench_bandit", BanditTrainer, overwrite=True)
     spec = _spec(args, parse_assignments(args.overrides))
-    launcher, host, dispatch, direct, programs = [], [], [], [], {}
+    launcher, host, dispatch, get, direct, programs = [], [], [], [], [], {}
     jax.block_until_ready(jnp.zeros(8) + 1.0)  # backend start-up is paid by neither side
     for r in range(args.rounds):
         if r % 2:  # direct first in odd rounds: a steady drift in load then favours neither
@@ -149,6 +151,7 @@ def main() -> None:
         launcher += [t["seconds"] for t in timing[1:]]
         host += [t.get("host_s", math.nan) for t in timing[1:]]
         dispatch += [t.get("dispatch_s", math.nan) for t in timing[1:]]
+        get += [t.get("get_s", math.nan) for t in timing[1:]]
         direct += rest
         if r == 0:
             total_s, first_direct, direct_total_s = round_s, first, first + sum(rest)
@@ -177,6 +180,7 @@ def main() -> None:
         "launcher_host_pct": round(100 * sum(host) / sum(launcher), 3) if launcher else math.nan,
         "launcher_dispatch_pct": round(100 * sum(dispatch) / sum(launcher), 3)
         if launcher else math.nan,
+        "launcher_get_pct": round(100 * sum(get) / sum(launcher), 3) if launcher else math.nan,
         "launcher_chunk_s": [round(x, 4) for x in launcher],
         "direct_chunk_s": [round(x, 4) for x in direct],
         "runs_per_hour_total": round(n_runs * 3600 / total_s, 1),

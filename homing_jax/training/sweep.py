@@ -238,9 +238,10 @@ class _InFlight:
 
     ``collect`` waits for them, appends them to ``metrics``, advances the progress bar and
     records in ``timing.json`` the chunk's period (time since the previous chunk's metrics
-    arrived), the launcher's host time in it (the period minus the wait for the device) and
-    the time its dispatch took (``dispatch_s``: near zero while dispatch is asynchronous; a
-    dispatch that waits for the device shows up here, not as overlap).
+    arrived), the launcher's host time in it (the period minus the wait for the device), the
+    time its dispatch took (``dispatch_s``: near zero while dispatch is asynchronous) and the
+    time the metrics took to reach the host once ready (``get_s``; their copy starts at
+    ``push``). Either one near the chunk time means the host waited on the device there.
     """
 
     def __init__(self, group: int, batch: int, size: int, n_real: int, metrics, store, bar):
@@ -250,6 +251,12 @@ class _InFlight:
         self.last = time.perf_counter()
 
     def push(self, k: int, m: dict, dispatch_s: float = 0.0) -> None:
+        # start the metrics' device-to-host copy now, queued right behind chunk k: a copy
+        # issued only at collect time may queue behind chunk k + 1 as well and wait for it
+        if jax.process_count() == 1:
+            for leaf in jax.tree.leaves(m):
+                if hasattr(leaf, "copy_to_host_async"):
+                    leaf.copy_to_host_async()
         self.pending = (k, m, dispatch_s)
 
     def collect(self) -> None:
@@ -260,6 +267,7 @@ class _InFlight:
         jax.block_until_ready(m)
         wait_s = time.perf_counter() - t0
         m = {name: np.asarray(v) for name, v in _get(m).items()}
+        get_s = time.perf_counter() - t0 - wait_s
         env_steps = _env_steps_delta(m, self.metrics, self.n_real)
         old = self.metrics
         self.metrics = {n: np.concatenate([old[n], v], 1) if n in old else v for n, v in m.items()}
@@ -267,7 +275,8 @@ class _InFlight:
         dt, self.last = now - self.last, now
         self.store.timings.append(
             {"group": self.group, "batch": self.batch, "chunk": k, "runs": self.size,
-             "seconds": dt, "host_s": max(0.0, dt - wait_s), "dispatch_s": dispatch_s}
+             "seconds": dt, "host_s": max(0.0, dt - wait_s), "dispatch_s": dispatch_s,
+             "get_s": get_s}
         )  # fmt: skip
         self.bar.update(1, env_steps)
 
