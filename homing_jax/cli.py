@@ -27,7 +27,7 @@ def _cmd_list(args) -> int:
 
     from homing_jax.rewards import list_rewards
     from homing_jax.sim.scene import list_scenes
-    from homing_jax.tasks.homing import ACTION_SETS
+    from homing_jax.tasks.homing import ACTION_SETS, OBS_MODES
     from homing_jax.training.presets import list_presets
 
     tasks = [t for t, mod in TASKS.items() if importlib.util.find_spec(mod) is not None]
@@ -36,6 +36,7 @@ def _cmd_list(args) -> int:
     print("rewards:     ", ", ".join(list_rewards()))
     print("learners:    ", ", ".join(LEARNERS))
     print("action sets: ", ", ".join(sorted(ACTION_SETS)))
+    print("homing obs:  ", ", ".join(OBS_MODES))
     print("presets:")
     for name, desc in list_presets().items():
         print(f"  {name:<20} {desc}")
@@ -279,6 +280,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _quiet_mjx_import() -> None:
+    # mujoco.mjx prints notes (no MuJoCo Warp) on stdout when first imported: send them to
+    # stderr, so that stdout carries only what a command prints (tables, JSON)
+    import contextlib
+    import sys
+
+    with contextlib.redirect_stdout(sys.stderr):
+        from mujoco import mjx  # noqa: F401
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
     args = build_parser().parse_args(argv)
@@ -288,6 +299,7 @@ def main(argv: list[str] | None = None) -> int:
         jax.config.update("jax_platforms", args.platform)
     if args.distributed:
         _init_distributed()
+    _quiet_mjx_import()
     try:
         if args.imports:
             from homing_jax.training.presets import import_user_code
