@@ -8,7 +8,7 @@ from mujoco import mjx
 from sensor_helpers import jit_quick
 
 from homing_jax.learners import exploration as ex
-from homing_jax.sensors.camera import CameraStatic, make_camera, render
+from homing_jax.sensors.camera import CameraStatic, make_camera, render, render_grey_u8
 from homing_jax.sensors.lidar import cast_lidar
 from homing_jax.sim import robot
 from homing_jax.tasks import layouts as lay
@@ -140,10 +140,16 @@ def test_column_fast_path_stays_exact_on_layouts(env, reset):
     # the batched reset with the one key PRNGKey(2): that key's single-env reset
     data = reset(jax.random.PRNGKey(2)[None], env.default_hyper(), model)[0].data
     data = jax.tree.map(lambda x: x[0], data)
-    a, b = jit_quick(lambda m, d: (render(fast, m, d), render(slow, m, d)))(model, data)
+    a, b, (grey_u8, target) = jit_quick(
+        lambda m, d: (render(fast, m, d), render(slow, m, d), render_grey_u8(fast, m, d))
+    )(model, data)
     np.testing.assert_array_equal(a.seg, b.seg)
     np.testing.assert_allclose(a.depth, b.depth, rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(a.grey, b.grey, atol=1e-4)
+    # the packed DQN grey frame sees the layout's own colours: the bytes of encoding a.grey
+    ref = np.where(a.target, 255, np.round(254 * np.clip(np.asarray(a.grey), 0, 1)))
+    np.testing.assert_array_equal(np.asarray(grey_u8), ref.astype(np.uint8))
+    np.testing.assert_array_equal(np.asarray(target), np.asarray(a.target))
 
 
 def test_vmapped_step_over_layouts_compiles_once(env):
