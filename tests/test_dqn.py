@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from homing_jax.learners.base import Transition
+from homing_jax.learners.base import NStepTransition, Transition
 from homing_jax.learners.dqn import (
     DQN,
     DQNHyper,
@@ -91,6 +91,26 @@ def test_terminated_does_not_bootstrap_but_truncated_does():
     got = compute_targets(PROBE.static, state.params, state.target_params, batch, GAMMA)
     v = float(jnp.max(q_values(PROBE.static, state.target_params, jnp.asarray(nxt))))
     np.testing.assert_allclose(got, [1.0, 1.0 + GAMMA * v, 1.0 + GAMMA * v], rtol=1e-6)
+
+
+def test_nstep_targets_use_per_row_discount():
+    state = PROBE.init(jax.random.key(2), _hyper())
+    state = state.replace(target_params=PROBE.init(jax.random.key(3), _hyper()).params)
+    nxt = [0.3, -0.7]
+    one = _batch([S0] * 4, [0, 1, 2, 0], [3.0, 2.0, 4.0, 1.0], [nxt] * 4,
+                 [False, True, False, False], truncated=[False, False, True, False])  # fmt: skip
+    disc = jnp.asarray([0.125, 0.25, 0.25, GAMMA], jnp.float32)
+    nstep = NStepTransition(**{k: getattr(one, k) for k in one.__dataclass_fields__}, discount=disc)
+    got = compute_targets(PROBE.static, state.params, state.target_params, nstep, GAMMA)
+    v = float(jnp.max(q_values(PROBE.static, state.target_params, jnp.asarray(nxt))))
+    np.testing.assert_allclose(
+        got, [3.0 + 0.125 * v, 2.0, 4.0 + 0.25 * v, 1.0 + GAMMA * v], rtol=1e-6
+    )
+    # a discount of gamma gives the one-step target exactly
+    plain = compute_targets(PROBE.static, state.params, state.target_params, one, GAMMA)
+    assert float(got[3]) == float(plain[3])
+    new, m = jax.jit(PROBE.update)(jax.random.key(0), state, nstep, _hyper())
+    assert np.isfinite(float(m["loss"])) and int(new.step) == 1
 
 
 def test_double_dqn_target_matches_hand_computation():

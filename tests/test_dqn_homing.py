@@ -1,5 +1,7 @@
 """DQN homing trainer: chunk shapes, learning in room8 (state obs), counted episodes, transfer."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -163,3 +165,21 @@ def test_replay_slots_follow_the_next_step_autoreset(run):
     np.testing.assert_array_equal(auto[1:], done[:-1])
     np.testing.assert_array_equal(start[1:], auto[:-1])
     assert not (auto & done).any() and (rb.reward[order][auto] == 0).all()
+
+
+def test_nstep_chunk_runs_with_finite_loss():
+    """n_step=3 wired through: the replay ring gets it, one short chunk learns (finite loss)."""
+    static = dataclasses.replace(
+        STATIC, n_envs=4, steps_per_chunk=40, n_chunks=1, replay_size=400, batch_size=16,
+        learning_starts=48, n_step=3,
+    )  # fmt: skip
+    tr = DQNHomingTrainer(static)
+    assert tr.replay_static.n_step == 3
+    hyper = _hyper(tr)
+    carry = jit_quick(tr.init)(jax.random.PRNGKey(0), hyper)
+    carry, m = jit_quick(tr.run_chunk)(carry, hyper)
+    assert float(m["updates"][0]) > 0
+    for k in ("loss", "q_mean", "td_abs_mean"):
+        assert np.isfinite(m[k][0]) and (k != "loss" or m[k][0] > 0), k
+    with pytest.raises(ValueError, match="n_step must be >= 1"):
+        DQNHomingStatic(n_step=0)

@@ -242,3 +242,100 @@ def test_next_step_autoreset_slots_bootstrap_and_never_cross_episodes():
     window = range(T2 - 1 - (CAP2 - K), T2 - 1)
     valid = {(t, j) for t in window for j in range(N) if not auto[t, j]}
     assert seen == valid and any(trunc[t, j] for t, j in seen)
+
+
+# -- n-step returns ----------------------------------------------------------------------------
+
+NS, GAMMA_NS = 3, 0.5
+T3 = 15
+
+
+def _nstep_schedule(mode):
+    """One stream: rewards 1, 2, 4, ...; terminated at 4, truncated at 8 (see the test).
+
+    ``next_step``: slots 5 and 9 are reset calls (``autoreset``); ``same_step``: they are the
+    first steps of the next episodes.
+    """
+    reward = np.array([1, 2, 4, 1, 2, 0, 1, 2, 4, 0, 1, 1, 1, 1, 1], np.float32)[:, None]
+    term, trunc, auto = (np.zeros((T3, 1), bool) for _ in range(3))
+    term[4], trunc[8] = True, True
+    if mode == "next_step":
+        auto[[5, 9]] = True
+    return term, trunc, auto, reward
+
+
+def _nstep_ref(t, term, trunc, auto, reward, mode):
+    """Independent reference: (return, discount, terminated, truncated, last step)."""
+    done = term[:, 0] | trunc[:, 0]
+    start = np.zeros(T3, bool)
+    start[0] = True
+    start[1:] = auto[:-1, 0] | (done[:-1] & ~auto[1:, 0])
+    ret, k = 0.0, 0
+    while True:
+        ret += GAMMA_NS**k * reward[t + k, 0]
+        last = t + k
+        k += 1
+        if k == NS or done[last] or auto[last + 1, 0] or start[last + 1]:
+            break
+    return ret, GAMMA_NS**k, bool(term[last, 0]), bool(trunc[last, 0]), last
+
+
+@pytest.mark.parametrize("mode", ["next_step", "same_step"])
+@pytest.mark.parametrize("cap", [20, 10])  # 10: the ring has wrapped
+def test_nstep_returns_match_reference(mode, cap):
+    term, trunc, auto, reward = _nstep_schedule(mode)
+    same = mode == "same_step"
+    static = ReplayStatic(
+        capacity=cap, n_streams=1, frame_shape=(2,), stack=2, batch_size=6,
+        final_capacity=2 if same else 0, sample_tries=32, n_step=NS,
+    )  # fmt: skip
+
+    def body(rb, xs):
+        t, te, tr, au, r = xs
+        frame = jnp.stack([t, jnp.uint8(0)])[None]
+        final = jnp.stack([t + 101, jnp.uint8(0)])[None] if same else None  # true next frame
+        rb = replay_add(static, rb, frame, jnp.zeros(1), r, te, tr, autoreset=au, final_frame=final)
+        return rb, None
+
+    xs = (jnp.arange(T3, dtype=jnp.uint8), term, trunc, auto, reward)
+    rb = jax.jit(lambda x: jax.lax.scan(body, replay_init(static), x)[0])(xs)
+    assert bool(replay_can_sample(static, rb))
+    sample = jax.jit(lambda rb, k, g: replay_sample(static, rb, k, g))
+    batches = [sample(rb, k, GAMMA_NS) for k in jax.random.split(jax.random.key(2), 64)]
+    b = jax.tree.map(lambda *x: np.concatenate(x), *batches)
+    assert b.discount.shape == b.reward.shape == (64 * 6,)
+    seen = {}
+    for row in range(b.obs.shape[0]):
+        t = int(b.obs[row, 0, -1])
+        ret, disc, te, tr, last = _nstep_ref(t, term, trunc, auto, reward, mode)
+        assert not auto[t, 0]
+        assert t <= T3 - 1 - NS, "the newest n_step slots have no complete window"
+        np.testing.assert_allclose(b.reward[row], ret, rtol=1e-6)
+        assert b.discount[row] == disc
+        assert b.terminated[row] == te and b.truncated[row] == tr
+        nxt = last + 1 + (100 if same and tr else 0)  # truncated: the true last frame
+        if not te:
+            assert b.next_obs[row, 0].tolist() == [last, nxt], (t, b.next_obs[row, 0])
+        seen[t] = (float(b.reward[row]), float(b.discount[row]), bool(te), bool(tr))
+    lo = 0 if cap > T3 else T3 - 1 - (cap - static.stack)
+    assert set(seen) == {t for t in range(lo, T3 - NS) if not auto[t, 0]}
+    # hand-computed windows (gamma 0.5): 1 + 0.5*2 + 0.25*4; terminated after the 2nd step;
+    # truncated as 3rd, 2nd and 1st step
+    hand = {0: (3.0, 0.125, False, False), 3: (2.0, 0.25, True, False),
+            6: (3.0, 0.125, False, True), 7: (4.0, 0.25, False, True),
+            8: (4.0, 0.5, False, True)}  # fmt: skip
+    for t, want in ((t, w) for t, w in hand.items() if t >= lo):  # wrapped: t >= 6 kept
+        assert seen[t] == want, (t, seen[t], want)
+
+
+def test_nstep_validation():
+    kw = dict(n_streams=1, frame_shape=(2,), stack=2, batch_size=2)
+    with pytest.raises(ValueError, match="n_step must be >= 1"):
+        ReplayStatic(capacity=10, n_step=0, **kw)
+    with pytest.raises(ValueError, match="stack \\+ n_step"):
+        ReplayStatic(capacity=4, n_step=3, **kw)
+    with pytest.raises(ValueError, match="n_step - 1"):
+        ReplayStatic(capacity=6, n_step=4, **{**kw, "batch_size": 2})
+    static = ReplayStatic(capacity=10, n_step=3, **kw)
+    with pytest.raises(ValueError, match="needs gamma"):
+        replay_sample(static, replay_init(static), jax.random.key(0))

@@ -42,6 +42,18 @@ class Transition:
     truncated: Array
 
 
+@struct.dataclass
+class NStepTransition(Transition):
+    """An n-step transition (``replay_sample`` with ``n_step > 1``).
+
+    ``reward`` is the discounted sum of the window's rewards and ``discount`` (``gamma**m`` for
+    a window of ``m`` steps) replaces ``gamma`` in the bootstrap; ``terminated``/``truncated``
+    are those of the window's last step.
+    """
+
+    discount: Array
+
+
 class Learner(Protocol):
     """What the training loop needs from a learner."""
 

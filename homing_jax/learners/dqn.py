@@ -1,8 +1,10 @@
 """DQN learner (Mnih et al.; the report's section 2.2), pure JAX, fitting ``Learner``.
 
 Targets are ``r + gamma * (1 - terminated) * Q_target(s', a*)`` with ``a* = argmax Q_target(s')``
-(or ``argmax Q_online(s')`` for double DQN); truncated transitions bootstrap. The optimiser is
-Adam whose step is scaled by the traced ``hyper.lr`` *outside* optax (identical to
+(or ``argmax Q_online(s')`` for double DQN); truncated transitions bootstrap. An n-step batch
+(``NStepTransition``, from a replay ring with ``n_step > 1``) carries its per-row ``discount``
+(``gamma**m``), which replaces ``gamma``: ``R + discount * (1 - terminated) * Q_target(s_m, a*)``.
+The optimiser is Adam whose step is scaled by the traced ``hyper.lr`` *outside* optax (identical to
 ``optax.adam(lr)``), so an adaptive learning rate changes every update without recompiling::
 
     hyper = hyper.replace(lr=adaptive_learning_rate(...))
@@ -136,7 +138,11 @@ def q_values(static: DQNStatic, params: Params, obs: Array) -> Array:
 def compute_targets(
     static: DQNStatic, params: Params, target_params: Params, batch: Transition, gamma: Array
 ) -> Array:
-    """Bootstrapped targets ``[B]``; terminated rows do not bootstrap, truncated rows do."""
+    """Bootstrapped targets ``[B]``; terminated rows do not bootstrap, truncated rows do.
+
+    ``gamma`` is the bootstrap discount, unless ``batch`` has a per-row ``discount`` field
+    (``NStepTransition``), which is used instead.
+    """
     q_next_target = q_values(static, target_params, batch.next_obs)
     if static.double_dqn:
         a_star = jnp.argmax(q_values(static, params, batch.next_obs), axis=-1)
@@ -145,6 +151,10 @@ def compute_targets(
     v_next = jnp.take_along_axis(q_next_target, a_star[..., None], axis=-1)[..., 0]
     not_terminal = 1.0 - jnp.asarray(batch.terminated, jnp.float32)
     reward = jnp.asarray(batch.reward, jnp.float32)
+    discount = getattr(batch, "discount", None)  # static: the batch's pytree structure
+    if discount is not None:  # n-step: gamma**m per row
+        discount = jnp.asarray(discount, jnp.float32)
+        return jax.lax.stop_gradient(reward + discount * not_terminal * v_next)
     return jax.lax.stop_gradient(reward + gamma * not_terminal * v_next)
 
 

@@ -48,6 +48,17 @@ written yet) and, once the ring has wrapped, the oldest ``k - 1`` slots (their s
 overwritten frames) are excluded by the index range; autoreset slots and unavailable truncated
 transitions are rejected and redrawn up to ``sample_tries`` times (with rejected fraction p the
 leftover chance of keeping one is p**sample_tries, e.g. 0.2**8 = 3e-6).
+
+n-step returns (``n_step = n > 1``, opt-in). A transition at slot ``t`` covers a window of
+``m <= n`` steps ``t .. t+m-1``: it ends at the first step that ended the episode
+(terminated or truncated) or whose next slot is an autoreset or episode start (so no window
+crosses a reset call or an episode boundary), else after ``n`` steps. ``replay_sample(...,
+gamma=)`` then returns an ``NStepTransition``: ``reward = sum_k gamma**k r_{t+k}`` over the
+window, ``discount = gamma**m``, ``terminated``/``truncated`` of the window's last step, and
+``next_obs`` built from the last step exactly as a 1-step transition of that step (a truncated
+last step bootstraps from the episode's true last frame: the autoreset slot's or the side
+ring's; an unavailable one is rejected). The newest ``n`` slots are not sampled (their windows
+may need slots not written yet); windows only reach newer slots, which are never overwritten.
 """
 
 from __future__ import annotations
@@ -58,7 +69,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from homing_jax.learners.base import Transition
+from homing_jax.learners.base import NStepTransition, Transition
 
 Array = jax.Array
 
@@ -79,6 +90,8 @@ class ReplayStatic:
             ``same_step`` autoreset (0: none kept; a truncated transition is then sampled only
             when the next slot is a ``next_step`` autoreset holding its last frame).
         sample_tries: draws per batch element when rejecting unavailable truncated transitions.
+        n_step: steps per transition (1: one-step transitions; > 1: n-step returns, see the
+            module docstring).
     """
 
     capacity: int
@@ -89,6 +102,7 @@ class ReplayStatic:
     batch_size: int = 32
     final_capacity: int = 0
     sample_tries: int = 8
+    n_step: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "frame_shape", tuple(int(d) for d in self.frame_shape))
@@ -99,17 +113,22 @@ class ReplayStatic:
                 "n_streams, batch_size and sample_tries must be >= 1, got "
                 f"{self.n_streams}, {self.batch_size}, {self.sample_tries}"
             )
-        if self.capacity < self.stack + 1:
+        if self.n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {self.n_step}")
+        nx = self.n_step - 1  # extra steps a window needs beyond one transition
+        if self.capacity < self.stack + 1 + nx:
+            need = f"stack + {'n_step' if nx else '1'} ({self.stack + 1 + nx})"
             raise ValueError(
-                f"capacity ({self.capacity} steps per stream) must be >= stack + 1 "
-                f"({self.stack + 1}) so a full stack and its next frame fit"
+                f"capacity ({self.capacity} steps per stream) must be >= {need} "
+                "so a full stack and its next frame fit"
             )
-        stored = (self.capacity - self.stack) * self.n_streams
+        stored = (self.capacity - self.stack - nx) * self.n_streams
         if self.batch_size > stored:
+            minus = f" - (n_step - 1) {nx}" if nx else ""
             raise ValueError(
                 f"batch_size {self.batch_size} exceeds the transitions a full ring can serve: "
-                f"(capacity {self.capacity} - stack {self.stack}) * n_streams {self.n_streams} "
-                f"= {stored}"
+                f"(capacity {self.capacity} - stack {self.stack}{minus}) * n_streams "
+                f"{self.n_streams} = {stored}"
             )
         if self.final_capacity < 0:
             raise ValueError(f"final_capacity must be >= 0, got {self.final_capacity}")
@@ -230,9 +249,9 @@ def replay_add(
 
 
 def replay_can_sample(static: ReplayStatic, state: ReplayState, min_steps: int = 2) -> Array:
-    """True once at least ``max(min_steps, 2)`` steps are stored (sampling needs two)."""
-    del static
-    return state.count >= max(min_steps, 2)
+    """True once at least ``max(min_steps, n_step + 1)`` steps are stored (sampling needs
+    ``n_step + 1``: two for one-step transitions)."""
+    return state.count >= max(min_steps, static.n_step + 1)
 
 
 def _slot_of_age(static: ReplayStatic, state: ReplayState, age: Array) -> Array:
@@ -261,24 +280,55 @@ def _uniform_below(bits: Array, n: Array) -> Array:
     return (bits % jnp.asarray(n, jnp.uint32)).astype(jnp.int32)
 
 
-def _draw(static: ReplayStatic, state: ReplayState, key: Array) -> tuple[Array, Array]:
-    """Uniform (age, stream) draws over valid transitions, by bounded rejection."""
+def _window_steps(static: ReplayStatic, state: ReplayState, age: Array, stream: Array):
+    """Steps ``m`` (1..n_step) of the n-step windows starting at ``age`` (see module docstring).
+
+    A window ends after a step that ended the episode or whose next slot is an autoreset or an
+    episode start; every slot read here is at age >= ``age - n_step`` >= 0 (written, kept).
+    """
+    n = static.n_step
+    ages = age[..., None] - jnp.arange(n - 1)  # steps 0 .. n-2 (the last one always ends it)
+    s = stream[..., None]
+    slots = _slot_of_age(static, state, ages)
+    after = _slot_of_age(static, state, ages - 1)
+    stop = (
+        state.terminated[slots, s]
+        | state.truncated[slots, s]
+        | state.autoreset[after, s]
+        | state.start[after, s]
+    )
+    return jnp.where(stop.any(-1), jnp.argmax(stop, -1) + 1, n).astype(age.dtype)
+
+
+def _draw(static: ReplayStatic, state: ReplayState, key: Array) -> tuple[Array, Array, Array]:
+    """Uniform (age, stream) draws over valid transitions, by bounded rejection.
+
+    Returns ``age``, ``stream`` and ``last``, the age of the window's last step (``age`` for
+    ``n_step == 1``).
+    """
+    n = static.n_step
     bits = jax.random.bits(key, (2, static.sample_tries, static.batch_size), jnp.uint32)
     full = state.count >= static.capacity
-    # Age >= 1: the next frame exists. Once wrapped, the oldest k-1 slots may need lost frames.
+    # Age >= n: the window's next frames exist. Once wrapped, the oldest k-1 slots may need
+    # lost frames.
     max_age = jnp.where(full, static.capacity - static.stack, state.count - 1)
-    age = 1 + _uniform_below(bits[0], jnp.maximum(max_age, 1))
+    if n == 1:
+        age = 1 + _uniform_below(bits[0], jnp.maximum(max_age, 1))
+    else:
+        age = n + _uniform_below(bits[0], jnp.maximum(max_age - (n - 1), 1))
     stream = _uniform_below(bits[1], static.n_streams)
+    last = age if n == 1 else age - (_window_steps(static, state, age, stream) - 1)
     slot = _slot_of_age(static, state, age)
+    last_slot = slot if n == 1 else _slot_of_age(static, state, last)
     has_next = (
-        ~state.truncated[slot, stream]
-        | _next_is_last_frame(static, state, age, stream)
-        | _final_available(static, state, slot, stream)
+        ~state.truncated[last_slot, stream]
+        | _next_is_last_frame(static, state, last, stream)
+        | _final_available(static, state, last_slot, stream)
     )
     ok = has_next & ~state.autoreset[slot, stream]
     pick = jnp.where(ok.any(0), jnp.argmax(ok, 0), static.sample_tries - 1)
     cols = jnp.arange(static.batch_size)
-    return age[pick, cols], stream[pick, cols]
+    return age[pick, cols], stream[pick, cols], last[pick, cols]
 
 
 def _gather_stack(static: ReplayStatic, state: ReplayState, age: Array, stream: Array):
@@ -299,33 +349,58 @@ def _gather_stack(static: ReplayStatic, state: ReplayState, age: Array, stream: 
     return jnp.moveaxis(frames[:, ::-1], 1, -1)  # oldest first along the last axis
 
 
-def replay_sample(static: ReplayStatic, state: ReplayState, key: Array) -> Transition:
+def replay_sample(
+    static: ReplayStatic, state: ReplayState, key: Array, gamma: Array | float | None = None
+) -> Transition:
     """Sample ``batch_size`` transitions with rebuilt stacks.
+
+    Args:
+        static: ring shapes.
+        state: the ring.
+        key: PRNG key.
+        gamma: discount (may be traced); required iff ``static.n_step > 1``.
 
     Returns:
         ``Transition`` with ``obs`` and ``next_obs`` ``[B, *frame_shape, k]`` (frame dtype),
         ``action`` int32 ``[B]``, ``reward`` float32 ``[B]``, ``terminated``/``truncated``
-        bool ``[B]``. Meaningful only when ``replay_can_sample`` holds.
+        bool ``[B]``; with ``n_step > 1`` an ``NStepTransition`` whose ``reward`` is the
+        window's discounted return and ``discount`` float32 ``[B]`` is ``gamma**m``.
+        Meaningful only when ``replay_can_sample`` holds.
     """
-    age, stream = _draw(static, state, key)
+    n = static.n_step
+    if n > 1 and gamma is None:
+        raise ValueError("replay_sample needs gamma when static.n_step > 1")
+    age, stream, last = _draw(static, state, key)
     slot = _slot_of_age(static, state, age)
+    last_slot = slot if n == 1 else _slot_of_age(static, state, last)
     obs = _gather_stack(static, state, age, stream)
-    truncated = state.truncated[slot, stream]
-    next_frame = state.frames[_slot_of_age(static, state, age - 1), stream]
+    truncated = state.truncated[last_slot, stream]
+    next_frame = state.frames[_slot_of_age(static, state, last - 1), stream]
     if static.final_capacity > 0:  # same_step: the next slot holds the reset frame
-        fpos = state.final_ref[slot, stream] % static.final_capacity
-        use = truncated & ~_next_is_last_frame(static, state, age, stream)
+        fpos = state.final_ref[last_slot, stream] % static.final_capacity
+        use = truncated & ~_next_is_last_frame(static, state, last, stream)
         use = use.reshape(truncated.shape + (1,) * len(static.frame_shape))
         next_frame = jnp.where(use, state.final_frames[fpos, stream], next_frame)
-    next_obs = jnp.concatenate([obs[..., 1:], next_frame[..., None]], axis=-1)
-    return Transition(
+    base = obs if n == 1 else _gather_stack(static, state, last, stream)
+    next_obs = jnp.concatenate([base[..., 1:], next_frame[..., None]], axis=-1)
+    out = dict(
         obs=obs,
         action=state.action[slot, stream],
         reward=state.reward[slot, stream],
         next_obs=next_obs,
-        terminated=state.terminated[slot, stream],
+        terminated=state.terminated[last_slot, stream],
         truncated=truncated,
     )
+    if n == 1:
+        return Transition(**out)
+    m = age - last + 1  # [B] steps in each window
+    steps = jnp.arange(n)
+    rewards = state.reward[_slot_of_age(static, state, age[:, None] - steps), stream[:, None]]
+    g = jnp.asarray(gamma, jnp.float32)
+    powers = jnp.concatenate([jnp.ones((1,), jnp.float32), jnp.cumprod(jnp.full((n,), g))])
+    weights = jnp.where(steps[None, :] < m[:, None], powers[None, :n], 0.0)
+    out["reward"] = jnp.sum(weights * rewards, axis=-1)
+    return NStepTransition(**out, discount=powers[m])
 
 
 def framestack_init(frame: Array, stack: int) -> Array:

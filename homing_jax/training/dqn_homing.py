@@ -81,6 +81,9 @@ class DQNHomingStatic:
         adaptive_lr: learning rate from collisions/successes (else ``hyper.dqn.lr``).
         stop_at_budget: stop learning once the counted-episode budget is reached.
         loss, double_dqn, target_update, max_grad_norm: as in ``DQNStatic``.
+        n_step: steps per replayed transition (1: one-step DQN targets; n > 1: n-step returns
+            ``sum_k gamma^k r_{t+k} + gamma^m max Q``, windows cut at episode ends, see
+            ``learners/replay.py``).
         eval_episodes: greedy test episodes of :meth:`DQNHomingTrainer.evaluate`.
         layouts: per-env procedural rooms (see module docstring): ``None``/``False`` (off),
             ``True`` (``LayoutStatic()`` ranges), a dict of ``LayoutStatic`` fields (TOML) or
@@ -109,6 +112,7 @@ class DQNHomingStatic:
     double_dqn: bool = True
     target_update: str = "hard"
     max_grad_norm: float | None = 10.0
+    n_step: int = 1
     eval_episodes: int = 100
     layouts: Any = None
 
@@ -131,6 +135,8 @@ class DQNHomingStatic:
         object.__setattr__(self, "network_kwargs", frozen)
         if min(self.n_envs, self.stack, self.batch_size, self.steps_per_chunk) < 1:
             raise ValueError("n_envs, stack, batch_size and steps_per_chunk must be >= 1")
+        if self.n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {self.n_step}")
         if self.updates_per_step < 0 or self.n_chunks < 1:
             raise ValueError("need updates_per_step >= 0 and n_chunks >= 1")
 
@@ -213,7 +219,7 @@ class DQNHomingTrainer:
                 max_grad_norm=static.max_grad_norm,
             )
         )
-        cap = max(static.replay_size // static.n_envs, static.stack + 2)
+        cap = max(static.replay_size // static.n_envs, static.stack + static.n_step + 1)
         # next_step: a truncated move's last frame is the next (autoreset) slot's frame
         same_step = self.env.static.autoreset == "same_step"
         self.replay_static = rp.ReplayStatic(
@@ -224,6 +230,7 @@ class DQNHomingTrainer:
             stack=static.stack,
             batch_size=static.batch_size,
             final_capacity=cap // self.env.static.max_steps + 1 if same_step else 0,
+            n_step=static.n_step,
         )
         self._init_params = init_params
         self._evaluator = None
@@ -343,7 +350,8 @@ class DQNHomingTrainer:
         """``updates_per_step`` gradient updates, applied only where ``active``."""
 
         def one(ls, k):
-            batch = rp.replay_sample(self.replay_static, replay, k)
+            gamma = hyper.gamma if self.static.n_step > 1 else None
+            batch = rp.replay_sample(self.replay_static, replay, k, gamma)
             new, m = self.dqn.update(k, ls, batch, hyper)
             new = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, ls)
             return new, {k2: m[k2] for k2 in ("loss", "q_mean", "td_abs_mean")}
@@ -378,6 +386,8 @@ class DQNHomingTrainer:
         active = (replay.count * st.n_envs >= max(st.learning_starts, st.batch_size + st.stack)) & (
             budget_left | (not st.stop_at_budget)
         )
+        if st.n_step > 1:  # a window needs n_step + 1 slots per stream
+            active = active & rp.replay_can_sample(self.replay_static, replay)
         learner, lm = self._learn(carry.learner, replay, hyper.dqn.replace(lr=lr), k_learn, active)
         n_up = active.astype(jnp.float32) * st.updates_per_step
         success = ts.metrics["success"] * done
