@@ -49,20 +49,23 @@ case $part in
     run render 110 benchmarks/render.py --n-envs 1024 4096 16384 --ab --min-time 2
     run sweep_facing 120 benchmarks/sweep.py --preset facing_5a_eps0.1 --configs 8 --seeds 100 --rounds 1
     ;;
-  partitions)  # two runs side by side: the recorded settings (hard target copies) and Polyak
+  partitions)  # three runs side by side: the recorded settings, 3-step returns, Polyak targets
     echo "== partitions" >&2
     P="--stages partitions --obs lidar_pose --n-envs 1024 --updates-per-step 4 --batch-size 1024
       --budget-s 600 --total-s 500 --reserve-s 90 --eval-every 6 --set dqn.gamma=0.99
       --set adaptive_lr=false --set replay_size=2000000"
-    export XLA_PYTHON_CLIENT_MEM_FRACTION=0.45
+    export XLA_PYTHON_CLIENT_MEM_FRACTION=0.3
     timeout 560 python3 train/run_dqn_gpu.py $P --set dqn.lr=3e-4 \
       --set 'network_kwargs={"hidden_sizes":[256,256]}' \
       --out "$out/partitions_pose" > "$out/partitions.log" 2>&1 &
+    timeout 560 python3 train/run_dqn_gpu.py $P --set dqn.lr=3e-4 --set n_step=3 \
+      --set 'network_kwargs={"hidden_sizes":[256,256]}' \
+      --out "$out/partitions_pose_nstep3" > "$out/partitions_nstep3.log" 2>&1 &
     timeout 560 python3 train/run_dqn_gpu.py $P --set dqn.lr=1e-4 --set target_update=polyak \
       --set dqn.tau=0.005 --set 'network_kwargs={"hidden_sizes":[256,256]}' \
       --out "$out/partitions_pose_polyak" > "$out/partitions_polyak.log" 2>&1 &
     wait
-    tail -n 4 "$out/partitions.log" "$out/partitions_polyak.log"
+    tail -n 4 "$out/partitions.log" "$out/partitions_nstep3.log" "$out/partitions_polyak.log"
     ;;
   batch)
     echo "== batch-size sweep" >&2
