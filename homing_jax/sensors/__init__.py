@@ -10,10 +10,12 @@ from homing_jax.sensors.camera import (
     CameraImage,
     CameraStatic,
     cast_camera,
+    encode_grey,
     make_camera,
     render,
+    render_grey_u8,
 )
-from homing_jax.sensors.grid import cast_grid, cast_grid_lit
+from homing_jax.sensors.grid import cast_grid, cast_grid_lit, cast_grid_payload
 from homing_jax.sensors.lidar import Lidar, LidarHyper, LidarStatic, beam_angles, make_lidar, scan
 from homing_jax.sensors.observation import (
     DqnObserver,
@@ -22,6 +24,7 @@ from homing_jax.sensors.observation import (
     encode_frame,
     make_dqn_observer,
     observe,
+    observe_parts,
     stack_push,
     stack_reset,
 )
@@ -53,16 +56,20 @@ __all__ = [
     "cast_camera",
     "cast_grid",
     "cast_grid_lit",
+    "cast_grid_payload",
     "cast_rays",
     "decode_frame",
     "encode_frame",
+    "encode_grey",
     "hue_mask",
     "make_camera",
     "make_caster_spec",
     "make_dqn_observer",
     "make_lidar",
     "observe",
+    "observe_parts",
     "render",
+    "render_grey_u8",
     "retina",
     "rgb_to_hsv",
     "scan",

@@ -179,14 +179,20 @@ def sensor_frame(data: mjx.Data, site: int, level: bool) -> tuple[Array, Array, 
     return o, jnp.stack([c, s, zero]), jnp.stack([-s, c, zero]), jnp.stack([zero, zero, one])
 
 
+def _level_grid(cam: Camera, data: mjx.Data) -> tuple[Array, Array, np.ndarray]:
+    """``(origin [3], hdir [W, 2], vslope [H])`` of the level camera's ray grid."""
+    u, v = pixel_slopes(cam.static)
+    o, fwd, left, _ = sensor_frame(data, cam.site, True)
+    return o, fwd[None, :2] + u[:, None] * left[None, :2], v
+
+
 def cast_camera(cam: Camera, model: mjx.Model, data: mjx.Data) -> Hits:
     """Raw hits of every pixel, [H, W]; ``dist`` is the z-depth (unit forward component)."""
     st = cam.static
+    if st.fast:
+        return cast_grid(cam.spec, model, data, *_level_grid(cam, data))
     u, v = pixel_slopes(st)
     o, fwd, left, up = sensor_frame(data, cam.site, st.level)
-    if st.fast:
-        hdir = fwd[None, :2] + u[:, None] * left[None, :2]
-        return cast_grid(cam.spec, model, data, o, hdir, v)
     dirs = fwd + u[None, :, None] * left + v[:, None, None] * up  # [H, W, 3]
     return cast_rays(cam.spec, model, data, o, dirs)
 
@@ -245,18 +251,13 @@ def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
     """
     st = cam.static
     if st.fast:  # shading terms straight from the column caster: no per-pixel normals
-        u, v = pixel_slopes(st)
-        o, fwd, left, _ = sensor_frame(data, cam.site, st.level)
-        hdir = fwd[None, :2] + u[:, None] * left[None, :2]
-        z, geom, lam = cast_grid_lit(cam.spec, model, data, o, hdir, v, _light(st))
+        z, geom, lam = cast_grid_lit(cam.spec, model, data, *_level_grid(cam, data), _light(st))
     else:
         h = cast_camera(cam, model, data)
         z, geom = h.dist, h.geom
         light = _light(st)
         lam = jnp.maximum(0.0, -sum(h.normal[..., i] * float(light[i]) for i in range(3)))
-    if st.depth == "ray":
-        u, v = pixel_slopes(st)
-        z = z * np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2)
+    z = _depth_along(st, z)
     hit = (geom >= 0) & (z <= st.far_m)  # the far plane clips
     depth = jnp.where(hit, jnp.clip(z, st.near_m, st.far_m), st.far_m)
     seg = jnp.where(hit, geom, -1)
@@ -265,6 +266,23 @@ def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
     for g in cam.target_geoms:
         target = target | (seg == g)
     return CameraImage(depth=depth, rgb=rgb, seg=seg, grey=grey, target=target)
+
+
+def _depth_along(st: CameraStatic, z: Array) -> Array:
+    """Z-depth [H, W] as the camera reports it: unchanged, or along the ray (``depth="ray"``)."""
+    if st.depth != "ray":
+        return z
+    u, v = pixel_slopes(st)
+    return z * np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2)
+
+
+def encode_grey(grey: Array, target: Array, mark_target: bool = True) -> Array:
+    """Grey [H, W] in [0, 1] as uint8: ``round(254 g)`` with target pixels 255 (``mark_target``,
+    the DQN report's encoding), else ``round(255 g)``."""
+    g = jnp.clip(grey, 0.0, 1.0)
+    if mark_target:
+        return jnp.where(target, 255.0, jnp.round(254.0 * g)).astype(jnp.uint8)
+    return jnp.round(255.0 * g).astype(jnp.uint8)
 
 
 def _grey_of(st: CameraStatic, base: Array, geom: Array, lam: Array) -> Array:
@@ -282,8 +300,7 @@ def render_grey_u8(
 ) -> tuple[Array, Array]:
     """The grey image as uint8 and the target mask, [H, W] each (vmap over envs).
 
-    Grey ``g`` in [0, 1] of :func:`render` is stored as ``round(254 g)`` with target pixels
-    255 (``mark_target``, the DQN report's encoding) or as ``round(255 g)``. With the fast
+    The bytes of :func:`encode_grey` of :func:`render`'s grey image. With the fast
     level camera the grey byte and the target flag of every candidate hit are resolved per
     image column and per geom, then packed under its distance and reduced by one integer
     minimum (:func:`~homing_jax.sensors.grid.cast_grid_payload`): one fused pass per pixel
@@ -294,10 +311,7 @@ def render_grey_u8(
     scale = 254.0 if mark_target else 255.0
     if not st.fast:
         img = render(cam, model, data)
-        g = jnp.round(scale * jnp.clip(img.grey, 0.0, 1.0))
-        if mark_target:
-            g = jnp.where(img.target, 255.0, g)
-        return g.astype(jnp.uint8), img.target
+        return encode_grey(img.grey, img.target, mark_target), img.target
     base = _base_rgb(cam, model)
     targets = np.asarray(cam.target_geoms, np.int32)
 
@@ -311,15 +325,10 @@ def render_grey_u8(
             val = jnp.where(is_t, 255.0, val)
         return val.astype(jnp.int32) | (is_t.astype(jnp.int32) << 8)
 
-    u, v = pixel_slopes(st)
-    o, fwd, left, _ = sensor_frame(data, cam.site, st.level)
-    hdir = fwd[None, :2] + u[:, None] * left[None, :2]
     z, payload, hit = cast_grid_payload(
-        cam.spec, model, data, o, hdir, v, _light(st), payload_of, bits=9
+        cam.spec, model, data, *_level_grid(cam, data), _light(st), payload_of, bits=9
     )
-    if st.depth == "ray":  # the far plane clips along the ray
-        z = z * np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2)
-    hit = hit & (z <= st.far_m)
+    hit = hit & (_depth_along(st, z) <= st.far_m)  # the far plane clips
     sky = round(scale * min(1.0, max(0.0, sum(st.sky_rgb[i] * LUMA[i] for i in range(3)))))
     grey = jnp.where(hit, payload & 0xFF, sky).astype(jnp.uint8)
     return grey, hit & ((payload >> 8) == 1)

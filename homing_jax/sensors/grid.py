@@ -229,10 +229,16 @@ def cast_grid(
     if spec.row_planes:
         best = _merge(best, _cast_row_planes(spec, data, o, vslope, nw))
     if spec.fallback:
-        v = jnp.stack(jnp.broadcast_arrays(hdir[None, :, 0], hdir[None, :, 1], vslope[:, None]), -1)
-        ob = jnp.broadcast_to(o, (r, 3))
-        best = _merge(best, _cast_groups(spec.fallback, model, data, ob, v.reshape(r, 3)))
+        best = _merge(best, _fallback_hits(spec, model, data, o, hdir, vslope))
     return _finish(*best, (nh, nw))
+
+
+def _fallback_hits(spec: CasterSpec, model, data, o, hdir, vslope):
+    """Exact per-pixel hits ``(t, geom, normal)`` [H * W] on the geoms the grid path cannot
+    take (``spec.fallback``)."""
+    v = jnp.stack(jnp.broadcast_arrays(hdir[None, :, 0], hdir[None, :, 1], vslope[:, None]), -1)
+    ob = jnp.broadcast_to(o, (v.shape[0] * v.shape[1], 3))
+    return _cast_groups(spec.fallback, model, data, ob, v.reshape(-1, 3))
 
 
 def _pixel_candidate(tin, tout, zlo, zhi):
@@ -304,11 +310,7 @@ def cast_grid_lit(
         tr, gr, nr = _cast_row_planes(spec, data, o, vslope, nw)
         best = _merge_lit(best, (tr, gr, _lambert((nr[:, 2],), light[2:])))
     if spec.fallback:
-        vv = jnp.stack(
-            jnp.broadcast_arrays(hdir[None, :, 0], hdir[None, :, 1], vslope[:, None]), -1
-        )
-        ob = jnp.broadcast_to(o, (nh * nw, 3))
-        tf, gf, nf = _cast_groups(spec.fallback, model, data, ob, vv.reshape(-1, 3))
+        tf, gf, nf = _fallback_hits(spec, model, data, o, hdir, vslope)
         best = _merge_lit(best, (tf, gf, _lambert(tuple(nf[:, k] for k in range(3)), light)))
     t, g, lam = best
     hit = jnp.isfinite(t) & (g >= 0)
@@ -344,9 +346,9 @@ def cast_grid_payload(
     pnt: Array,
     hdir: Array,
     vslope: Array,
-    light: Sequence[float],
-    payload_of,
-    bits: int,
+    light: Sequence[float] | None = None,
+    payload_of=None,
+    bits: int = 0,
 ) -> tuple[Array, Array, Array]:
     """The level grid reduced to ``(dist, payload, hit)`` [H, W] by one integer minimum.
 
@@ -366,7 +368,8 @@ def cast_grid_payload(
     Args:
         spec, model, data, pnt, hdir, vslope: as :func:`cast_grid`.
         light: the direction the light travels (unit), for the lambert term.
-        payload_of: ``(geom, lam) -> payload`` (jnp, elementwise, broadcasting).
+        payload_of: ``(geom, lam) -> payload`` (jnp, elementwise, broadcasting); ``None``
+            with ``bits=0``: distances only, exact (a lidar).
         bits: payload width, 0..16.
 
     Returns:
@@ -374,8 +377,14 @@ def cast_grid_payload(
     """
     if not 0 <= bits <= 16:
         raise ValueError(f"payload bits must be in 0..16, got {bits}")
-    light = np.asarray(light, np.float32)
+    if (payload_of is None) != (bits == 0):
+        raise ValueError("a payload needs bits > 0 (and bits > 0 a payload_of)")
+    light = np.asarray(light if light is not None else (0.0, 0.0, -1.0), np.float32)
     mask = (1 << bits) - 1
+
+    def payload(geom, lam_fn):  # no payload: no lambert term either
+        return payload_of(geom, lam_fn()) if payload_of is not None else jnp.int32(0)
+
     o = jnp.asarray(pnt, jnp.float32)
     hdir, vslope = jnp.asarray(hdir, jnp.float32), jnp.asarray(vslope, jnp.float32)
     nh, nw = vslope.shape[0], hdir.shape[0]
@@ -384,37 +393,33 @@ def cast_grid_payload(
     if spec.column_ids:
         idx, (tin, tout, nin, nout), (zlo, zhi) = _column_bounds(spec, model, data, o, hdir, vslope)
         gid = jnp.asarray(idx)
-        lam_in, lam_out = (_lambert((n[..., 0], n[..., 1]), light[:2]) for n in (nin, nout))
-        p_in, p_out = (payload_of(gid[:, None], lam) for lam in (lam_in, lam_out))  # [G, W]
-        lam_top, lam_bot = max(0.0, -float(light[2])), max(0.0, float(light[2]))
-        p_top = payload_of(gid, jnp.full(gid.shape, lam_top, jnp.float32))  # [G]
-        p_bot = payload_of(gid, jnp.full(gid.shape, lam_bot, jnp.float32))
+        p_in, p_out = (  # [G, W]
+            payload(gid[:, None], lambda n=n: _lambert((n[..., 0], n[..., 1]), light[:2]))
+            for n in (nin, nout)
+        )
+        p_top, p_bot = (  # [G]
+            payload(gid, lambda c=c: jnp.full(gid.shape, max(0.0, c), jnp.float32))
+            for c in (-float(light[2]), float(light[2]))
+        )
         v = vslope[:, None]
         down, up = v < 0, v > 0
         for i in range(len(idx)):  # static unroll: one elementwise chain, one carried key
             ok, t_i, entry, side = _pixel_candidate(tin[i], tout[i], zlo[i], zhi[i])
-            p_side = jnp.where(entry, p_in[i][None], p_out[i][None])
-            p_cap = jnp.where(jnp.where(entry, down, up), p_top[i], p_bot[i])
-            k_i = _pack(t_i, jnp.where(side, p_side, p_cap), mask)
-            key = jnp.minimum(key, jnp.where(ok, k_i, none))
+            p_i = jnp.int32(0)
+            if payload_of is not None:
+                p_side = jnp.where(entry, p_in[i][None], p_out[i][None])
+                p_cap = jnp.where(jnp.where(entry, down, up), p_top[i], p_bot[i])
+                p_i = jnp.where(side, p_side, p_cap)
+            key = jnp.minimum(key, jnp.where(ok, _pack(t_i, p_i, mask), none))
     if spec.row_planes:
         tr, gr, sr = _row_planes(spec, data, o, vslope)
-        pr = payload_of(jnp.maximum(gr, 0), _lambert((sr,), light[2:]))
-        kr = jnp.where(
-            jnp.isfinite(tr) & (gr >= 0),
-            _pack(jnp.where(jnp.isfinite(tr), tr, 0.0), pr, mask),
-            none,
-        )
+        pr = payload(jnp.maximum(gr, 0), lambda: _lambert((sr,), light[2:]))
+        kr = jnp.where(jnp.isfinite(tr) & (gr >= 0), _pack(tr, pr, mask), none)  # inf: masked
         key = jnp.minimum(key, kr[:, None])
     if spec.fallback:
-        vv = jnp.stack(
-            jnp.broadcast_arrays(hdir[None, :, 0], hdir[None, :, 1], vslope[:, None]), -1
-        )
-        ob = jnp.broadcast_to(o, (nh * nw, 3))
-        tf, gf, nf = _cast_groups(spec.fallback, model, data, ob, vv.reshape(-1, 3))
-        hit_f = jnp.isfinite(tf) & (gf >= 0)
-        pf = payload_of(jnp.maximum(gf, 0), _lambert(tuple(nf[:, k] for k in range(3)), light))
-        kf = jnp.where(hit_f, _pack(jnp.where(hit_f, tf, 0.0), pf, mask), none)
+        tf, gf, nf = _fallback_hits(spec, model, data, o, hdir, vslope)
+        pf = payload(jnp.maximum(gf, 0), lambda: _lambert(tuple(nf[:, k] for k in range(3)), light))
+        kf = jnp.where(jnp.isfinite(tf) & (gf >= 0), _pack(tf, pf, mask), none)
         key = jnp.minimum(key, kf.reshape(nh, nw))
     hit = key < jnp.int32(0x7F800000)
     dist = jax.lax.bitcast_convert_type(key & ~mask, jnp.float32)

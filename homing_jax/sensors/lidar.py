@@ -112,14 +112,22 @@ def beam_angles(static: LidarStatic) -> np.ndarray:
 
 def cast_lidar(lidar: Lidar, model: mjx.Model, data: mjx.Data) -> tuple[Array, Hits]:
     """Raw beam hits: ``(origin [3], Hits [n_beams])``; ``dist`` in metres."""
-    a = beam_angles(lidar.static)
-    o, fwd, left, up = sensor_frame(data, lidar.site, lidar.static.level)
-    ca, sa = np.cos(a)[:, None], np.sin(a)[:, None]
     if lidar.static.level:
-        hdir = ca * fwd[None, :2] + sa * left[None, :2]
+        o, hdir = _level_beams(lidar, data)
         h = cast_grid(lidar.spec, model, data, o, hdir, jnp.zeros((1,), jnp.float32))
         return o, jax.tree.map(lambda x: x[0], h)
-    return o, cast_rays(lidar.spec, model, data, o, ca * fwd + sa * left)
+    a = beam_angles(lidar.static)
+    o, fwd, left, _ = sensor_frame(data, lidar.site, False)
+    return o, cast_rays(
+        lidar.spec, model, data, o, np.cos(a)[:, None] * fwd + np.sin(a)[:, None] * left
+    )
+
+
+def _level_beams(lidar: Lidar, data: mjx.Data) -> tuple[Array, Array]:
+    """Origin [3] and horizontal beam directions [n_beams, 2] of a level lidar."""
+    a = beam_angles(lidar.static)
+    o, fwd, left, _ = sensor_frame(data, lidar.site, True)
+    return o, np.cos(a)[:, None] * fwd[None, :2] + np.sin(a)[:, None] * left[None, :2]
 
 
 def scan(
@@ -142,19 +150,9 @@ def scan(
     """
     st = lidar.static
     if st.level:  # distances only: one float minimum per beam (payload-free keys are exact)
-        a = beam_angles(st)
-        o, fwd, left, _ = sensor_frame(data, lidar.site, True)
-        hdir = np.cos(a)[:, None] * fwd[None, :2] + np.sin(a)[:, None] * left[None, :2]
+        o, hdir = _level_beams(lidar, data)
         dist, _, hit = cast_grid_payload(
-            lidar.spec,
-            model,
-            data,
-            o,
-            hdir,
-            jnp.zeros((1,), jnp.float32),
-            (0.0, 0.0, -1.0),
-            lambda g, lam: jnp.zeros(jnp.shape(lam), jnp.int32),
-            bits=0,
+            lidar.spec, model, data, o, hdir, jnp.zeros((1,), jnp.float32)
         )
         r, found = dist[0], hit[0]
     else:

@@ -24,7 +24,13 @@ import jax
 import jax.numpy as jnp
 from mujoco import mjx
 
-from homing_jax.sensors.camera import Camera, CameraStatic, make_camera, render_grey_u8
+from homing_jax.sensors.camera import (
+    Camera,
+    CameraStatic,
+    encode_grey,
+    make_camera,
+    render_grey_u8,
+)
 from homing_jax.sensors.lidar import Lidar, LidarHyper, LidarStatic, make_lidar, scan
 from homing_jax.sim.scene import Scene
 
@@ -92,13 +98,14 @@ def make_dqn_observer(
 
 def encode_frame(grey: Array, target: Array, ranges_m: Array, static: DqnObsStatic) -> Array:
     """Pack grey [H, W] in [0, 1], target mask [H, W] and ranges [W] (m) into uint8 [H+1, W]."""
-    g = jnp.clip(grey, 0.0, 1.0)
-    if static.mark_target:
-        img = jnp.where(target, 255.0, jnp.round(254.0 * g))
-    else:
-        img = jnp.round(255.0 * g)
+    img = encode_grey(grey, target, static.mark_target)
+    return jnp.concatenate([img, _lidar_row(ranges_m, static)], axis=0)
+
+
+def _lidar_row(ranges_m: Array, static: DqnObsStatic) -> Array:
+    """The frame's lidar row, uint8 [1, W] (units of ``lidar_unit_m``)."""
     row = jnp.clip(jnp.round(ranges_m / static.lidar_unit_m), 0.0, 255.0)
-    return jnp.concatenate([img, row[None, :]], axis=0).astype(jnp.uint8)
+    return row.astype(jnp.uint8)[None, :]
 
 
 def decode_frame(frame: Array, static: DqnObsStatic) -> Array:
@@ -146,8 +153,7 @@ def observe_parts(
     """
     grey, target = render_grey_u8(obs.camera, model, data, obs.static.mark_target)
     ranges = scan(obs.lidar, model, data, key, lidar_hyper)
-    row = jnp.clip(jnp.round(ranges / obs.static.lidar_unit_m), 0.0, 255.0).astype(jnp.uint8)
-    return jnp.concatenate([grey, row[None, :]], axis=0), target, ranges
+    return jnp.concatenate([grey, _lidar_row(ranges, obs.static)], axis=0), target, ranges
 
 
 def stack_reset(frame: Array, n: int = 4) -> Array:
