@@ -13,11 +13,9 @@ Targets on one H100: >= 100,000 env steps/s with learning; < 5 min to 95 % succe
 
 from __future__ import annotations
 
-import contextlib
-import sys
+import homing_jax
 
-with contextlib.redirect_stdout(sys.stderr):  # mujoco.mjx prints import notes: keep the JSON clean
-    from mujoco import mjx  # noqa: F401
+homing_jax.import_mjx_quietly()  # mujoco.mjx prints import notes: keep the JSON on stdout clean
 
 import argparse
 import json

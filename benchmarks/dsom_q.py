@@ -16,11 +16,11 @@ Fig. 4/5 study end to end (8 settings x ``--seeds`` runs x 20,000 iterations, on
 
 from __future__ import annotations
 
-import contextlib
 import sys
 
-with contextlib.redirect_stdout(sys.stderr):  # mujoco.mjx prints import notes: keep the JSON clean
-    from mujoco import mjx  # noqa: F401
+import homing_jax
+
+homing_jax.import_mjx_quietly()  # mujoco.mjx prints import notes: keep the JSON on stdout clean
 
 import argparse
 import json

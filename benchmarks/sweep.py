@@ -27,11 +27,9 @@ device named.
 
 from __future__ import annotations
 
-import contextlib
-import sys
+import homing_jax
 
-with contextlib.redirect_stdout(sys.stderr):  # mujoco.mjx prints import notes: keep the JSON clean
-    from mujoco import mjx  # noqa: F401
+homing_jax.import_mjx_quietly()  # mujoco.mjx prints import notes: keep the JSON on stdout clean
 
 import argparse
 import json

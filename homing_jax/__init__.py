@@ -27,6 +27,17 @@ if TYPE_CHECKING:
 
 __version__ = "0.1.0"
 
+
+def import_mjx_quietly() -> None:
+    """Import ``mujoco.mjx`` with its import notes (no MuJoCo Warp) sent to stderr, so that a
+    program's stdout carries only what it prints itself (tables, JSON)."""
+    import contextlib
+    import sys
+
+    with contextlib.redirect_stdout(sys.stderr):
+        from mujoco import mjx  # noqa: F401
+
+
 # name -> (module, attribute): resolved lazily by __getattr__ so `import homing_jax` stays light.
 _LAZY = {
     "register_reward": ("homing_jax.rewards", "register_reward"),

@@ -280,16 +280,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _quiet_mjx_import() -> None:
-    # mujoco.mjx prints notes (no MuJoCo Warp) on stdout when first imported: send them to
-    # stderr, so that stdout carries only what a command prints (tables, JSON)
-    import contextlib
-    import sys
-
-    with contextlib.redirect_stdout(sys.stderr):
-        from mujoco import mjx  # noqa: F401
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code."""
     args = build_parser().parse_args(argv)
@@ -299,7 +289,9 @@ def main(argv: list[str] | None = None) -> int:
         jax.config.update("jax_platforms", args.platform)
     if args.distributed:
         _init_distributed()
-    _quiet_mjx_import()
+    import homing_jax
+
+    homing_jax.import_mjx_quietly()  # stdout: only what the command prints
     try:
         if args.imports:
             from homing_jax.training.presets import import_user_code
