@@ -5,7 +5,12 @@ compile time (lower + compile, s) and the steady-state frames/s (images or scans
 summed over envs, best of 3 timing windows; one robot pose per env, random heading at a spawn
 site):
 
-* ``depth_rgb``      -- 84x84 depth + RGB (the column fast path);
+* ``depth_rgb``      -- 84x84 depth + RGB (the column fast path; its shading caster is
+  ``camera.shading_caster()``'s for the backend);
+* ``depth_rgb_lit`` or ``depth_rgb_coded`` -- (``--ab``) the same images by the shading
+  caster that is not the default: ``cast_grid_lit`` (a running minimum carrying distance,
+  geom and lambert term) or ``cast_grid_coded`` (one integer minimum over face-coded keys,
+  then one table lookup);
 * ``dqn_obs``        -- the report's 85x84 uint8 DQN frame (grey + target mark + lidar row);
 * ``lidar``          -- the 84-beam lidar alone;
 * ``dqn_obs_lit``    -- (``--ab``) the DQN frame the previous way: the float image of
@@ -119,7 +124,19 @@ def _workloads(scene, args):
         "lidar": lambda d: jax.vmap(lambda x: scan(lidar, mx, x))(d),
     }
     if args.ab:  # the previous DQN frame: render()'s float image (cast_grid_lit), then encode
+        from homing_jax.sensors.camera import _render, shading_caster
+        from homing_jax.sensors.grid import cast_grid_coded, cast_grid_lit
         from homing_jax.sensors.observation import encode_frame
+
+        def depth_rgb_with(caster):  # depth + RGB by one named shading caster
+            def f(d):
+                img = jax.vmap(lambda x: _render(cam, mx, x, caster))(d)
+                return img.depth, img.rgb
+
+            return f
+
+        other = cast_grid_lit if shading_caster() is cast_grid_coded else cast_grid_coded
+        out["depth_rgb_" + other.__name__.rsplit("_", 1)[1]] = depth_rgb_with(other)
 
         def dqn_obs_lit(d):
             def one(x):
@@ -166,13 +183,15 @@ def main(argv=None) -> int:
     p.add_argument(
         "--ab",
         action="store_true",
-        help="also time the previous DQN frame path (float render + encode) as dqn_obs_lit",
+        help="also time the previous DQN frame path (float render + encode) as dqn_obs_lit and"
+        " depth + RGB by the other shading caster",
     )
     args = p.parse_args(argv)
 
     with contextlib.redirect_stdout(sys.stderr):  # mujoco.mjx prints import notes: keep JSON clean
         from mujoco import mjx  # noqa: F401
 
+        from homing_jax.sensors.camera import shading_caster
         from homing_jax.sensors.raycast import make_caster_spec
         from homing_jax.sim.scene import load_scene
 
@@ -189,6 +208,7 @@ def main(argv=None) -> int:
         "dqn_frame": [args.height + 1, args.width],
         "lidar_beams": args.width,
         "column_reduce": make_caster_spec(scene.mj_model, column_reduce=args.reduce).column_reduce,
+        "shading_caster": shading_caster().__name__,
         "results": [],
     }
     for n in n_list:
@@ -203,7 +223,7 @@ def main(argv=None) -> int:
                 m = {"error": f"{type(e).__name__}: {str(e)[:200]}"}
             row[name] = m
         base = row.get("mjx_ray_depth", {}).get("frames_per_s")
-        for name in ("depth_rgb", "dqn_obs", "dqn_obs_lit"):
+        for name in ("depth_rgb", "depth_rgb_lit", "depth_rgb_coded", "dqn_obs", "dqn_obs_lit"):
             fps = row.get(name, {}).get("frames_per_s")
             if base and fps:
                 row[f"ratio_{name}_vs_mjx_ray"] = round(fps / base, 2)

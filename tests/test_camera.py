@@ -9,11 +9,13 @@ from sensor_helpers import posed_data, quick_jit
 
 from homing_jax.sensors.camera import (
     CameraStatic,
+    _render,
     make_camera,
     pixel_slopes,
     render,
     render_grey_u8,
 )
+from homing_jax.sensors.grid import cast_grid_coded, cast_grid_lit
 from homing_jax.sensors.lidar import LidarStatic
 from homing_jax.sensors.observation import (
     DqnObsStatic,
@@ -114,6 +116,37 @@ def test_fast_path_equals_exact(name):
         assert a.seg[e, r, c] in nb
     np.testing.assert_allclose(a.depth[same], b.depth[same], rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(a.rgb[same], b.rgb[same], atol=1e-4)
+
+
+@pytest.mark.parametrize("name", ["room10_partitions", "house"])
+def test_coded_caster_renders_the_lit_image(name):
+    # both shading casters of the fast camera give the same image; house adds the per-pixel
+    # fallback geoms, the pose inside the east wall exits through a box side, and the last pose
+    # looks down onto the target's cap from close by
+    sc = load_scene(name)
+    rng = np.random.default_rng(3)
+    spawns = sc.info.spawn_xy[rng.choice(len(sc.info.spawn_xy), 3)]
+    goal = sc.mj_model.body_pos[sc.info.target_body][:2]
+    poses = [(x, y, rng.uniform(-np.pi, np.pi)) for x, y in spawns]
+    poses += [
+        (4.98 if name == "room10_partitions" else 3.98, 0.0, 0.3),
+        (goal[0] - 0.3, goal[1], 0.0),
+    ]
+    data = posed_data(sc, poses)
+    cam = make_camera(sc, CameraStatic(width=32, height=24, hfov_deg=120.0))
+    both = jax.vmap(
+        lambda d: (
+            _render(cam, sc.mjx_model, d, cast_grid_lit),
+            _render(cam, sc.mjx_model, d, cast_grid_coded),
+        )
+    )
+    a, b = jax.tree.map(np.asarray, quick_jit(both, data)(data))
+    same = a.seg == b.seg
+    assert same.mean() >= 0.999, (~same).sum()
+    np.testing.assert_allclose(b.depth[same], a.depth[same], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(b.rgb[same], a.rgb[same], atol=1e-6)
+    assert np.isfinite(b.depth).all() and np.isfinite(b.rgb).all()
+    assert (b.seg >= 0).mean() > 0.5 and b.target.any()
 
 
 @pytest.mark.parametrize("name", ["room8", "house"])

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from homing_jax.sensors.grid import cast_grid, cast_grid_lit
+from homing_jax.sensors.grid import cast_grid, cast_grid_coded, cast_grid_lit
 from homing_jax.sensors.raycast import (
     NO_HIT,
     UnsupportedGeomError,
@@ -288,8 +288,9 @@ def test_grid_reducers_agree():
     assert (out[0].geom >= 0).mean() > 0.5
 
 
-def test_grid_lit_matches_grid_hits():
-    """The shading caster gives the grid caster's distances, geoms and lambert terms."""
+@pytest.mark.parametrize("caster", [cast_grid_lit, cast_grid_coded])
+def test_grid_lit_matches_grid_hits(caster):
+    """The shading casters give the grid caster's distances, geoms and lambert terms."""
     m = mujoco.MjModel.from_xml_string(PRIMITIVES)
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
@@ -301,7 +302,7 @@ def test_grid_lit_matches_grid_hits():
     mx, dx = mjx.put_model(m), mjx.put_data(m, d)
 
     def run(origin, hdir, vs):
-        return cast_grid(spec, mx, dx, origin, hdir, vs), cast_grid_lit(
+        return cast_grid(spec, mx, dx, origin, hdir, vs), caster(
             spec, mx, dx, origin, hdir, vs, light
         )
 

@@ -35,7 +35,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from homing_jax.sensors.grid import cast_grid, cast_grid_lit, cast_grid_payload
+from homing_jax.sensors.grid import cast_grid, cast_grid_coded, cast_grid_lit, cast_grid_payload
 from homing_jax.sensors.raycast import CasterSpec, Hits, cast_rays, make_caster_spec
 from homing_jax.sim.scene import Scene
 
@@ -247,11 +247,30 @@ def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
         data: MJX data after kinematics (geom and site poses).
 
     Returns:
-        The :class:`CameraImage`.
+        The :class:`CameraImage`. The fast level camera's caster is
+        :func:`shading_caster`'s.
     """
+    return _render(cam, model, data, shading_caster())
+
+
+def shading_caster():
+    """The fast level camera's shading caster for the default backend.
+
+    :func:`~homing_jax.sensors.grid.cast_grid_coded` (one integer minimum, then one table
+    lookup per pixel) on accelerators; :func:`~homing_jax.sensors.grid.cast_grid_lit` (a
+    running minimum carrying three values, no lookup) on XLA:CPU, whose generic gather makes
+    the coded read-back several times slower there (``benchmarks/render.py --ab``). Both give
+    the same images (tested).
+    """
+    return cast_grid_lit if jax.default_backend() == "cpu" else cast_grid_coded
+
+
+def _render(cam: Camera, model: mjx.Model, data: mjx.Data, caster) -> CameraImage:
+    """:func:`render` with the fast path's shading caster given (``cast_grid_coded``, or
+    ``cast_grid_lit``, the previous one, which the render benchmark times beside it)."""
     st = cam.static
     if st.fast:  # shading terms straight from the column caster: no per-pixel normals
-        z, geom, lam = cast_grid_lit(cam.spec, model, data, *_level_grid(cam, data), _light(st))
+        z, geom, lam = caster(cam.spec, model, data, *_level_grid(cam, data), _light(st))
     else:
         h = cast_camera(cam, model, data)
         z, geom = h.dist, h.geom

@@ -424,3 +424,91 @@ def cast_grid_payload(
     hit = key < jnp.int32(0x7F800000)
     dist = jax.lax.bitcast_convert_type(key & ~mask, jnp.float32)
     return jnp.where(hit, dist, NO_HIT), jnp.where(hit, key & mask, 0), hit
+
+
+def cast_grid_coded(
+    spec: CasterSpec,
+    model: mjx.Model,
+    data: mjx.Data,
+    pnt: Array,
+    hdir: Array,
+    vslope: Array,
+    light: Sequence[float],
+) -> tuple[Array, Array, Array]:
+    """:func:`cast_grid_lit` by one integer minimum: ``(dist, geom, lambert)`` [H, W].
+
+    Every candidate hit becomes one int32 key (:func:`cast_grid_payload`'s distance bits) whose
+    low bits hold a *face code*: which prism, and whether the ray enters or leaves it through a
+    side or a cap; the floor and the per-pixel fallback hits get one code each. The prisms are
+    reduced by a single running ``jnp.minimum`` (one carried value per pixel); the winner's
+    exact distance, geom and lambert term are then read back from its code: one lookup in the
+    per-column side tables or the per-row cap tables, so ``dist`` is exact (not rounded like
+    :func:`cast_grid_payload`'s).
+
+    The code's ``ceil(log2(4 G + 2))`` bits (``G`` column prisms) are taken from the
+    comparison, so where two surfaces lie within a relative ``2**(bits - 23)`` in depth (about
+    1e-5 for 16 prisms) the lower code wins (the floor first), which :func:`cast_grid`
+    settles by exact distance; elsewhere the same hits as :func:`cast_grid` (tested).
+
+    Args and returns: as :func:`cast_grid_lit`.
+    """
+    light = np.asarray(light, np.float32)
+    o = jnp.asarray(pnt, jnp.float32)
+    hdir, vslope = jnp.asarray(hdir, jnp.float32), jnp.asarray(vslope, jnp.float32)
+    nh, nw = vslope.shape[0], hdir.shape[0]
+    n_col = len(spec.column_ids)
+    # codes: the floor 0 (it wins ties, as in cast_grid_lit), prism i entering through a side
+    # 1 + i, leaving through a side 1 + G + i, entering / leaving through a cap 1 + 2G + i /
+    # 1 + 3G + i, the fallback hits 1 + 4G
+    c_row, c_fb = 0, 4 * n_col + 1
+    mask = (1 << max(1, c_fb.bit_length())) - 1
+    none = jnp.int32(_KEY_NONE)
+    key = jnp.full((nh, nw), none)
+    v = vslope[:, None]
+    if n_col:
+        idx, (tin, tout, nin, nout), (zlo, zhi) = _column_bounds(spec, model, data, o, hdir, vslope)
+        for i in range(n_col):  # static unroll: one elementwise chain, one carried key
+            ok, t_i, entry, side = _pixel_candidate(tin[i], tout[i], zlo[i], zhi[i])
+            code = jnp.where(entry, 1 + i, 1 + n_col + i) + jnp.where(side, 0, 2 * n_col)
+            key = jnp.minimum(key, jnp.where(ok, _pack(t_i, code, mask), none))
+    if spec.row_planes:
+        tr, gr, sr = _row_planes(spec, data, o, vslope)
+        kr = jnp.where(jnp.isfinite(tr) & (gr >= 0), _pack(tr, jnp.int32(c_row), mask), none)
+        key = jnp.minimum(key, kr[:, None])
+    if spec.fallback:
+        tf, gf, nf = _fallback_hits(spec, model, data, o, hdir, vslope)
+        lf = _lambert(tuple(nf[:, k] for k in range(3)), light).reshape(nh, nw)
+        tf, gf = tf.reshape(nh, nw), gf.reshape(nh, nw)
+        kf = jnp.where(jnp.isfinite(tf) & (gf >= 0), _pack(tf, jnp.int32(c_fb), mask), none)
+        key = jnp.minimum(key, kf)
+    hit = key < jnp.int32(0x7F800000)
+    code = (key & mask) - 1  # prisms: 0 .. 4G - 1
+    t = jnp.full((nh, nw), NO_HIT)
+    g = jnp.full((nh, nw), -1, jnp.int32)
+    lam = jnp.zeros((nh, nw))
+    if n_col:  # read the winner back: one lookup per pixel in the side or the cap tables
+        wi, hi_ = jnp.arange(nw)[None, :], jnp.arange(nh)[:, None]
+        lam_io = [_lambert((n[..., 0], n[..., 1]), light[:2]) for n in (nin, nout)]
+        # materialised tables: a lookup fused with their producers would recompute them per pixel
+        tab_t, tab_l, tab_z = jax.lax.optimization_barrier(
+            (jnp.concatenate([tin, tout]), jnp.concatenate(lam_io), jnp.concatenate([zlo, zhi]))
+        )  # [2G, W], [2G, W], [2G, H]
+        side_k = jnp.clip(code, 0, 2 * n_col - 1)
+        t_side, lam_side = tab_t[side_k, wi], tab_l[side_k, wi]
+        t_cap = tab_z[jnp.clip(code - 2 * n_col, 0, 2 * n_col - 1), hi_]
+        entering = (code < n_col) | ((code >= 2 * n_col) & (code < 3 * n_col))
+        top = jnp.where(entering, v < 0, v > 0)
+        lam_cap = jnp.where(top, max(0.0, -float(light[2])), max(0.0, float(light[2])))
+        is_side, is_col = code < 2 * n_col, (code >= 0) & (code < 4 * n_col)
+        t = jnp.where(is_col, jnp.abs(jnp.where(is_side, t_side, t_cap)), t)
+        g = jnp.where(is_col, jnp.asarray(idx)[jnp.clip(code, 0, 4 * n_col - 1) % n_col], g)
+        lam = jnp.where(is_col, jnp.where(is_side, lam_side, lam_cap), lam)
+    if spec.row_planes:
+        on = code == c_row - 1
+        t = jnp.where(on, tr[:, None], t)
+        g = jnp.where(on, gr[:, None], g)
+        lam = jnp.where(on, _lambert((sr,), light[2:])[:, None], lam)
+    if spec.fallback:
+        on = code == c_fb - 1
+        t, g, lam = jnp.where(on, tf, t), jnp.where(on, gf, g), jnp.where(on, lf, lam)
+    return jnp.where(hit, t, NO_HIT), jnp.where(hit, g, -1), jnp.where(hit, lam, 0.0)
