@@ -22,6 +22,7 @@ checkpoints are all-gathered and written by process 0 only, so ``--out`` must be
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 import math
 import time
@@ -211,58 +212,83 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                 carry_np, metrics = store.load_batch(g.index, b, template)
                 carry = _put(carry_np, sharding)
             flight = _InFlight(g.index, b, size, len(runs), metrics, store, bar)
-            for k in range(done[b], tr.n_chunks):
-                if budget[0] <= 0:
-                    flight.collect()
-                    return False
-                # dispatch chunk k first, then pull chunk k-1's metrics while it runs: the
-                # launcher's host work overlaps the device instead of idling it
-                t_dispatch = time.perf_counter()
-                carry, m = chunk(carry, hyper)
-                dispatch_s = time.perf_counter() - t_dispatch
-                flight.collect()
-                flight.push(k, m, dispatch_s)
-                budget[0] -= 1
-                if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
-                    flight.collect()  # the carry is donated to the next chunk: save it first
-                    host = _get(carry)
-                    store.save_batch(g.index, b, host, flight.metrics, k + 1, runs)
-                    store.save_learner(g.index, b, k + 1, tr.learner_state(host), runs)
+            try:
+                for k in range(done[b], tr.n_chunks):
+                    if budget[0] <= 0:
+                        flight.collect()
+                        return False
+                    # dispatch chunk k, then hand its metrics to the worker: the launcher's
+                    # host work overlaps the device instead of idling it
+                    t_dispatch = time.perf_counter()
+                    carry, m = chunk(carry, hyper)
+                    flight.push(k, m, time.perf_counter() - t_dispatch)
+                    budget[0] -= 1
+                    if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
+                        flight.collect()  # the carry is donated to the next chunk: save it first
+                        host = _get(carry)
+                        store.save_batch(g.index, b, host, flight.metrics, k + 1, runs)
+                        store.save_learner(g.index, b, k + 1, tr.learner_state(host), runs)
+            finally:
+                flight.close()
         return True
     finally:
         bar.close()
 
 
 class _InFlight:
-    """The one chunk whose metrics are still on the device, and the batch's host metrics.
+    """Chunks whose metrics are still on the device, and the batch's host metrics.
 
-    ``collect`` waits for them, appends them to ``metrics``, advances the progress bar and
-    records in ``timing.json`` the chunk's period (time since the previous chunk's metrics
-    arrived), the launcher's host time in it (the period minus the wait for the device), the
-    time its dispatch took (``dispatch_s``: near zero while dispatch is asynchronous) and the
-    time the metrics took to reach the host once ready (``get_s``; their copy starts at
-    ``push``). Either one near the chunk time means the host waited on the device there.
+    ``push`` hands a dispatched chunk's metrics to one worker thread, which waits for them,
+    appends them to ``metrics``, advances the progress bar and records in ``timing.json`` the
+    chunk's period (time since the previous chunk's metrics arrived), the worker's host time in
+    it (the period minus its wait for the device), the time the chunk's dispatch took
+    (``dispatch_s``) and the time the metrics took to reach the host once ready (``get_s``;
+    their copy starts at ``push``). ``collect`` waits until every pushed chunk is recorded.
+
+    The worker matters on accelerators where a dispatch returns only when the device is nearly
+    done with the chunk (XLA:GPU syncs with the host on the data-dependent loops of the MJX
+    solver): the host work of chunk k then runs while the main thread waits inside chunk
+    k + 1's dispatch, instead of between the two. Multi-host runs collect on the main thread
+    (their all-gathers must keep one order on every host).
     """
 
     def __init__(self, group: int, batch: int, size: int, n_real: int, metrics, store, bar):
         self.group, self.batch, self.size, self.n_real = group, batch, size, n_real
         self.metrics, self.store, self.bar = metrics, store, bar
-        self.pending: tuple[int, dict, float] | None = None
         self.last = time.perf_counter()
+        self.pending: list[concurrent.futures.Future | tuple] = []
+        self.pool = (
+            concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sweep-metrics")
+            if jax.process_count() == 1
+            else None
+        )
 
     def push(self, k: int, m: dict, dispatch_s: float = 0.0) -> None:
         # start the metrics' device-to-host copy now, queued right behind chunk k: a copy
         # issued only at collect time may queue behind chunk k + 1 as well and wait for it
-        if jax.process_count() == 1:
-            for leaf in jax.tree.leaves(m):
-                if hasattr(leaf, "copy_to_host_async"):
-                    leaf.copy_to_host_async()
-        self.pending = (k, m, dispatch_s)
+        if self.pool is None:
+            self.collect()
+            self.pending.append((k, m, dispatch_s))
+            return
+        for leaf in jax.tree.leaves(m):
+            if hasattr(leaf, "copy_to_host_async"):
+                leaf.copy_to_host_async()
+        self.pending.append(self.pool.submit(self._record, k, m, dispatch_s))
 
     def collect(self) -> None:
-        if self.pending is None:
-            return
-        (k, m, dispatch_s), self.pending = self.pending, None
+        pending, self.pending = self.pending, []
+        for job in pending:  # in push order; a worker's exception is raised here
+            job.result() if isinstance(job, concurrent.futures.Future) else self._record(*job)
+
+    def close(self) -> None:
+        """Record what is pending (if it can) and stop the worker."""
+        try:
+            self.collect()
+        finally:
+            if self.pool is not None:
+                self.pool.shutdown(wait=True)
+
+    def _record(self, k: int, m: dict, dispatch_s: float) -> None:
         t0 = time.perf_counter()
         jax.block_until_ready(m)
         wait_s = time.perf_counter() - t0
