@@ -46,7 +46,7 @@ case $part in
       --n-envs 1024 --batch-sizes 256 --updates-per-step 4 --budget-s 100
     ;;
   packed)
-    run render 110 benchmarks/render.py --n-envs 1024 4096 16384 --ab --min-time 2
+    run render 150 benchmarks/render.py --n-envs 1024 4096 16384 --ab --min-time 2
     run sweep_facing 120 benchmarks/sweep.py --preset facing_5a_eps0.1 --configs 8 --seeds 100 --rounds 1
     ;;
   partitions)  # three runs side by side: the recorded settings, 3-step returns, Polyak targets
