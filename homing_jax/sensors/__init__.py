@@ -14,8 +14,9 @@ from homing_jax.sensors.camera import (
     make_camera,
     render,
     render_grey_u8,
+    shading_caster,
 )
-from homing_jax.sensors.grid import cast_grid, cast_grid_lit, cast_grid_payload
+from homing_jax.sensors.grid import cast_grid, cast_grid_coded, cast_grid_lit, cast_grid_payload
 from homing_jax.sensors.lidar import Lidar, LidarHyper, LidarStatic, beam_angles, make_lidar, scan
 from homing_jax.sensors.observation import (
     DqnObserver,
@@ -55,6 +56,7 @@ __all__ = [
     "beam_angles",
     "cast_camera",
     "cast_grid",
+    "cast_grid_coded",
     "cast_grid_lit",
     "cast_grid_payload",
     "cast_rays",
@@ -70,6 +72,7 @@ __all__ = [
     "observe_parts",
     "render",
     "render_grey_u8",
+    "shading_caster",
     "retina",
     "rgb_to_hsv",
     "scan",

@@ -13,6 +13,10 @@ target, never tilt it).
   its per-pixel reduction is ``CasterSpec.column_reduce`` (a speed knob).
 * :func:`cast_grid_lit` returns (distance, geom, lambert term) for shading cameras: one running
   minimum carrying that payload, with no per-pixel normal and no per-pixel gather.
+* :func:`cast_grid_coded` returns the same by one integer minimum over face-coded keys and one
+  table lookup per pixel (faster on GPUs, slower on XLA:CPU).
+* :func:`cast_grid_payload` reduces to (distance, caller's payload) by one integer minimum
+  (the packed grey DQN frame, the lidar).
 """
 
 from __future__ import annotations
