@@ -13,6 +13,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -314,3 +315,6 @@ def test_chunk_traced_once_and_host_time_recorded(tmp_path, monkeypatch):
     assert len(traces) == 1  # the primary-metric check's trace is the one that gets compiled
     timing = json.loads((res.run_dir / "timing.json").read_text())["chunks"]
     assert len(timing) == 3 and all(0 <= t["host_s"] <= t["seconds"] for t in timing)
+    # the metrics worker records every chunk once, in order, and stops with the batch
+    assert [t["chunk"] for t in timing] == [0, 1, 2]
+    assert not [t for t in threading.enumerate() if t.name.startswith("sweep-metrics")]
