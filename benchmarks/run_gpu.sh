@@ -6,6 +6,7 @@
 #   bash benchmarks/run_gpu.sh study OUT_DIR     # the procedural-room DQN study (train/run_dqn_gpu.py)
 #   bash benchmarks/run_gpu.sh packed OUT_DIR    # render with the previous DQN frame path (A/B) + launcher
 #   bash benchmarks/run_gpu.sh partitions OUT_DIR  # fixed room10_partitions, lidar + pose MLP
+#   bash benchmarks/run_gpu.sh finetune OUT_DIR  # continue OUT_DIR/partitions_pose_nstep3 alone
 #   bash benchmarks/run_gpu.sh batch OUT_DIR     # the report's batch-size table, camera CNN, one GPU
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
 set -u
@@ -66,6 +67,17 @@ case $part in
       --out "$out/partitions_pose_polyak" > "$out/partitions_polyak.log" 2>&1 &
     wait
     tail -n 4 "$out/partitions.log" "$out/partitions_nstep3.log" "$out/partitions_polyak.log"
+    ;;
+  finetune)  # the 3-step-return model of 'partitions', trained on alone: lr 1e-4, eps .1 -> .02
+    echo "== finetune" >&2
+    timeout 560 python3 train/run_dqn_gpu.py --stages partitions --obs lidar_pose --n-envs 1024 \
+      --updates-per-step 4 --batch-size 1024 --budget-s 600 --total-s 450 --reserve-s 95 \
+      --eval-every 10 --set dqn.gamma=0.99 --set adaptive_lr=false --set replay_size=2000000 \
+      --set dqn.lr=1e-4 --set n_step=3 --set 'network_kwargs={"hidden_sizes":[256,256]}' \
+      --set init_params_path="$out/partitions_pose_nstep3/partitions_params.msgpack" \
+      --set exploration.eps_start=0.1 --set exploration.eps_end=0.02 \
+      --out "$out/partitions_finetune" > "$out/finetune.log" 2>&1
+    tail -n 5 "$out/finetune.log"
     ;;
   batch)
     echo "== batch-size sweep" >&2
