@@ -219,6 +219,7 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                         return False
                     # dispatch chunk k, then hand its metrics to the worker: the launcher's
                     # host work overlaps the device instead of idling it
+                    flight.before_dispatch()
                     t_dispatch = time.perf_counter()
                     carry, m = chunk(carry, hyper)
                     flight.push(k, m, time.perf_counter() - t_dispatch)
@@ -238,17 +239,20 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
 class _InFlight:
     """Chunks whose metrics are still on the device, and the batch's host metrics.
 
-    ``push`` hands a dispatched chunk's metrics to one worker thread, which waits for them,
-    appends them to ``metrics``, advances the progress bar and records in ``timing.json`` the
-    chunk's period (time since the previous chunk's metrics arrived), the worker's host time in
-    it (the period minus its wait for the device), the time the chunk's dispatch took
-    (``dispatch_s``) and the time the metrics took to reach the host once ready (``get_s``;
-    their copy starts at ``push``). ``collect`` waits until every pushed chunk is recorded.
+    ``push`` starts a dispatched chunk's metric copy to the host; ``before_dispatch`` (called
+    just before the next chunk is dispatched) hands them to one worker thread, which waits for
+    them, appends them to ``metrics``, advances the progress bar and records in
+    ``timing.json`` the chunk's period (time since the previous chunk's metrics arrived), the
+    worker's host time in it (the period minus its wait for the device), the time the chunk's
+    dispatch took (``dispatch_s``) and the time the metrics took to reach the host once ready
+    (``get_s``). ``collect`` waits until every pushed chunk is recorded.
 
-    The worker matters on accelerators where a dispatch returns only when the device is nearly
-    done with the chunk (XLA:GPU syncs with the host on the data-dependent loops of the MJX
-    solver): the host work of chunk k then runs while the main thread waits inside chunk
-    k + 1's dispatch, instead of between the two. Multi-host runs collect on the main thread
+    On a GPU a dispatch may return only when the device is (nearly) done with a chunk
+    (XLA:GPU syncs with the host on the data-dependent loops of the MJX solver), so the main
+    thread's work between two dispatches idles the device. Handing chunk k's metrics over only
+    once chunk k + 1 is about to be dispatched lets the worker's Python work run while the main
+    thread waits inside that dispatch, without the GIL, rather than compete with the main
+    thread for the GIL when a dispatch returns. Multi-host runs collect on the main thread
     (their all-gathers must keep one order on every host).
     """
 
@@ -257,6 +261,7 @@ class _InFlight:
         self.metrics, self.store, self.bar = metrics, store, bar
         self.last = time.perf_counter()
         self.pending: list[concurrent.futures.Future | tuple] = []
+        self.stashed: tuple | None = None
         self.pool = (
             concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sweep-metrics")
             if jax.process_count() == 1
@@ -264,18 +269,31 @@ class _InFlight:
         )
 
     def push(self, k: int, m: dict, dispatch_s: float = 0.0) -> None:
-        # start the metrics' device-to-host copy now, queued right behind chunk k: a copy
-        # issued only at collect time may queue behind chunk k + 1 as well and wait for it
         if self.pool is None:
             self.collect()
             self.pending.append((k, m, dispatch_s))
             return
+        # start the metrics' device-to-host copy now, queued right behind chunk k: a copy
+        # issued later may queue behind chunk k + 1 as well and wait for it
         for leaf in jax.tree.leaves(m):
             if hasattr(leaf, "copy_to_host_async"):
                 leaf.copy_to_host_async()
-        self.pending.append(self.pool.submit(self._record, k, m, dispatch_s))
+        self.before_dispatch()
+        self.stashed = (k, m, dispatch_s)
+
+    def before_dispatch(self) -> None:
+        """Hand the newest pushed chunk to the worker; drop (and check) recorded ones."""
+        if self.stashed is not None:
+            self.pending.append(self.pool.submit(self._record, *self.stashed))
+            self.stashed = None
+        while self.pending and isinstance(self.pending[0], concurrent.futures.Future):
+            if not self.pending[0].done():
+                break
+            self.pending.pop(0).result()  # a worker's exception is raised here
 
     def collect(self) -> None:
+        if self.pool is not None:
+            self.before_dispatch()
         pending, self.pending = self.pending, []
         for job in pending:  # in push order; a worker's exception is raised here
             job.result() if isinstance(job, concurrent.futures.Future) else self._record(*job)
