@@ -24,6 +24,10 @@ excluded). ``--total-s`` guards the whole run (stages are cut or skipped, keepin
         --steps-per-chunk 20 --set replay_size=20000 --set learning_starts=500 \\
         --set n_episodes=300 --total-s 3000 --out results/dqn_gpu_cpu   # CPU smoke run
     python train/run_dqn_gpu.py --plot-only results/dqn_gpu/summary.json
+    python train/run_dqn_gpu.py --stages partitions --obs lidar_pose --n-envs 1 \
+        --set replay_size=1000 --set 'network_kwargs={"hidden_sizes":[256,256]}' \
+        --test-only train/models/partitions_lidar_pose_mlp256.msgpack \
+        --out results/test_pose      # the committed 97/100 model's tests, CPU ok (~2 min)
 
 ``--obs``: ``lidar`` (MLP), ``lidar_pose`` (MLP; ``lidar`` plus the odometry pose, so a fixed
 room's routes around partitions can be learned), ``state`` (MLP) or ``camera_lidar`` (CNN,
@@ -174,9 +178,12 @@ def run_stage(stage: str, a, out: Path, summary: dict, t_start: float, reserve_s
     t0 = time.perf_counter()
     init = jax.jit(trainer.init).lower(key, hyper).compile()
     carry = init(key, hyper)
-    chunk = jax.jit(trainer.run_chunk, donate_argnums=0).lower(carry, hyper).compile()
+    chunk = ev = None  # --test-only (max_chunks 0): nothing to train, no periodic test
+    if a.max_chunks > 0:
+        chunk = jax.jit(trainer.run_chunk, donate_argnums=0).lower(carry, hyper).compile()
     t1 = time.perf_counter()
-    ev = jax.jit(trainer.evaluate).lower(carry.learner, hyper, key).compile()
+    if a.max_chunks > 0:
+        ev = jax.jit(trainer.evaluate).lower(carry.learner, hyper, key).compile()
     rec["compile_s"] = {"train": round(t1 - t0, 2), "eval": round(time.perf_counter() - t1, 2)}
     print(json.dumps({"stage": stage, "compile_s": rec["compile_s"]}), flush=True)
 
@@ -264,7 +271,13 @@ def main() -> None:
     arg("--jax-cache", default=str(Path(tempfile.gettempdir()) / "homing_jax_xla_cache"),
         help="persistent XLA cache (the final tests recompile nothing); 'none': off")  # fmt: skip
     arg("--plot-only", metavar="SUMMARY_JSON", help="only redraw curves.png next to it")
+    arg("--test-only", metavar="PARAMS", help="no training: run the final tests of these params")
     a = p.parse_args()
+    if a.test_only:  # the stages' final tests of a saved model (same --obs and network widths)
+        if not Path(a.test_only).exists():
+            p.error(f"--test-only: {a.test_only} not found")
+        a.set.append(f"init_params_path={a.test_only}")
+        a.max_chunks = 0
     if a.plot_only:
         src = Path(a.plot_only)
         plot_curves(json.loads(src.read_text()), src.with_name("curves.png"))

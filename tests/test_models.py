@@ -1,0 +1,32 @@
+"""The committed DQN model still homes: the 97/100 room10_partitions model, tested on CPU."""
+
+from pathlib import Path
+
+import jax
+import pytest
+
+from homing_jax.training import presets
+from homing_jax.training.evaluate import evaluate_in_scene
+from homing_jax.training.loop import as_arrays
+
+MODEL = Path(__file__).resolve().parent.parent / "train" / "models"
+
+
+def test_partitions_pose_model_reaches_90_percent():
+    # the final test of train/run_dqn_gpu.py (same key, 100 episodes of 100 moves); the GPU
+    # run that trained it measured 0.97, and the same test on CPU gives 0.97 too
+    overrides = {
+        "scene": "room10_partitions", "obs": "lidar_pose", "network": "mlp", "stack": 1,
+        "n_envs": 1, "replay_size": 1000, "network_kwargs": {"hidden_sizes": [256, 256]},
+        "init_params_path": str(MODEL / "partitions_lidar_pose_mlp256.msgpack"),
+    }  # fmt: skip
+    trainer, hyper, _, _ = presets.resolve("dqn_fast", overrides)
+    carry = jax.jit(trainer.init)(jax.random.PRNGKey(0), as_arrays(hyper))
+    r = evaluate_in_scene(
+        trainer, carry.learner, "room10_partitions", 100, n_episodes=100,
+        key=jax.random.PRNGKey(10_000),
+    )  # fmt: skip
+    assert r["episodes"] == 100
+    assert r["success_rate"] >= 0.9, r
+    assert r["collision_rate"] + r["success_rate"] + r["timeout_rate"] == pytest.approx(1.0)
+    assert 0.6 <= r["spl"] <= 1.0
