@@ -118,21 +118,24 @@ def test_fast_path_equals_exact(name):
     np.testing.assert_allclose(a.rgb[same], b.rgb[same], atol=1e-4)
 
 
+def _spawn_wall_target_poses(sc, seed: int, n: int, wall_x: float, goal_back_m: float):
+    """``n`` random spawn poses, one inside the east wall (at ``x = wall_x``), and one facing
+    the target from ``goal_back_m`` metres."""
+    rng = np.random.default_rng(seed)
+    spawns = sc.info.spawn_xy[rng.choice(len(sc.info.spawn_xy), n)]
+    goal = sc.mj_model.body_pos[sc.info.target_body][:2]
+    poses = [(x, y, rng.uniform(-np.pi, np.pi)) for x, y in spawns]
+    return [*poses, (wall_x, 0.0, 0.3), (goal[0] - goal_back_m, goal[1], 0.0)]
+
+
 @pytest.mark.parametrize("name", ["room10_partitions", "house"])
 def test_coded_caster_renders_the_lit_image(name):
     # both shading casters of the fast camera give the same image; house adds the per-pixel
     # fallback geoms, the pose inside the east wall exits through a box side, and the last pose
     # looks down onto the target's cap from close by
     sc = load_scene(name)
-    rng = np.random.default_rng(3)
-    spawns = sc.info.spawn_xy[rng.choice(len(sc.info.spawn_xy), 3)]
-    goal = sc.mj_model.body_pos[sc.info.target_body][:2]
-    poses = [(x, y, rng.uniform(-np.pi, np.pi)) for x, y in spawns]
-    poses += [
-        (4.98 if name == "room10_partitions" else 3.98, 0.0, 0.3),
-        (goal[0] - 0.3, goal[1], 0.0),
-    ]
-    data = posed_data(sc, poses)
+    wall_x = 4.98 if name == "room10_partitions" else 3.98
+    data = posed_data(sc, _spawn_wall_target_poses(sc, 3, 3, wall_x, 0.3))
     cam = make_camera(sc, CameraStatic(width=32, height=24, hfov_deg=120.0))
     both = jax.vmap(
         lambda d: (
@@ -155,11 +158,7 @@ def test_packed_grey_equals_encoded_render(name):
     # house brings per-pixel fallback geoms (sphere, capsule), the room8 pose inside the east
     # wall exits through a box, and far_m=3 clips part of every image to sky
     sc = load_scene(name)
-    rng = np.random.default_rng(2)
-    spawns = sc.info.spawn_xy[rng.choice(len(sc.info.spawn_xy), 2)]
-    goal = sc.mj_model.body_pos[sc.info.target_body][:2]
-    poses = [(x, y, rng.uniform(-np.pi, np.pi)) for x, y in spawns] + [(3.98, 0.0, 0.3)]
-    poses.append((goal[0] - 0.8, goal[1], 0.0))  # facing the target from 0.8 m
+    poses = _spawn_wall_target_poses(sc, 2, 2, 3.98, 0.8)  # the last faces the target from 0.8 m
     data = posed_data(sc, poses)
     cams = [
         make_camera(sc, CameraStatic(width=24, height=17)),
