@@ -4,7 +4,7 @@
 #   bash benchmarks/run_gpu.sh dqn OUT_DIR       # DQN throughput + time to 95 % in room8
 #   bash benchmarks/run_gpu.sh all OUT_DIR       # both, trimmed to one call
 #   bash benchmarks/run_gpu.sh study OUT_DIR     # the procedural-room DQN study (train/run_dqn_gpu.py)
-#   bash benchmarks/run_gpu.sh packed OUT_DIR    # render with the previous DQN frame path (A/B) + launcher
+#   bash benchmarks/run_gpu.sh packed OUT_DIR    # render with the previous paths (A/B) + launcher, both studies
 #   bash benchmarks/run_gpu.sh partitions OUT_DIR  # fixed room10_partitions, lidar + pose MLP
 #   bash benchmarks/run_gpu.sh finetune OUT_DIR  # continue OUT_DIR/partitions_pose_nstep3 alone
 #   bash benchmarks/run_gpu.sh batch OUT_DIR     # the report's batch-size table, camera CNN, one GPU
@@ -49,6 +49,8 @@ case $part in
   packed)
     run render 150 benchmarks/render.py --n-envs 1024 4096 16384 --ab --min-time 2
     run sweep_facing 120 benchmarks/sweep.py --preset facing_5a_eps0.1 --configs 8 --seeds 100 --rounds 1
+    run sweep_dqn 170 benchmarks/sweep.py --preset dqn_fast --configs 2 --seeds 2 --rounds 1 \
+      n_envs=256 n_chunks=8 obs=lidar network=mlp
     ;;
   partitions)  # three runs side by side: the recorded settings, 3-step returns, Polyak targets
     echo "== partitions" >&2
