@@ -151,11 +151,10 @@ def compute_targets(
     v_next = jnp.take_along_axis(q_next_target, a_star[..., None], axis=-1)[..., 0]
     not_terminal = 1.0 - jnp.asarray(batch.terminated, jnp.float32)
     reward = jnp.asarray(batch.reward, jnp.float32)
-    discount = getattr(batch, "discount", None)  # static: the batch's pytree structure
-    if discount is not None:  # n-step: gamma**m per row
-        discount = jnp.asarray(discount, jnp.float32)
-        return jax.lax.stop_gradient(reward + discount * not_terminal * v_next)
-    return jax.lax.stop_gradient(reward + gamma * not_terminal * v_next)
+    # n-step batches carry gamma**m per row (static: part of the batch's pytree structure)
+    discount = getattr(batch, "discount", None)
+    discount = gamma if discount is None else jnp.asarray(discount, jnp.float32)
+    return jax.lax.stop_gradient(reward + discount * not_terminal * v_next)
 
 
 def _loss(

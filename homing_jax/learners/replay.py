@@ -312,10 +312,7 @@ def _draw(static: ReplayStatic, state: ReplayState, key: Array) -> tuple[Array, 
     # Age >= n: the window's next frames exist. Once wrapped, the oldest k-1 slots may need
     # lost frames.
     max_age = jnp.where(full, static.capacity - static.stack, state.count - 1)
-    if n == 1:
-        age = 1 + _uniform_below(bits[0], jnp.maximum(max_age, 1))
-    else:
-        age = n + _uniform_below(bits[0], jnp.maximum(max_age - (n - 1), 1))
+    age = n + _uniform_below(bits[0], jnp.maximum(max_age - (n - 1), 1))
     stream = _uniform_below(bits[1], static.n_streams)
     last = age if n == 1 else age - (_window_steps(static, state, age, stream) - 1)
     slot = _slot_of_age(static, state, age)

@@ -350,8 +350,7 @@ class DQNHomingTrainer:
         """``updates_per_step`` gradient updates, applied only where ``active``."""
 
         def one(ls, k):
-            gamma = hyper.gamma if self.static.n_step > 1 else None
-            batch = rp.replay_sample(self.replay_static, replay, k, gamma)
+            batch = rp.replay_sample(self.replay_static, replay, k, hyper.gamma)
             new, m = self.dqn.update(k, ls, batch, hyper)
             new = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, ls)
             return new, {k2: m[k2] for k2 in ("loss", "q_mean", "td_abs_mean")}
@@ -386,8 +385,8 @@ class DQNHomingTrainer:
         active = (replay.count * st.n_envs >= max(st.learning_starts, st.batch_size + st.stack)) & (
             budget_left | (not st.stop_at_budget)
         )
-        if st.n_step > 1:  # a window needs n_step + 1 slots per stream
-            active = active & rp.replay_can_sample(self.replay_static, replay)
+        # each stream must hold a whole transition (n_step + 1 slots), however many streams
+        active = active & rp.replay_can_sample(self.replay_static, replay)
         learner, lm = self._learn(carry.learner, replay, hyper.dqn.replace(lr=lr), k_learn, active)
         n_up = active.astype(jnp.float32) * st.updates_per_step
         success = ts.metrics["success"] * done
