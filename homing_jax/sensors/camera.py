@@ -229,13 +229,12 @@ def _shade(cam: Camera, model: mjx.Model, seg: Array, lam: Array, hit: Array):
     col = base[idx] * shade[..., None]
     sky = jnp.asarray(st.sky_rgb, jnp.float32)
     rgb = jnp.where(hit[..., None], jnp.clip(col, 0.0, 1.0), sky)
-    if st.ambient + st.diffuse > 1.0:  # colours may clip: grey from the clipped rgb
-        return rgb, sum(rgb[..., i] * LUMA[i] for i in range(3))
-    # no clipping, so luma(base * shade) = luma(base) * shade: a grey-only consumer (the DQN
-    # frame) then needs one table lookup per pixel, not three
-    luma = sum(base[:, i] * LUMA[i] for i in range(3))
-    sky_luma = sum(st.sky_rgb[i] * LUMA[i] for i in range(3))
-    return rgb, jnp.where(hit, luma[idx] * shade, jnp.float32(sky_luma))
+    return rgb, jnp.where(hit, _grey_of(st, base, idx, lam), jnp.float32(_sky_luma(st)))
+
+
+def _sky_luma(st: CameraStatic) -> float:
+    """Grey of the sky colour, in [0, 1]."""
+    return min(1.0, max(0.0, sum(st.sky_rgb[i] * LUMA[i] for i in range(3))))
 
 
 def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
@@ -305,11 +304,12 @@ def encode_grey(grey: Array, target: Array, mark_target: bool = True) -> Array:
 
 
 def _grey_of(st: CameraStatic, base: Array, geom: Array, lam: Array) -> Array:
-    """Grey in [0, 1] of geoms ``geom`` lit by ``lam``, as :func:`render` computes it."""
+    """Grey in [0, 1] of geoms ``geom`` lit by ``lam``: the luma of the shaded rgb."""
     shade = st.ambient + st.diffuse * lam
     if st.ambient + st.diffuse > 1.0:  # colours may clip: grey from the clipped rgb
         rgb = jnp.clip(base[geom] * shade[..., None], 0.0, 1.0)
         return sum(rgb[..., i] * LUMA[i] for i in range(3))
+    # no clipping, so luma(base * shade) = luma(base) * shade: one table lookup, not three
     luma = sum(base[:, i] * LUMA[i] for i in range(3))
     return luma[geom] * shade
 
@@ -348,6 +348,6 @@ def render_grey_u8(
         cam.spec, model, data, *_level_grid(cam, data), _light(st), payload_of, bits=9
     )
     hit = hit & (_depth_along(st, z) <= st.far_m)  # the far plane clips
-    sky = round(scale * min(1.0, max(0.0, sum(st.sky_rgb[i] * LUMA[i] for i in range(3)))))
+    sky = round(scale * _sky_luma(st))
     grey = jnp.where(hit, payload & 0xFF, sky).astype(jnp.uint8)
     return grey, hit & ((payload >> 8) == 1)

@@ -265,6 +265,16 @@ def _lambert(n, light) -> Array:
     return jnp.maximum(0.0, -sum(c * float(lc) for c, lc in zip(n, light, strict=False)))
 
 
+def _side_lamberts(n, light) -> Array:
+    """Lambert terms [G, W] of the side faces with horizontal normals ``n`` [G, W, 2]."""
+    return _lambert((n[..., 0], n[..., 1]), light[:2])
+
+
+def _cap_lamberts(light) -> tuple[float, float]:
+    """Lambert terms of every prism's top and bottom caps (normals +z and -z)."""
+    return max(0.0, -float(light[2])), max(0.0, float(light[2]))
+
+
 def cast_grid_lit(
     spec: CasterSpec,
     model: mjx.Model,
@@ -292,8 +302,8 @@ def cast_grid_lit(
     lam = jnp.zeros((nh, nw))
     if spec.column_ids:
         idx, (tin, tout, nin, nout), (zlo, zhi) = _column_bounds(spec, model, data, o, hdir, vslope)
-        lam_in, lam_out = (_lambert((n[..., 0], n[..., 1]), light[:2]) for n in (nin, nout))
-        lam_top, lam_bot = max(0.0, -float(light[2])), max(0.0, float(light[2]))
+        lam_in, lam_out = (_side_lamberts(n, light) for n in (nin, nout))
+        lam_top, lam_bot = _cap_lamberts(light)
         v = vslope[:, None]
         down, up = v < 0, v > 0
         for i in range(len(idx)):  # static unroll: one elementwise chain
@@ -398,12 +408,11 @@ def cast_grid_payload(
         idx, (tin, tout, nin, nout), (zlo, zhi) = _column_bounds(spec, model, data, o, hdir, vslope)
         gid = jnp.asarray(idx)
         p_in, p_out = (  # [G, W]
-            payload(gid[:, None], lambda n=n: _lambert((n[..., 0], n[..., 1]), light[:2]))
-            for n in (nin, nout)
+            payload(gid[:, None], lambda n=n: _side_lamberts(n, light)) for n in (nin, nout)
         )
         p_top, p_bot = (  # [G]
-            payload(gid, lambda c=c: jnp.full(gid.shape, max(0.0, c), jnp.float32))
-            for c in (-float(light[2]), float(light[2]))
+            payload(gid, lambda c=c: jnp.full(gid.shape, c, jnp.float32))
+            for c in _cap_lamberts(light)
         )
         v = vslope[:, None]
         down, up = v < 0, v > 0
@@ -492,8 +501,9 @@ def cast_grid_coded(
     lam = jnp.zeros((nh, nw))
     if n_col:  # read the winner back: one lookup per pixel in the side or the cap tables
         wi, hi_ = jnp.arange(nw)[None, :], jnp.arange(nh)[:, None]
-        lam_io = [_lambert((n[..., 0], n[..., 1]), light[:2]) for n in (nin, nout)]
-        # materialised tables: a lookup fused with their producers would recompute them per pixel
+        lam_io = [_side_lamberts(n, light) for n in (nin, nout)]
+        # materialised tables (a safeguard, in place in the measured GPU runs): a lookup fused
+        # with the tables' producers could recompute them per pixel
         tab_t, tab_l, tab_z = jax.lax.optimization_barrier(
             (jnp.concatenate([tin, tout]), jnp.concatenate(lam_io), jnp.concatenate([zlo, zhi]))
         )  # [2G, W], [2G, W], [2G, H]
@@ -502,7 +512,7 @@ def cast_grid_coded(
         t_cap = tab_z[jnp.clip(code - 2 * n_col, 0, 2 * n_col - 1), hi_]
         entering = (code < n_col) | ((code >= 2 * n_col) & (code < 3 * n_col))
         top = jnp.where(entering, v < 0, v > 0)
-        lam_cap = jnp.where(top, max(0.0, -float(light[2])), max(0.0, float(light[2])))
+        lam_cap = jnp.where(top, *_cap_lamberts(light))
         is_side, is_col = code < 2 * n_col, (code >= 0) & (code < 4 * n_col)
         t = jnp.where(is_col, jnp.abs(jnp.where(is_side, t_side, t_cap)), t)
         g = jnp.where(is_col, jnp.asarray(idx)[jnp.clip(code, 0, 4 * n_col - 1) % n_col], g)
