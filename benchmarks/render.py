@@ -28,8 +28,11 @@ fails (e.g. out of memory) reports its error and the run goes on.
 
 from __future__ import annotations
 
+import homing_jax
+
+homing_jax.import_mjx_quietly()  # mujoco.mjx prints import notes: keep the JSON on stdout clean
+
 import argparse
-import contextlib
 import json
 import sys
 import time
@@ -188,12 +191,9 @@ def main(argv=None) -> int:
     )
     args = p.parse_args(argv)
 
-    with contextlib.redirect_stdout(sys.stderr):  # mujoco.mjx prints import notes: keep JSON clean
-        from mujoco import mjx  # noqa: F401
-
-        from homing_jax.sensors.camera import shading_caster
-        from homing_jax.sensors.raycast import make_caster_spec
-        from homing_jax.sim.scene import load_scene
+    from homing_jax.sensors.camera import shading_caster
+    from homing_jax.sensors.raycast import make_caster_spec
+    from homing_jax.sim.scene import load_scene
 
     dev = jax.devices()[0]
     min_time = args.min_time or (1.0 if dev.platform == "cpu" else 3.0)

@@ -217,8 +217,8 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                     if budget[0] <= 0:
                         flight.collect()
                         return False
-                    # dispatch chunk k, then hand its metrics to the worker: the launcher's
-                    # host work overlaps the device instead of idling it
+                    # hand chunk k-1's metrics to the worker, then dispatch chunk k: the
+                    # worker's host work overlaps the device instead of idling it
                     flight.before_dispatch()
                     t_dispatch = time.perf_counter()
                     carry, m = chunk(carry, hyper)
