@@ -27,7 +27,7 @@ excluded). ``--total-s`` guards the whole run (stages are cut or skipped, keepin
     python train/run_dqn_gpu.py --stages partitions --obs lidar_pose --n-envs 1 \
         --set replay_size=1000 --set 'network_kwargs={"hidden_sizes":[256,256]}' \
         --test-only train/models/partitions_lidar_pose_mlp256.msgpack \
-        --out results/test_pose      # the committed 97/100 model's tests, CPU ok (~2 min)
+        --out results/test_pose      # the committed 97/100 model's tests (~70 s on 2 CPU cores)
 
 ``--obs``: ``lidar`` (MLP), ``lidar_pose`` (MLP; ``lidar`` plus the odometry pose, so a fixed
 room's routes around partitions can be learned), ``state`` (MLP) or ``camera_lidar`` (CNN,
