@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import threading
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -149,13 +150,15 @@ def format_table(rows: list[dict[str, Any]], keys: list[str]) -> str:
 
 
 def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], metric: str) -> Path:
-    """PNG of (label, x [T], y [seeds, T]) curves: seed mean and +-1 std band."""
-    import matplotlib
+    """PNG of (label, x [T], y [seeds, T]) curves: seed mean and +-1 std band.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Uses matplotlib's object API (no pyplot): it leaves the caller's backend and figures alone
+    and is safe off the main thread.
+    """
+    from matplotlib.figure import Figure
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.add_subplot()
     for i, (label, x, y) in enumerate(curves):
         if y.shape[0] == 0:
             continue
@@ -169,8 +172,27 @@ def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], me
         ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
+
+
+def preload_plotting() -> threading.Thread:
+    """Import matplotlib (and build its font cache on a fresh machine) in a daemon thread.
+
+    A sweep starts this before compiling, which releases the GIL, so the import is hidden
+    behind the compile instead of adding seconds to the end of the sweep.
+    """
+
+    def load():
+        try:
+            import matplotlib.backends.backend_agg  # noqa: F401
+            import matplotlib.figure  # noqa: F401
+            import matplotlib.font_manager  # noqa: F401
+        except Exception:  # plotting reports its own error later, where it is used
+            pass
+
+    thread = threading.Thread(target=load, name="preload-matplotlib", daemon=True)
+    thread.start()
+    return thread
 
 
 # ----------------------------------------------------------------------------- the store

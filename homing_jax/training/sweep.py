@@ -158,6 +158,7 @@ def run_sweep(
         _cached(_CHECKED, (id(g.trainer), metric, sharding, size), check)
     store = results.RunStore(Path(out) if out else Path("runs") / spec.name)
     store.begin(spec.to_dict(), records, spec.seeds, resume=resume)
+    results.preload_plotting()  # hidden behind the compile; the summary plots at the end
     budget = [max_chunks if max_chunks is not None else math.inf]
     complete = True
     for g, layout in zip(groups, layouts, strict=True):
