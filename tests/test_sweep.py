@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+import types
 from pathlib import Path
 
 import jax
@@ -318,3 +319,32 @@ def test_chunk_traced_once_and_host_time_recorded(tmp_path, monkeypatch):
     # the metrics worker records every chunk once, in order, and stops with the batch
     assert [t["chunk"] for t in timing] == [0, 1, 2]
     assert not [t for t in threading.enumerate() if t.name.startswith("sweep-metrics")]
+
+
+@pytest.mark.parametrize("interval_s", [0.0, 1e9])
+def test_metrics_handed_over_in_order_at_any_interval(interval_s):
+    # Short chunks are fetched several at a time (every interval_s); the recorded metrics and
+    # timings must be those of fetching each chunk at once, and a collect leaves none behind.
+    from homing_jax.io.progress import ProgressBar
+
+    store = types.SimpleNamespace(timings=[])
+    bar = ProgressBar(5, quiet=True)
+    flight = sweep._InFlight(0, 0, 3, 2, {}, store, bar, interval_s=interval_s)
+    want = []
+    try:
+        for k in range(5):
+            flight.before_dispatch()
+            m = {"score": jnp.full((3, 1), float(k)), "env_steps": jnp.full((3, 1), 10 * (k + 1))}
+            want.append(np.full((3, 1), float(k)))
+            flight.push(k, m, dispatch_s=0.001)
+        if interval_s > 1e6:  # nothing handed over yet: all five chunks wait in the stash
+            assert len(flight.stashed) == 5 and store.timings == []
+        flight.collect()
+        assert not flight.stashed and not flight.pending
+    finally:
+        flight.close()
+    assert [t["chunk"] for t in store.timings] == [0, 1, 2, 3, 4]
+    np.testing.assert_array_equal(flight.metrics["score"], np.concatenate(want, 1))
+    assert flight.metrics["env_steps"].shape == (3, 5)
+    assert all(0 <= t["host_s"] <= t["seconds"] for t in store.timings)
+    assert bar.done == 5 and bar.env_steps == 2 * 50  # two real runs of 10 steps per chunk

@@ -240,29 +240,37 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
 class _InFlight:
     """Chunks whose metrics are still on the device, and the batch's host metrics.
 
-    ``push`` starts a dispatched chunk's metric copy to the host; ``before_dispatch`` (called
-    just before the next chunk is dispatched) hands them to one worker thread, which waits for
+    ``push`` starts a dispatched chunk's metric copy to the host and stashes it;
+    ``before_dispatch`` (called just before the next chunk is dispatched) hands the stashed
+    chunks to one worker thread, at most every ``interval_s`` seconds. The worker waits for
     them, appends them to ``metrics``, advances the progress bar and records in
-    ``timing.json`` the chunk's period (time since the previous chunk's metrics arrived), the
-    worker's host time in it (the period minus its wait for the device), the time the chunk's
-    dispatch took (``dispatch_s``) and the time the metrics took to reach the host once ready
-    (``get_s``). ``collect`` waits until every pushed chunk is recorded.
+    ``timing.json`` per chunk its share of the period (time since the previous hand-over's
+    metrics arrived, split evenly over the chunks handed over), the worker's host time in it
+    (the period minus its wait for the device), the time the chunk's dispatch took
+    (``dispatch_s``) and the time the metrics took to reach the host once ready (``get_s``).
+    ``collect`` hands over and waits until every pushed chunk is recorded (before every
+    checkpoint, so nothing recorded is lost).
 
-    On a GPU a dispatch may return only when the device is (nearly) done with a chunk
-    (XLA:GPU syncs with the host on the data-dependent loops of the MJX solver), so the main
-    thread's work between two dispatches idles the device. Handing chunk k's metrics over only
-    once chunk k + 1 is about to be dispatched lets the worker's Python work run while the main
-    thread waits inside that dispatch, without the GIL, rather than compete with the main
-    thread for the GIL when a dispatch returns. Multi-host runs collect on the main thread
-    (their all-gathers must keep one order on every host).
+    On a GPU a dispatch may return only when the device is (nearly) done with a chunk, so
+    host work between two dispatches can lie on the device's critical path, and each fetch of
+    metrics costs a fixed few milliseconds there. Fetching every ``interval_s`` (several short
+    chunks at once) makes that a small share of the period; chunks longer than ``interval_s``
+    are still fetched one by one. Handing over just before a dispatch lets the worker's
+    Python work run while the main thread waits inside that dispatch, without the GIL.
+    Multi-host runs collect on the main thread (their all-gathers must keep one order on
+    every host).
     """
 
-    def __init__(self, group: int, batch: int, size: int, n_real: int, metrics, store, bar):
+    def __init__(
+        self, group: int, batch: int, size: int, n_real: int, metrics, store, bar,
+        interval_s: float = 0.25,
+    ):  # fmt: skip
         self.group, self.batch, self.size, self.n_real = group, batch, size, n_real
         self.metrics, self.store, self.bar = metrics, store, bar
-        self.last = time.perf_counter()
-        self.pending: list[concurrent.futures.Future | tuple] = []
-        self.stashed: tuple | None = None
+        self.interval_s = interval_s
+        self.last = self.handed = time.perf_counter()
+        self.pending: list[concurrent.futures.Future | list] = []
+        self.stashed: list[tuple] = []
         self.pool = (
             concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sweep-metrics")
             if jax.process_count() == 1
@@ -272,7 +280,7 @@ class _InFlight:
     def push(self, k: int, m: dict, dispatch_s: float = 0.0) -> None:
         if self.pool is None:
             self.collect()
-            self.pending.append((k, m, dispatch_s))
+            self.pending.append([(k, m, dispatch_s)])
             return
         # start the metrics' device-to-host copy now, queued right behind chunk k: a copy
         # issued later may queue behind chunk k + 1 as well and wait for it
@@ -280,13 +288,14 @@ class _InFlight:
             if hasattr(leaf, "copy_to_host_async"):
                 leaf.copy_to_host_async()
         self.before_dispatch()
-        self.stashed = (k, m, dispatch_s)
+        self.stashed.append((k, m, dispatch_s))
 
-    def before_dispatch(self) -> None:
-        """Hand the newest pushed chunk to the worker; drop (and check) recorded ones."""
-        if self.stashed is not None:
-            self.pending.append(self.pool.submit(self._record, *self.stashed))
-            self.stashed = None
+    def before_dispatch(self, force: bool = False) -> None:
+        """Hand the stashed chunks to the worker if due; drop (and check) recorded ones."""
+        now = time.perf_counter()
+        if self.stashed and (force or now - self.handed >= self.interval_s):
+            self.pending.append(self.pool.submit(self._record, self.stashed))
+            self.stashed, self.handed = [], now
         while self.pending and isinstance(self.pending[0], concurrent.futures.Future):
             if not self.pending[0].done():
                 break
@@ -294,10 +303,10 @@ class _InFlight:
 
     def collect(self) -> None:
         if self.pool is not None:
-            self.before_dispatch()
+            self.before_dispatch(force=True)
         pending, self.pending = self.pending, []
         for job in pending:  # in push order; a worker's exception is raised here
-            job.result() if isinstance(job, concurrent.futures.Future) else self._record(*job)
+            job.result() if isinstance(job, concurrent.futures.Future) else self._record(job)
 
     def close(self) -> None:
         """Record what is pending (if it can) and stop the worker."""
@@ -307,23 +316,27 @@ class _InFlight:
             if self.pool is not None:
                 self.pool.shutdown(wait=True)
 
-    def _record(self, k: int, m: dict, dispatch_s: float) -> None:
+    def _record(self, items: list[tuple[int, dict, float]]) -> None:
         t0 = time.perf_counter()
-        jax.block_until_ready(m)
+        jax.block_until_ready([m for _, m, _ in items])
         wait_s = time.perf_counter() - t0
-        m = {name: np.asarray(v) for name, v in _get(m).items()}
+        got = [{name: np.asarray(v) for name, v in _get(m).items()} for _, m, _ in items]
         get_s = time.perf_counter() - t0 - wait_s
-        env_steps = _env_steps_delta(m, self.metrics, self.n_real)
+        new = {n: np.concatenate([g[n] for g in got], 1) for n in got[0]}
+        env_steps = _env_steps_delta(new, self.metrics, self.n_real)
         old = self.metrics
-        self.metrics = {n: np.concatenate([old[n], v], 1) if n in old else v for n, v in m.items()}
+        self.metrics = {n: np.concatenate([old[n], v], 1) if n in old else v
+                        for n, v in new.items()}  # fmt: skip
         now = time.perf_counter()
-        dt, self.last = now - self.last, now
-        self.store.timings.append(
-            {"group": self.group, "batch": self.batch, "chunk": k, "runs": self.size,
-             "seconds": dt, "host_s": max(0.0, dt - wait_s), "dispatch_s": dispatch_s,
-             "get_s": get_s}
-        )  # fmt: skip
-        self.bar.update(1, env_steps)
+        dt, self.last = (now - self.last) / len(items), now
+        host_s = max(0.0, dt - wait_s / len(items))
+        for k, _, dispatch_s in items:
+            self.store.timings.append(
+                {"group": self.group, "batch": self.batch, "chunk": k, "runs": self.size,
+                 "seconds": dt, "host_s": host_s, "dispatch_s": dispatch_s,
+                 "get_s": get_s / len(items)}
+            )  # fmt: skip
+        self.bar.update(len(items), env_steps)
 
 
 def _env_steps_delta(m: dict, previous: dict, n_real: int) -> float:
