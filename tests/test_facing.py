@@ -1,5 +1,7 @@
 """Facing task (DSOM paper): reward, start angles, table vs MJX, hand-made scores, trainers."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -161,6 +163,25 @@ def test_trainer_chunk_shapes_and_seeds(tiny_trainers, regime):
     carry, m = run_chunk(carry, hyper)
     assert run_chunk._cache_size() == 1
     assert np.all(np.asarray(m["train/num_allowed"]) == 5)  # grown at n_b = 20
+
+
+def test_scan_unroll_keeps_the_updates(tiny_trainers, table):
+    """Unrolling the chunk's scan (for GPUs) trains the same learner: same weights and Q."""
+    base = tiny_trainers["fixed"]
+    st = dataclasses.replace(base.static, scan_unroll=4)
+    tr4 = T.FacingTrainer(st, table, base.samples)
+    hyper = as_arrays(T.scenario_hyper("dev", 0.1, 0.01, n_b=20.0))
+    out = []
+    for tr in (base, tr4):
+        carry = tr.init(jax.random.PRNGKey(5), hyper)
+        carry, m = jax.jit(tr.run_chunk)(carry, hyper)
+        out.append((tr.learner_state(carry), m))
+    (s1, m1), (s4, m4) = out
+    for a, b in zip(jax.tree.leaves(s1), jax.tree.leaves(s4), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(m1["train/td_abs"], m4["train/td_abs"], rtol=1e-5)
+    with pytest.raises(ValueError, match="scan_unroll"):
+        T.FacingTrainStatic(scan_unroll=0)
 
 
 def test_online_mjx_trainer_traces(table, task):

@@ -63,6 +63,10 @@ class FacingTrainStatic:
         eval_repeats: noisy episodes per start angle (1 is enough when evaluation is noise-free).
         max_moves: moves per episode (paper: 12).
         learner: DSOM-Q shapes and action schedule (paper: 64 units, small world, 1 link).
+        scan_unroll: iterations per step of the chunk's ``lax.scan`` (the same updates in the
+            same order). XLA:GPU drives a loop from the host, one round trip per step, and a
+            DSOM-Q update is tiny, so on a GPU a chunk costs about one round trip per step;
+            unrolling cuts their number. 1 keeps CPU compiles shortest.
         name: run name.
     """
 
@@ -73,6 +77,7 @@ class FacingTrainStatic:
     eval_repeats: int = 1
     max_moves: int = 12
     learner: DSOMQStatic = DSOMQStatic()
+    scan_unroll: int = 1
     name: str = "facing"
 
     def __post_init__(self):
@@ -82,6 +87,8 @@ class FacingTrainStatic:
             raise ValueError(f"sim must be one of {SIMS}, got {self.sim!r}")
         if self.n_iterations % self.eval_every:
             raise ValueError("n_iterations must be a multiple of eval_every")
+        if not isinstance(self.scan_unroll, int) or self.scan_unroll < 1:
+            raise ValueError(f"scan_unroll must be an int >= 1, got {self.scan_unroll!r}")
 
 
 @struct.dataclass
@@ -277,7 +284,11 @@ class FacingTrainer:
     ) -> tuple[FacingCarry, dict[str, Array]]:
         """``eval_every`` iterations then one evaluation (metrics: see module docstring)."""
         carry, (td_abs, reward) = jax.lax.scan(
-            lambda c, _: self._iteration(c, hyper), carry, None, length=self.iterations_per_chunk
+            lambda c, _: self._iteration(c, hyper),
+            carry,
+            None,
+            length=self.iterations_per_chunk,
+            unroll=self.static.scan_unroll,
         )
         key, k_eval = jax.random.split(carry.key)
         carry = carry.replace(key=key)
