@@ -41,6 +41,15 @@ def test_parse_assignments():
     assert got == {"lr": 3e-4, "reward": "simple", "n": 4, "sizes": [1, 2], "flag": True}
     with pytest.raises(ValueError, match="key=value"):
         parse_assignments(["lr"])
+    # counts written with an exponent are ints; JSON objects (shell-friendly) and TOML tables
+    # both give dicts; a path stays a string; a broken bracketed value is an error, not a string
+    got = parse_assignments(["replay_size=1e5", "lr=1e-4", 'net={"hidden_sizes": [256, 256]}',
+                             "net2={hidden_sizes = [8]}", "init=/a/b.msgpack"])  # fmt: skip
+    assert got == {"replay_size": 100_000, "lr": 1e-4, "net": {"hidden_sizes": [256, 256]},
+                   "net2": {"hidden_sizes": [8]}, "init": "/a/b.msgpack"}  # fmt: skip
+    assert isinstance(got["replay_size"], int)
+    with pytest.raises(ValueError, match="neither TOML nor JSON"):
+        parse_assignments(["sizes=[1, 2"])
 
 
 def test_sweep_resume_and_eval(tmp_path, capsys):

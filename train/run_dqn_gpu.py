@@ -53,6 +53,7 @@ from pathlib import Path
 
 import jax
 
+from homing_jax.cli import parse_value
 from homing_jax.learners.dqn import params_to_bytes
 from homing_jax.training import presets
 from homing_jax.training.evaluate import evaluate_in_scene
@@ -71,27 +72,12 @@ LEVELS = (0.95, 0.99)
 
 
 def _value(s: str):
-    """A ``--set`` value: JSON object/list, bool, None, int, float (``1e4`` -> int) or the
-    string itself (``network_kwargs={"hidden_sizes":[256,256]}``: a wider MLP)."""
-    low = s.strip().lower()
-    if low and low[0] in "{[":
-        try:
-            return json.loads(s)
-        except json.JSONDecodeError as e:
-            raise SystemExit(f"--set value {s!r}: bad JSON ({e})") from None
-    if low in ("true", "false"):
-        return low == "true"
-    if low in ("none", "null"):
-        return None
+    """A ``--set`` value, read as the CLI reads ``key=value`` (:func:`homing_jax.cli.parse_value`:
+    TOML, else JSON such as ``network_kwargs={"hidden_sizes":[256,256]}``, else the string)."""
     try:
-        return int(s)
-    except ValueError:
-        pass
-    try:
-        v = float(s)
-    except ValueError:
-        return s
-    return int(v) if v.is_integer() and "e" in low else v
+        return parse_value(s)
+    except ValueError as e:
+        raise SystemExit(f"--set: {e}") from None
 
 
 def _sets(items: list[str]) -> dict[str, dict]:
