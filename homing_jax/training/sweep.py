@@ -240,14 +240,14 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
 class _InFlight:
     """Chunks whose metrics are still on the device, and the batch's host metrics.
 
-    ``push`` starts a dispatched chunk's metric copy to the host and stashes it;
-    ``before_dispatch`` (called just before the next chunk is dispatched) hands the stashed
-    chunks to one worker thread, at most every ``interval_s`` seconds. The worker waits for
-    them, appends them to ``metrics``, advances the progress bar and records in
+    ``push`` stashes a dispatched chunk's metrics (still on the device); ``before_dispatch``
+    (called just before the next chunk is dispatched) hands the stashed chunks to one worker
+    thread, at most every ``interval_s`` seconds. The worker waits for them, copies them to
+    the host, appends them to ``metrics``, advances the progress bar and records in
     ``timing.json`` per chunk its share of the period (time since the previous hand-over's
     metrics arrived, split evenly over the chunks handed over), the worker's host time in it
     (the period minus its wait for the device), the time the chunk's dispatch took
-    (``dispatch_s``) and the time the metrics took to reach the host once ready (``get_s``).
+    (``dispatch_s``) and its share of the copy to the host once ready (``get_s``).
     ``collect`` hands over and waits until every pushed chunk is recorded (before every
     checkpoint, so nothing recorded is lost).
 
@@ -282,12 +282,8 @@ class _InFlight:
             self.collect()
             self.pending.append([(k, m, dispatch_s)])
             return
-        # start the metrics' device-to-host copy now, queued right behind chunk k: a copy
-        # issued later may queue behind chunk k + 1 as well and wait for it
-        for leaf in jax.tree.leaves(m):
-            if hasattr(leaf, "copy_to_host_async"):
-                leaf.copy_to_host_async()
-        self.before_dispatch()
+        # nothing per leaf here (no copy_to_host_async): on the main thread every call is
+        # per-chunk cost, which counts on chunks of a few ms; the worker fetches when handed over
         self.stashed.append((k, m, dispatch_s))
 
     def before_dispatch(self, force: bool = False) -> None:
@@ -320,7 +316,9 @@ class _InFlight:
         t0 = time.perf_counter()
         jax.block_until_ready([m for _, m, _ in items])
         wait_s = time.perf_counter() - t0
-        got = [{name: np.asarray(v) for name, v in _get(m).items()} for _, m, _ in items]
+        got = [
+            {name: np.asarray(v) for name, v in g.items()} for g in _get([m for _, m, _ in items])
+        ]  # one call: the copies overlap
         get_s = time.perf_counter() - t0 - wait_s
         new = {n: np.concatenate([g[n] for g in got], 1) for n in got[0]}
         env_steps = _env_steps_delta(new, self.metrics, self.n_real)
