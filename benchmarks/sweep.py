@@ -21,7 +21,9 @@ dispatch (near zero while dispatch is asynchronous; large when it waits for the 
 the host work no longer overlaps it); ``launcher_get_pct`` the share spent copying ready
 metrics to the host (large if that copy queues behind the next chunk). ``total_overhead_pct``
 compares the first round end to end (planning, tracing, compiling, every chunk, checkpoints and
-result files against tracing, compiling and every chunk). Prints one JSON object with the
+result files against tracing, compiling and every chunk); ``launcher_phases_s`` splits the
+launcher's side of it (setup: spec, plan, metric check; inputs; first chunk with its compile;
+checkpoints; finish: metrics files, summary, plots). Prints one JSON object with the
 device named.
 """
 
@@ -143,7 +145,8 @@ def main() -> None:
             t0 = time.perf_counter()
             res = sweep.run_sweep(spec, Path(out) / "run", quiet=True)
             round_s = time.perf_counter() - t0
-            timing = json.loads((res.run_dir / "timing.json").read_text())["chunks"]
+            doc = json.loads((res.run_dir / "timing.json").read_text())
+            timing = doc["chunks"]
         if r % 2 == 0:
             first, rest = _direct(spec, programs)
         launcher += [t["seconds"] for t in timing[1:]]
@@ -153,6 +156,8 @@ def main() -> None:
         direct += rest
         if r == 0:
             total_s, first_direct, direct_total_s = round_s, first, first + sum(rest)
+            phases = {k: round(v, 3) for k, v in doc.get("phases", {}).items()}
+            phases["first_chunk_s"] = round(timing[0]["seconds"], 3)
     n_runs = args.configs * args.seeds
     # Min over chunks: the machine is shared and noise only ever adds time.
     steady = min(launcher) if launcher else float("nan")
@@ -167,6 +172,7 @@ def main() -> None:
         "launcher_total_s": round(total_s, 3),
         "direct_total_s": round(direct_total_s, 3),
         "total_overhead_pct": round(100 * (total_s / direct_total_s - 1), 2),
+        "launcher_phases_s": phases,
         "launcher_steady_chunk_s": round(steady, 5),
         "direct_steady_chunk_s": round(steady_direct, 5),
         "launcher_median_chunk_s": round(statistics.median(launcher or [math.nan]), 5),

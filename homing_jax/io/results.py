@@ -205,6 +205,7 @@ class RunStore:
         self.root = Path(root)
         self.writer = jax.process_index() == 0
         self.timings: list[dict[str, Any]] = []  # seconds per chunk step (this process)
+        self.phases: dict[str, float] = {}  # seconds in the launcher's other phases (summed)
 
     def _ckpt(self, g: int, b: int) -> Path:
         return self.root / "ckpt" / f"g{g:03d}_b{b:03d}.msgpack"
@@ -261,11 +262,21 @@ class RunStore:
             parts.append({k: np.asarray(v)[:n] for k, v in extra["metrics"].items()})
         return runs, {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
+    def add_phase(self, name: str, seconds: float) -> None:
+        """Add ``seconds`` to phase ``name`` of ``timing.json`` (setup, inputs, checkpoint...)."""
+        self.phases[name] = self.phases.get(name, 0.0) + seconds
+
+    def write_timing(self) -> None:
+        """``timing.json``: the device, seconds per chunk step and per launcher phase."""
+        if self.writer and self.timings:
+            doc = {"device": str(jax.devices()[0]), "phases": self.phases, "chunks": self.timings}
+            checkpoint.atomic_write_bytes(
+                self.root / "timing.json", json.dumps(doc, indent=1).encode()
+            )
+
     def finish(self, groups, metric: str, trainer, complete: bool, quiet: bool = False):
         """Write metrics, summary and curves of a complete sweep; return its results."""
-        if self.writer and self.timings:
-            doc = json.dumps({"device": str(jax.devices()[0]), "chunks": self.timings}, indent=1)
-            checkpoint.atomic_write_bytes(self.root / "timing.json", doc.encode())
+        self.write_timing()
         if not complete:
             if not quiet:
                 print(f"stopped early; continue with --resume (run dir {self.root})")

@@ -99,14 +99,30 @@ def _batches(group: Group, seeds: int, max_batch: int | None, n_dev: int):
     return [runs[i : i + size] for i in range(0, len(runs), size)], size
 
 
+def _host_array(x) -> np.ndarray:
+    # as_arrays on the host: float -> float32, int -> int32 (no device op per leaf, which on a
+    # GPU costs a dispatch and a sync each: thousands of them for a batch of runs)
+    x = np.asarray(x)
+    if np.issubdtype(x.dtype, np.floating):
+        return x.astype(np.float32)
+    if np.issubdtype(x.dtype, np.integer):
+        return x.astype(np.int32)
+    return x
+
+
+@functools.cache
+def _fold_in_many():
+    return jax.jit(jax.vmap(jax.random.fold_in, (None, 0)))
+
+
 def _stack_inputs(group: Group, runs, seed: int) -> tuple[np.ndarray, Any]:
     # Host-side (keys, hyper) stacked over `runs`; seed i gets fold_in(key(seed), i) in every
     # config (common random numbers across configs, distinct keys across seeds).
     pos = {c: i for i, c in enumerate(group.config_ids)}
-    hypers = [as_arrays(group.hypers[pos[c]]) for c, _ in runs]
-    hyper = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *hypers)
-    base = jax.random.PRNGKey(seed)
-    keys = np.stack([np.asarray(jax.random.fold_in(base, s)) for _, s in runs])
+    per_config = {c: jax.tree.map(_host_array, group.hypers[pos[c]]) for c in {c for c, _ in runs}}
+    hyper = jax.tree.map(lambda *xs: np.stack(xs), *[per_config[c] for c, _ in runs])
+    seeds = np.asarray([s for _, s in runs], np.uint32)
+    keys = np.asarray(_fold_in_many()(jax.random.PRNGKey(seed), seeds))
     return keys, hyper
 
 
@@ -146,6 +162,7 @@ def run_sweep(
     Raises:
         KeyError, ValueError: bad spec or override, before anything is compiled.
     """
+    t_start = time.perf_counter()
     spec = parse_spec(spec)
     groups, records = plan(spec)
     trainer = groups[0].trainer
@@ -159,13 +176,19 @@ def run_sweep(
     store = results.RunStore(Path(out) if out else Path("runs") / spec.name)
     store.begin(spec.to_dict(), records, spec.seeds, resume=resume)
     results.preload_plotting()  # hidden behind the compile; the summary plots at the end
+    store.add_phase("setup_s", time.perf_counter() - t_start)
     budget = [max_chunks if max_chunks is not None else math.inf]
     complete = True
     for g, layout in zip(groups, layouts, strict=True):
         complete &= _run_group(g, layout, spec, store, sharding, quiet, budget)
         if not complete:
             break
-    return store.finish(groups, metric, trainer, complete, quiet=quiet)
+    t_finish = time.perf_counter()
+    res = store.finish(groups, metric, trainer, complete, quiet=quiet)
+    store.add_phase("finish_s", time.perf_counter() - t_finish)
+    store.add_phase("total_s", time.perf_counter() - t_start)
+    store.write_timing()
+    return res
 
 
 def _abstract_inputs(g: Group, size: int, sharding: NamedSharding):
@@ -205,7 +228,9 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
         for b, runs in enumerate(batches):
             if done[b] >= tr.n_chunks:
                 continue
+            t_inputs = time.perf_counter()
             keys, hyper = _batch_inputs(g, runs, size, spec.seed, sharding)
+            store.add_phase("inputs_s", time.perf_counter() - t_inputs)
             if done[b] == 0:
                 carry, metrics = init(keys, hyper), {}
             else:
@@ -227,9 +252,11 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                     budget[0] -= 1
                     if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
                         flight.collect()  # the carry is donated to the next chunk: save it first
+                        t_ckpt = time.perf_counter()
                         host = _get(carry)
                         store.save_batch(g.index, b, host, flight.metrics, k + 1, runs)
                         store.save_learner(g.index, b, k + 1, tr.learner_state(host), runs)
+                        store.add_phase("checkpoint_s", time.perf_counter() - t_ckpt)
             finally:
                 flight.close()
         return True
