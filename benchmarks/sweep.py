@@ -11,7 +11,10 @@ Two ways to train the same runs on the same devices and sharding:
 
 ``overhead = launcher steady chunk time / direct steady chunk time - 1`` (compile excluded on
 both sides: the first chunk of each is left out); the target is < 5% when checkpoints are not
-written every chunk of a tiny program. The two sides take turns ``--rounds`` times, in the
+written every chunk of a tiny program. ``overhead_pct`` compares minima, ``mean_overhead_pct``
+means (the launcher records short chunks in blocks, each chunk the block's mean period, so
+its minimum is a block's mean: the means are the fairer comparison), ``median_overhead_pct``
+medians. The two sides take turns ``--rounds`` times, in the
 order launcher, direct, direct, launcher, ... (each compiles once), so that load from other
 processes on a shared machine, and its drift, fall on both; steady times are minima over all
 rounds. ``launcher_host_pct`` is the share of the launcher's steady chunk steps spent on the
@@ -178,6 +181,9 @@ def main() -> None:
         "launcher_median_chunk_s": round(statistics.median(launcher or [math.nan]), 5),
         "direct_median_chunk_s": round(statistics.median(direct or [math.nan]), 5),
         "overhead_pct": round(100 * (steady / steady_direct - 1), 2),
+        "mean_overhead_pct": round(
+            100 * (statistics.mean(launcher) / statistics.mean(direct) - 1), 2
+        ) if launcher and direct else math.nan,
         "median_overhead_pct": round(
             100 * (statistics.median(launcher) / statistics.median(direct) - 1), 2
         ) if launcher and direct else math.nan,
