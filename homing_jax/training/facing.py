@@ -64,9 +64,10 @@ class FacingTrainStatic:
         max_moves: moves per episode (paper: 12).
         learner: DSOM-Q shapes and action schedule (paper: 64 units, small world, 1 link).
         scan_unroll: iterations per step of the chunk's ``lax.scan`` (the same updates in the
-            same order). XLA:GPU drives a loop from the host, one round trip per step, and a
-            DSOM-Q update is tiny, so on a GPU a chunk costs about one round trip per step;
-            unrolling cuts their number. 1 keeps CPU compiles shortest.
+            same order). A DSOM-Q update is a few tiny kernels, so on a GPU a chunk is bound by
+            kernel launches; unrolling lets XLA fuse across iterations (8: 1.26x faster chunks
+            on an H100, but a 5x longer compile, see benchmarks/RESULTS.md). 1 keeps compiles
+            shortest.
         name: run name.
     """
 
