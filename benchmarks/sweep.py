@@ -26,7 +26,8 @@ metrics to the host (large if that copy queues behind the next chunk). ``total_o
 compares the first round end to end (planning, tracing, compiling, every chunk, checkpoints and
 result files against tracing, compiling and every chunk); ``launcher_phases_s`` splits the
 launcher's side of it (setup: spec, plan, metric check; inputs; first chunk with its compile;
-checkpoints; finish: metrics files, summary, plots). Prints one JSON object with the
+checkpoints; finish: metrics files, summary, plots). Matplotlib's first import on a machine
+(its font cache) is paid before timing and reported as ``matplotlib_first_import_s``. Prints one JSON object with the
 device named.
 """
 
@@ -141,6 +142,12 @@ def main() -> None:
     spec = _spec(args, parse_assignments(args.overrides))
     launcher, host, dispatch, get, direct, programs = [], [], [], [], [], {}
     jax.block_until_ready(jnp.zeros(8) + 1.0)  # backend start-up is paid by neither side
+    # On a fresh machine the first matplotlib import builds its font cache (seconds): a one-off
+    # per machine, not per sweep, so it is paid before timing and reported on its own.
+    t0 = time.perf_counter()
+    import matplotlib.font_manager  # noqa: F401
+
+    mpl_first_import_s = time.perf_counter() - t0
     for r in range(args.rounds):
         if r % 2:  # direct first in odd rounds: a steady drift in load then favours neither
             first, rest = _direct(spec, programs)
@@ -176,6 +183,7 @@ def main() -> None:
         "direct_total_s": round(direct_total_s, 3),
         "total_overhead_pct": round(100 * (total_s / direct_total_s - 1), 2),
         "launcher_phases_s": phases,
+        "matplotlib_first_import_s": round(mpl_first_import_s, 3),
         "launcher_steady_chunk_s": round(steady, 5),
         "direct_steady_chunk_s": round(steady_direct, 5),
         "launcher_median_chunk_s": round(statistics.median(launcher or [math.nan]), 5),
