@@ -7,9 +7,13 @@ compiles ``jit(vmap(init))`` and ``jit(vmap(run_chunk), donate carry)`` once ove
 size, a multiple of the device count, so every batch reuses the compile), sharded over a 1-D
 ``Mesh`` of all devices with ``NamedSharding(mesh, P("runs"))``.
 
-After each chunk the whole vmapped carry and the metrics so far are written to one msgpack
-checkpoint (atomically), so a sweep killed at any point loses or repeats no finished chunk:
+Every ``checkpoint_every`` chunks (default 1) and after the last, the whole vmapped carry and
+the metrics so far are written to one msgpack checkpoint (atomically), so a sweep killed at
+any point resumes from its last checkpoint and repeats no recorded chunk:
 ``run_sweep(..., resume=True)`` (``homing-jax sweep spec.toml --resume``) continues it.
+While chunks run, their metrics reach the host on a worker thread, several short chunks at a
+time (every 0.25 s at most; see ``_InFlight``), so the loop only dispatches; ``timing.json``
+records each chunk step and the launcher's other phases.
 A run whose metrics turn NaN/inf is flagged ``diverged``; its lane keeps computing harmlessly
 (vmap lanes are independent) and the summary leaves it out.
 
