@@ -27,8 +27,8 @@ compares the first round end to end (planning, tracing, compiling, every chunk, 
 result files against tracing, compiling and every chunk); ``launcher_phases_s`` splits the
 launcher's side of it (setup: spec, plan, metric check; inputs; first chunk with its compile;
 checkpoints; finish: metrics files, summary, plots). Matplotlib's first import on a machine
-(its font cache) is paid before timing and reported as ``matplotlib_first_import_s``. Prints one JSON object with the
-device named.
+(its font cache) is paid before timing and reported as ``matplotlib_first_import_s``. Prints
+one JSON object with the device named.
 """
 
 from __future__ import annotations
