@@ -314,8 +314,13 @@ def test_chunk_traced_once_and_host_time_recorded(tmp_path, monkeypatch):
     spec = {"preset": "toy", "seeds": 2, "overrides": {"n_arms": 7}}  # a fresh trainer
     res = sweep.run_sweep(spec, tmp_path / "t", quiet=True)
     assert len(traces) == 1  # the primary-metric check's trace is the one that gets compiled
-    timing = json.loads((res.run_dir / "timing.json").read_text())["chunks"]
+    doc = json.loads((res.run_dir / "timing.json").read_text())
+    timing, phases = doc["chunks"], doc["phases"]
     assert len(timing) == 3 and all(0 <= t["host_s"] <= t["seconds"] for t in timing)
+    # the launcher's phases are recorded and add up to no more than the whole sweep
+    assert set(phases) == {"setup_s", "inputs_s", "checkpoint_s", "finish_s", "total_s"}
+    parts = sum(v for k, v in phases.items() if k != "total_s") + sum(t["seconds"] for t in timing)
+    assert all(v >= 0 for v in phases.values()) and parts <= phases["total_s"] * 1.01
     # the metrics worker records every chunk once, in order, and stops with the batch
     assert [t["chunk"] for t in timing] == [0, 1, 2]
     assert not [t for t in threading.enumerate() if t.name.startswith("sweep-metrics")]
