@@ -25,10 +25,10 @@ the host work no longer overlaps it); ``launcher_get_pct`` the share spent copyi
 metrics to the host (large if that copy queues behind the next chunk). ``total_overhead_pct``
 compares the first round end to end (planning, tracing, compiling, every chunk, checkpoints and
 result files against tracing, compiling and every chunk); ``launcher_phases_s`` splits the
-launcher's side of it (setup: spec, plan, metric check; inputs; first chunk with its compile;
-checkpoints; finish: metrics files, summary, plots). Matplotlib's first import on a machine
-(its font cache) is paid before timing and reported as ``matplotlib_first_import_s``. Prints
-one JSON object with the device named.
+launcher's side of it (setup: spec, plan, metric check; inputs; init with its compile, or the
+restore; first chunk with its compile; checkpoints; finish: metrics files, summary, plots).
+Matplotlib's first import on a machine (its font cache) is paid before timing and reported as
+``matplotlib_first_import_s``. Prints one JSON object with the device named.
 """
 
 from __future__ import annotations

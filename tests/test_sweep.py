@@ -318,7 +318,7 @@ def test_chunk_traced_once_and_host_time_recorded(tmp_path, monkeypatch):
     timing, phases = doc["chunks"], doc["phases"]
     assert len(timing) == 3 and all(0 <= t["host_s"] <= t["seconds"] for t in timing)
     # the launcher's phases are recorded and add up to no more than the whole sweep
-    assert set(phases) == {"setup_s", "inputs_s", "checkpoint_s", "finish_s", "total_s"}
+    assert set(phases) == {"setup_s", "inputs_s", "init_s", "checkpoint_s", "finish_s", "total_s"}
     parts = sum(v for k, v in phases.items() if k != "total_s") + sum(t["seconds"] for t in timing)
     assert all(v >= 0 for v in phases.values()) and parts <= phases["total_s"] * 1.01
     # the metrics worker records every chunk once, in order, and stops with the batch

@@ -235,12 +235,14 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
             t_inputs = time.perf_counter()
             keys, hyper = _batch_inputs(g, runs, size, spec.seed, sharding)
             store.add_phase("inputs_s", time.perf_counter() - t_inputs)
+            t_init = time.perf_counter()
             if done[b] == 0:
-                carry, metrics = init(keys, hyper), {}
+                carry, metrics = init(keys, hyper), {}  # compiles on first use
             else:
                 template = init.eval_shape(keys, hyper)
                 carry_np, metrics = store.load_batch(g.index, b, template)
                 carry = _put(carry_np, sharding)
+            store.add_phase("init_s", time.perf_counter() - t_init)
             flight = _InFlight(g.index, b, size, len(runs), metrics, store, bar)
             try:
                 for k in range(done[b], tr.n_chunks):
