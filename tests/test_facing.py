@@ -168,13 +168,13 @@ def test_trainer_chunk_shapes_and_seeds(tiny_trainers, regime):
 def test_scan_unroll_keeps_the_updates(tiny_trainers, table):
     """Unrolling the chunk's scan (for GPUs) trains the same learner: same weights and Q."""
     base = tiny_trainers["fixed"]
-    st = dataclasses.replace(base.static, scan_unroll=4)
+    st = dataclasses.replace(base.static, scan_unroll=2)
     tr4 = T.FacingTrainer(st, table, base.samples)
     hyper = as_arrays(T.scenario_hyper("dev", 0.1, 0.01, n_b=20.0))
     out = []
     for tr in (base, tr4):
         carry = tr.init(jax.random.PRNGKey(5), hyper)
-        carry, m = jax.jit(tr.run_chunk)(carry, hyper)
+        carry, m = jit_quick(tr.run_chunk)(carry, hyper)
         out.append((tr.learner_state(carry), m))
     (s1, m1), (s4, m4) = out
     for a, b in zip(jax.tree.leaves(s1), jax.tree.leaves(s4), strict=True):
