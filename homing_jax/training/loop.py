@@ -47,15 +47,20 @@ class Trainer(Protocol):
         """The part of ``carry`` worth keeping as a model checkpoint."""
 
 
-def as_arrays(tree: Any) -> Any:
-    """Turn every leaf of a hyper pytree into a float32/int32 array (needed before vmap)."""
+def as_arrays(tree: Any, on_host: bool = False) -> Any:
+    """Turn every leaf of a hyper pytree into a float32/int32 array (needed before vmap).
+
+    ``on_host=True`` gives numpy arrays: no device op per leaf, which on a GPU costs a
+    dispatch and a sync each (thousands of them when a sweep stacks a batch of runs).
+    """
+    xp = np if on_host else jnp
 
     def conv(x):
-        x = jnp.asarray(x)
-        if jnp.issubdtype(x.dtype, jnp.floating):
-            return x.astype(jnp.float32)
-        if jnp.issubdtype(x.dtype, jnp.integer):
-            return x.astype(jnp.int32)
+        x = xp.asarray(x)
+        if xp.issubdtype(x.dtype, xp.floating):
+            return x.astype(xp.float32)
+        if xp.issubdtype(x.dtype, xp.integer):
+            return x.astype(xp.int32)
         return x
 
     return jax.tree.map(conv, tree)

@@ -103,17 +103,6 @@ def _batches(group: Group, seeds: int, max_batch: int | None, n_dev: int):
     return [runs[i : i + size] for i in range(0, len(runs), size)], size
 
 
-def _host_array(x) -> np.ndarray:
-    # as_arrays on the host: float -> float32, int -> int32 (no device op per leaf, which on a
-    # GPU costs a dispatch and a sync each: thousands of them for a batch of runs)
-    x = np.asarray(x)
-    if np.issubdtype(x.dtype, np.floating):
-        return x.astype(np.float32)
-    if np.issubdtype(x.dtype, np.integer):
-        return x.astype(np.int32)
-    return x
-
-
 @functools.cache
 def _fold_in_many():
     return jax.jit(jax.vmap(jax.random.fold_in, (None, 0)))
@@ -123,7 +112,8 @@ def _stack_inputs(group: Group, runs, seed: int) -> tuple[np.ndarray, Any]:
     # Host-side (keys, hyper) stacked over `runs`; seed i gets fold_in(key(seed), i) in every
     # config (common random numbers across configs, distinct keys across seeds).
     pos = {c: i for i, c in enumerate(group.config_ids)}
-    per_config = {c: jax.tree.map(_host_array, group.hypers[pos[c]]) for c in {c for c, _ in runs}}
+    configs = {c for c, _ in runs}
+    per_config = {c: as_arrays(group.hypers[pos[c]], on_host=True) for c in configs}
     hyper = jax.tree.map(lambda *xs: np.stack(xs), *[per_config[c] for c, _ in runs])
     seeds = np.asarray([s for _, s in runs], np.uint32)
     keys = np.asarray(_fold_in_many()(jax.random.PRNGKey(seed), seeds))
