@@ -275,8 +275,10 @@ class RunStore:
             )
 
     def finish(self, groups, metric: str, trainer, complete: bool, quiet: bool = False):
-        """Write metrics, summary and curves of a complete sweep; return its results."""
-        self.write_timing()
+        """Write metrics, summary and curves of a complete sweep; return its results.
+
+        ``timing.json`` is the caller's to write (:meth:`write_timing`), once its phases are in.
+        """
         if not complete:
             if not quiet:
                 print(f"stopped early; continue with --resume (run dir {self.root})")
