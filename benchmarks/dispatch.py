@@ -57,7 +57,7 @@ def _setup(spec: dict):
     init = jax.jit(jax.vmap(g.trainer.init), out_shardings=sharding)
     donate = jax.jit(jax.vmap(g.trainer.run_chunk), donate_argnums=0, out_shardings=sharding)
     keep = jax.jit(jax.vmap(g.trainer.run_chunk), out_shardings=sharding)
-    return g.trainer, init, donate, keep, keys, hyper
+    return init, donate, keep, keys, hyper
 
 
 def _drive(pattern: str, init, chunk, keys, hyper, n: int, every: int = 1):
@@ -117,7 +117,7 @@ def main() -> None:
     presets.register_preset("bench_bandit", sweep_bench.BanditTrainer, overwrite=True)
     spec = sweep_bench._spec(args, parse_assignments(args.overrides))
     jax.block_until_ready(jnp.zeros(8) + 1.0)
-    trainer, init, donate, keep, keys, hyper = _setup(spec)
+    init, donate, keep, keys, hyper = _setup(spec)
     n = args.chunks
     out = {}
     patterns = ["block", "block_get", "async", "async_get_prev", "async_copy_get_prev",

@@ -177,6 +177,10 @@ def test_scan_unroll_keeps_the_updates(tiny_trainers, table):
         carry, m = jit_quick(tr.run_chunk)(carry, hyper)
         out.append((tr.learner_state(carry), m))
     (s1, m1), (s4, m4) = out
+    # the field reaches the chunk's scan (else the equality below would hold trivially)
+    carry = tr4.init(jax.random.PRNGKey(5), hyper)
+    eqns = jax.make_jaxpr(tr4.run_chunk)(carry, hyper).jaxpr.eqns
+    assert [e.params["unroll"] for e in eqns if e.primitive.name == "scan"][0] == 2
     for a, b in zip(jax.tree.leaves(s1), jax.tree.leaves(s4), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(m1["train/td_abs"], m4["train/td_abs"], rtol=1e-5)
