@@ -1,27 +1,36 @@
 """Dynamic Self-Organizing Map (DSOM, Rougier & Boniface 2011), pure JAX.
 
-One online step for an input ``x`` (shape ``[dim]``) and unit weights ``w`` (shape ``[n, dim]``)::
+The learning rule is the one of Rougier & Boniface's reference implementation ("Dynamic
+self-organising map", Neurocomputing 74(11), 2011). One online step for an input ``x`` (shape
+``[dim]``), unit weights ``w`` (shape ``[n, dim]``) and the running maximum ``M`` kept in the
+state::
 
-    s      = argmin_i ||x - w_i||
-    h_i    = exp(-(1 / eta^2) * d(p_i, p_s)^2 / ||x - w_s||^2)      (h = 0 when x == w_s)
-    w_i   += eps * ||x - w_i|| * h_i * (x - w_i)
+    D_i    = ||x - w_i||^2                       squared input distances
+    M      = max(M, max_i D_i)                   running maximum over the whole run (starts at 0)
+    d_i    = sqrt(D_i / M)                       normalised input distances, in [0, 1]
+    s      = argmin_i D_i
+    h_i    = exp(-g(p_i, p_s)^2 / (eta * d_s)^2)                      (h = 0 when d_s == 0)
+    w_i   += eps * d_i * h_i * (x - w_i)
 
 Unlike the Kohonen SOM there is no decaying schedule: the update is proportional to how far each
 unit is from the input, so the map keeps tracking a changing input distribution (life-long
-learning, which is what the developmental learner needs when its perception grows).
+learning, which is what the developmental learner needs when its perception grows). Since
+``d_i <= 1`` and ``h_i <= 1``, a unit never moves past the input for ``eps <= 1``, whatever the
+scale of the inputs. ``M`` only grows; it is updated *before* ``d`` is computed, so the farthest
+unit of the very first input has ``d = 1``. When every unit coincides with the input (``M == 0``)
+nothing moves.
 
-Normalisation (as in Rougier's DSOM): ``d(p_i, p_s)`` is measured in the *neuron position space*
-normalised so that the map spans [0, 1]: grid positions are divided by the number of steps along
-the longest side, and graph (hop) distances by the graph diameter. Input distances
-``||x - w_i||`` are plain Euclidean distances, which is the intended scale for inputs in the unit
-cube [0, 1]^dim (retina ratios are in [0, 1]); inputs on another scale should be rescaled first,
-since ``eps * ||x - w_i||`` must stay well below 1 for the step not to overshoot.
+``g(p_i, p_s)`` is the distance between unit positions, normalised so that the map's largest
+distance (the diagonal of a grid, the diameter of a graph) is 1; see the topologies below.
 
 Topologies (``DSOMStatic.topology``), built once in numpy and embedded as constants:
 
 * ``"grid1d"``: a chain, ``p_i = i / (n - 1)``.
-* ``"grid2d"``: the most square ``rows x cols`` factorisation of ``n`` (``rows <= cols``), unit
-  spacing ``1 / (cols - 1)`` so the long side spans [0, 1]; adjacency is the 4-neighbourhood.
+* ``"grid2d"``: the most square ``rows x cols`` factorisation of ``n`` (``rows <= cols``). As in
+  the reference, each grid axis is scaled to [0, 1] (row ``r`` at ``r / (rows - 1)``, column ``c``
+  at ``c / (cols - 1)``) and Euclidean distances are divided by ``sqrt(number of axes)``, so the
+  diagonal is 1. A one-row grid (prime ``n``) has a single axis and is the chain; the reference
+  would still divide by ``sqrt(2)`` there. Adjacency is the 4-neighbourhood.
 * ``"small_world"``: a Newman-Watts small world. Start from a ring lattice where every unit is
   linked to its ``k = ceil(nb_link / 2)`` nearest units on each side (degree ``2k >= nb_link``,
   connected), then *add* ``round(shortcut_prob * n * k)`` random shortcuts between unlinked pairs,
@@ -89,8 +98,10 @@ class DSOMHyper:
     """Traced DSOM parameters (vmappable).
 
     Attributes:
-        eps: learning rate of the elastic update (paper's eps_D = 0.5).
-        eta: elasticity (paper: 1.0); larger is stiffer. Must be > 0.
+        eps: learning rate of the elastic update (paper's eps_D = 0.5; the reference's figures
+            use 0.1). In [0, 1].
+        eta: elasticity (paper: 1.0; the reference's figures use 1.75 to 2); larger is stiffer.
+            Must be > 0.
         sigma: width of the Gaussian activity (input-space units). Must be > 0.
     """
 
@@ -101,9 +112,16 @@ class DSOMHyper:
 
 @struct.dataclass
 class DSOMState:
-    """Learned DSOM parameters: ``weights`` [n_units, dim]."""
+    """Learned DSOM state.
+
+    Attributes:
+        weights: [n_units, dim] unit weights.
+        dist_max: scalar, running maximum ``M`` of the squared input distances seen so far (0
+            before the first input); it normalises the input distances of every step.
+    """
 
     weights: Array
+    dist_max: Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -130,7 +148,9 @@ def _grid2d(static: DSOMStatic) -> tuple[np.ndarray, np.ndarray]:
     rows = max(r for r in range(1, math.isqrt(n) + 1) if n % r == 0)
     cols = n // rows
     rr, cc = np.divmod(np.arange(n), cols)
-    pos = np.stack([rr, cc], axis=-1) / max(cols - 1, 1)
+    # Each axis spans [0, 1]; dividing by sqrt(#axes) makes the diagonal 1 (reference scaling).
+    axes = [idx / (size - 1) for idx, size in ((rr, rows), (cc, cols)) if size > 1]
+    pos = np.stack(axes, axis=-1) / np.sqrt(len(axes)) if axes else np.zeros((n, 1))
     dist = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
     manhattan = np.abs(rr[:, None] - rr[None, :]) + np.abs(cc[:, None] - cc[None, :])
     return dist, manhattan == 1
@@ -214,7 +234,7 @@ def topology(static: DSOMStatic) -> Topology:
 
 
 def dsom_init(key: Array, static: DSOMStatic, dtype: jnp.dtype = jnp.float32) -> DSOMState:
-    """Uniform random weights in [0, 1]^dim.
+    """Uniform random weights in [0, 1]^dim and no input seen yet (``dist_max = 0``).
 
     Args:
         key: PRNG key.
@@ -224,18 +244,14 @@ def dsom_init(key: Array, static: DSOMStatic, dtype: jnp.dtype = jnp.float32) ->
     Returns:
         The initial ``DSOMState``.
     """
-    return DSOMState(weights=jax.random.uniform(key, (static.n_units, static.dim), dtype))
+    weights = jax.random.uniform(key, (static.n_units, static.dim), dtype)
+    return DSOMState(weights=weights, dist_max=jnp.zeros((), dtype))
 
 
 def _safe_sqrt(sq: Array) -> Array:
     """Square root whose value *and gradient* are finite at 0."""
     pos = sq > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
-
-
-def _safe_norm(v: Array) -> Array:
-    """Euclidean norm over the last axis, NaN-free (value and gradient) at 0."""
-    return _safe_sqrt(jnp.sum(v * v, axis=-1))
 
 
 def dsom_winner(state: DSOMState, x: Array) -> Array:
@@ -246,30 +262,35 @@ def dsom_winner(state: DSOMState, x: Array) -> Array:
 def dsom_update(
     static: DSOMStatic, state: DSOMState, x: Array, hyper: DSOMHyper
 ) -> tuple[DSOMState, Array]:
-    """One online DSOM step on input ``x`` [dim].
+    """One online DSOM step on input ``x`` [dim] (the reference rule, see the module docstring).
 
     Args:
         static: map configuration (gives the position distances).
-        state: current weights.
-        x: input, ideally in [0, 1]^dim.
+        state: current weights and running maximum of the squared input distances.
+        x: input [dim], on any scale (distances are normalised by the running maximum).
         hyper: ``eps`` and ``eta`` are used.
 
     Returns:
-        ``(new_state, winner)``; when ``x`` equals the winner's weights nothing moves (h = 0).
+        ``(new_state, winner)``; when ``x`` equals the winner's weights no unit moves (h = 0),
+        though the running maximum still takes this input's distances into account.
     """
     w = state.weights
     x = x.astype(w.dtype)
     diff = x - w  # [n, dim]
-    dist = _safe_norm(diff)  # [n]
-    winner = jnp.argmin(dist).astype(jnp.int32)
-    d_win = dist[winner]
+    sq = jnp.sum(diff * diff, axis=-1)  # D [n]
+    winner = jnp.argmin(sq).astype(jnp.int32)
+    dist_max = jnp.maximum(state.dist_max.astype(w.dtype), jnp.max(sq))
+    # M == 0 only when every unit sits on x: then D == 0 too and d = 0 (nothing moves).
+    has_max = dist_max > 0
+    d = _safe_sqrt(jnp.where(has_max, sq / jnp.where(has_max, dist_max, 1.0), 0.0))  # [n]
+    d_win = d[winner]
     pos_d2 = jnp.asarray(topology(static).dist, w.dtype)[winner] ** 2  # [n]
     exact = d_win <= 0
     # The double where keeps both the value and its gradient NaN-free when x == w_s.
-    denom = jnp.maximum(hyper.eta**2 * jnp.where(exact, 1.0, d_win**2), jnp.finfo(w.dtype).tiny)
-    h = jnp.where(exact, 0.0, jnp.exp(-pos_d2 / denom))
-    new_w = w + hyper.eps * (dist * h)[:, None] * diff
-    return state.replace(weights=new_w), winner
+    width2 = jnp.maximum(hyper.eta**2 * jnp.where(exact, 1.0, d_win**2), jnp.finfo(w.dtype).tiny)
+    h = jnp.where(exact, 0.0, jnp.exp(-pos_d2 / width2))
+    new_w = w + hyper.eps * (d * h)[:, None] * diff
+    return state.replace(weights=new_w, dist_max=dist_max), winner
 
 
 def dsom_fit(
@@ -336,7 +357,10 @@ def extend_input_dim(
     """Perceptual growth by extension: append input dimensions to every weight vector.
 
     The old columns are kept bit for bit, so each unit's projection on the previous perceptual
-    space is unchanged (paper, Section 3, first solution).
+    space is unchanged (paper, Section 3, first solution). The running maximum ``dist_max`` is
+    carried over: restarting it at 0 would rescale every normalised distance at once (the next
+    input's farthest unit would get ``d = 1`` again), while the carried one only grows as the
+    larger inputs come.
 
     Args:
         static: old configuration.
