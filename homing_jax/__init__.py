@@ -46,15 +46,16 @@ _LAZY = {
     "RewardInputs": ("homing_jax.rewards", "RewardInputs"),
     "register_preset": ("homing_jax.training.presets", "register_preset"),
     "list_presets": ("homing_jax.training.presets", "list_presets"),
+    "register_task": ("homing_jax.registry", "register_task"),
+    "register_learner": ("homing_jax.registry", "register_learner"),
+    "register_observation": ("homing_jax.tasks.homing", "register_observation"),
+    "register_network": ("homing_jax.learners.networks", "register_network"),
+    "make_learner": ("homing_jax.registry", "make_learner"),
+    "make_trainer": ("homing_jax.training.trainer", "make_trainer"),
+    "TrainStatic": ("homing_jax.training.trainer", "TrainStatic"),
     "SweepResults": ("homing_jax.io.results", "SweepResults"),
     "evaluate": ("homing_jax.training.sweep", "evaluate_sweep"),
 }
-
-_TASKS = {
-    "homing": ("homing_jax.tasks.homing", "make_homing", "room8"),
-    "facing": ("homing_jax.tasks.facing", "make_facing", "facing_arena"),
-}
-
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
@@ -64,24 +65,21 @@ def __getattr__(name: str) -> Any:
 
 
 def make(task: str, scene: str | None = None, **overrides: Any) -> Any:
-    """Build a task environment.
+    """Build a task environment from the task registry.
 
     Args:
-        task: ``"homing"`` (DQN report task) or ``"facing"`` (DSOM facing task).
+        task: a registered task: ``"homing"`` (DQN report task), ``"facing"`` (DSOM facing
+            task in MJX), ``"facing_table"`` (the same on its perception table), or your own
+            (:func:`register_task`).
         scene: scene name (see ``homing-jax list``); the task's default when None.
         **overrides: fields of the task's static config (``obs=``, ``reward=``, ...).
 
     Raises:
         KeyError: unknown task; the message lists the known ones.
     """
-    if task not in _TASKS:
-        raise KeyError(f"unknown task '{task}'; known: {', '.join(sorted(_TASKS))}")
-    mod, fn, default_scene = _TASKS[task]
-    try:
-        factory = getattr(importlib.import_module(mod), fn)
-    except ImportError as e:
-        raise KeyError(f"task '{task}' is not available in this install: {e}") from e
-    return factory(scene or default_scene, **overrides)
+    from homing_jax.registry import make_task
+
+    return make_task(task, scene, **overrides)
 
 
 def train(
@@ -98,7 +96,8 @@ def train(
 
     Args:
         preset_or_trainer: a registered preset name or an object following the
-            :class:`~homing_jax.training.loop.Trainer` protocol (then only hyper overrides).
+            :class:`~homing_jax.training.loop.Trainer` protocol, e.g. one from
+            :func:`make_trainer` (then only hyper overrides).
         seeds: independent runs (>= 1), vmapped in one program.
         out: run directory (a fresh temporary directory when None).
         seed: base PRNG seed.
@@ -146,14 +145,21 @@ def sweep(
 __all__ = [
     "RewardInputs",
     "SweepResults",
+    "TrainStatic",
     "__version__",
     "evaluate",
     "get_reward",
     "list_presets",
     "list_rewards",
     "make",
+    "make_learner",
+    "make_trainer",
+    "register_learner",
+    "register_network",
+    "register_observation",
     "register_preset",
     "register_reward",
+    "register_task",
     "sweep",
     "train",
 ]

@@ -1,11 +1,14 @@
 """``homing-jax``: the command-line entry point.
 
 Every sub-command has ``--help``. ``main()`` is the only place that touches process-wide
-settings (platform, XLA flags, ``jax.distributed``), never at import time.
+settings (platform, XLA flags and logging, the compilation cache, ``jax.distributed``), never at
+import time. A mistake of the user's (a missing file, a bad key or value, failing user code)
+ends with one line, ``homing-jax: error: ...``, and exit code 2.
 
     homing-jax list                                   tasks, scenes, rewards, learners, presets
+    homing-jax show PRESET                            every key of a preset: default, type, help
     homing-jax train PRESET lr=3e-4 reward=x --seeds 4 --out runs/a
-    homing-jax sweep train/sweeps/toy.toml [--resume] [--quiet] [--out DIR]
+    homing-jax sweep train/sweeps/quickstart.toml [key=value ...] [--resume] [--out DIR]
     homing-jax eval runs/a                            evaluate saved learners, or print summary
     homing-jax bench sweep [ARGS...]                  run benchmarks/NAME.py
 """
@@ -13,30 +16,33 @@ settings (platform, XLA flags, ``jax.distributed``), never at import time.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
-LEARNERS = ("dqn", "dsom_q", "linear_q")
-TASKS = {"homing": "homing_jax.tasks.homing", "facing": "homing_jax.tasks.facing"}
+from homing_jax.errors import UserError
+
+_MAX_GROUPS = 32  # homing_jax.training.sweep_spec.MAX_GROUPS, without importing it for --help
 
 
 def _cmd_list(args) -> int:
-    import importlib.util
-
+    from homing_jax.learners.networks import network_names
+    from homing_jax.registry import LEARNERS, TASKS
     from homing_jax.rewards import list_rewards
     from homing_jax.sim.scene import list_scenes
-    from homing_jax.tasks.homing import ACTION_SETS, OBS_MODES
+    from homing_jax.tasks.homing import ACTION_SETS, OBSERVATIONS
     from homing_jax.training.presets import list_presets
 
-    tasks = [t for t, mod in TASKS.items() if importlib.util.find_spec(mod) is not None]
-    print("tasks:       ", ", ".join(tasks))
+    print("tasks:       ", ", ".join(TASKS.names()))
     print("scenes:      ", ", ".join(list_scenes()))
     print("rewards:     ", ", ".join(list_rewards()))
-    print("learners:    ", ", ".join(LEARNERS))
+    print("learners:    ", ", ".join(LEARNERS.names()))
+    print("networks:    ", ", ".join(network_names()))
     print("action sets: ", ", ".join(sorted(ACTION_SETS)))
-    print("homing obs:  ", ", ".join(OBS_MODES))
+    print("homing obs:  ", ", ".join(OBSERVATIONS.names()))
     print("presets:")
     for name, desc in list_presets().items():
         print(f"  {name:<20} {desc}")
@@ -88,39 +94,93 @@ def _finish(res) -> int:
     return 0
 
 
-def _cmd_train(args) -> int:
+def check_out(out: str | Path, resume: bool) -> Path:
+    """Check a run directory before anything is planned, traced or written.
+
+    Raises:
+        UserError: ``out`` is a file; ``resume`` without a run in ``out``; a run already in
+            ``out`` without ``resume``.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} is a file; expected a run directory (new, or to --resume)")
+    has_run = (out / "spec.toml").exists()
+    if resume and not has_run:
+        raise UserError(f"nothing to resume in {out} (no spec.toml); drop --resume to start it")
+    if not resume and has_run:
+        raise UserError(f"{out} already holds a sweep; pass --resume or another --out")
+    return out
+
+
+def _confirm_groups(spec, yes: bool):
+    # --yes lifts the cap on static groups to this spec's count, so that the run directory's
+    # spec.toml records it and `eval` / `--resume --yes` plan the same spec.
+    from homing_jax.training.sweep_spec import count_groups
+
+    if not yes:
+        return spec
+    return dataclasses.replace(spec, max_groups=max(spec.max_groups, count_groups(spec)))
+
+
+def _run(spec, out: Path, args) -> int:
     from homing_jax.training.sweep import run_sweep
 
-    spec = {
+    res = run_sweep(spec, out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks)
+    return _finish(res)
+
+
+def _cmd_train(args) -> int:
+    from homing_jax.training.sweep import parse_spec
+
+    spec = parse_spec({
         "name": args.preset,
         "preset": args.preset,
         "seeds": args.seeds,
         "seed": args.seed,
         "overrides": parse_assignments(args.overrides),
-    }
+    })  # fmt: skip
     # A fresh, timestamped directory per `train` unless --out names one (needed to --resume).
     if args.out is None and args.resume:
-        raise ValueError("--resume needs --out (the run directory to continue)")
-    out = args.out or time.strftime(f"runs/{args.preset}_%Y%m%d-%H%M%S")
-    res = run_sweep(spec, out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks)
-    return _finish(res)
+        raise UserError("--resume needs --out (the run directory to continue)")
+    out = check_out(args.out or time.strftime(f"runs/{args.preset}_%Y%m%d-%H%M%S"), args.resume)
+    return _run(spec, out, args)
 
 
 def _cmd_sweep(args) -> int:
-    from homing_jax.training.sweep import parse_spec, run_sweep
+    from homing_jax.training.sweep import parse_spec
 
     spec = parse_spec(args.spec)
-    res = run_sweep(
-        spec, args.out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks
-    )
-    return _finish(res)
+    overrides = parse_assignments(args.overrides)
+    on_axes = sorted(set(overrides) & (set(spec.grid) | set(spec.random)))
+    if on_axes:
+        raise UserError(
+            f"{args.spec}: {', '.join(on_axes)} vary on the spec's axes; an override would be "
+            "replaced by them (edit the axes instead)"
+        )
+    spec = dataclasses.replace(spec, overrides={**spec.overrides, **overrides})
+    out = check_out(args.out or Path("runs") / spec.name, args.resume)
+    return _run(_confirm_groups(spec, args.yes), out, args)
+
+
+def _cmd_show(args) -> int:
+    from homing_jax.training.describe import describe_preset, format_rows
+
+    rows = describe_preset(args.preset)
+    print(f"preset {args.preset}: static keys recompile, traced keys vary in one program")
+    print(format_rows(rows))
+    return 0
 
 
 def _cmd_eval(args) -> int:
+    from homing_jax.io.console import compiling
     from homing_jax.io.results import SweepResults, format_table
     from homing_jax.training.sweep import evaluate_sweep
 
-    rows = evaluate_sweep(args.run_dir, seed=args.seed)
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "spec.toml").is_file():
+        raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
+    with compiling(f"the evaluation of {run_dir}", quiet=args.quiet, and_run=True):
+        rows = evaluate_sweep(run_dir, seed=args.seed)
     if rows is None:
         print(SweepResults(args.run_dir).table())
         return 0
@@ -148,15 +208,19 @@ def _cmd_rollout(args) -> int:
     import jax
     import numpy as np
 
+    from homing_jax.io.console import compiling
     from homing_jax.io.plots import plot_trajectories
     from homing_jax.tasks.homing import make_homing
     from homing_jax.training.rollout import make_rollout
 
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UserError(f"--out {args.out} is a file; expected a folder for the rollout's files")
     env = make_homing(args.scene, reward=args.reward, max_steps=args.max_steps)
     hyper, model = env.default_hyper(), env.scene.mjx_model
     fn = make_rollout(env, args.n_envs, args.steps)
     t0 = time.perf_counter()
-    out = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed), hyper, model))
+    with compiling(f"the rollout ({args.n_envs} envs x {args.steps} steps)", quiet=args.quiet):
+        out = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed), hyper, model))
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     tss, poses = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed + 1), hyper, model))
@@ -209,8 +273,8 @@ def _cmd_render(args) -> int:
     return 0
 
 
-def _run_options(s: argparse.ArgumentParser) -> None:
-    s.add_argument("--out", default=None, help="run directory (default runs/<name>)")
+def _run_options(s: argparse.ArgumentParser, out_default: str) -> None:
+    s.add_argument("--out", default=None, help=f"run directory (default {out_default})")
     s.add_argument("--resume", action="store_true", help="continue the sweep in --out")
     s.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
     s.add_argument(
@@ -223,7 +287,13 @@ def _run_options(s: argparse.ArgumentParser) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``homing-jax`` (sub-commands register here)."""
-    p = argparse.ArgumentParser(prog="homing-jax", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="homing-jax",
+        description="Vectorised JAX/MJX training of differential-drive robots: list what "
+        "exists, show a preset's keys, train a preset or run a sweep spec, evaluate a run.",
+        epilog="User mistakes end with 'homing-jax: error: ...' (exit code 2). Compiled "
+        "programs are cached in ~/.cache/homing_jax/jax (HOMING_JAX_NO_CACHE=1: off).",
+    )
     p.add_argument(
         "--platform",
         choices=["cpu", "gpu", "auto"],
@@ -249,22 +319,35 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("list", help="list tasks, scenes, rewards, learners, presets")
     s.set_defaults(fn=_cmd_list)
 
+    s = sub.add_parser("show", help="a preset's static and traced keys: default, type, help")
+    s.add_argument("preset", help="preset name (see: homing-jax list)")
+    s.set_defaults(fn=_cmd_show)
+
     s = sub.add_parser("train", help="train a preset (key=value overrides) over seeds")
-    s.add_argument("preset", help="preset name (see `homing-jax list`)")
-    s.add_argument("overrides", nargs="*", metavar="key=value", help="static or hyper key")
+    s.add_argument("preset", help="preset name (see: homing-jax list; keys: homing-jax show)")
+    s.add_argument("overrides", nargs="*", metavar="key=value", help="static or traced key")
     s.add_argument("--seeds", type=int, default=1, help="independent runs (>= 1)")
     s.add_argument("--seed", type=int, default=0, help="base PRNG seed")
-    _run_options(s)
+    _run_options(s, "runs/<preset>_<YYYYmmdd-HHMMSS>, a new one per call")
     s.set_defaults(fn=_cmd_train)
 
     s = sub.add_parser("sweep", help="run a TOML sweep spec (one compile per static group)")
-    s.add_argument("spec", help="sweep spec, e.g. train/sweeps/toy.toml")
-    _run_options(s)
+    s.add_argument("spec", help="sweep spec, e.g. train/sweeps/quickstart.toml")
+    s.add_argument(
+        "overrides", nargs="*", metavar="key=value",
+        help="static or traced key, merged into the spec's [overrides]",
+    )  # fmt: skip
+    _run_options(s, "runs/<spec name>")
+    s.add_argument(
+        "--yes", action="store_true",
+        help=f"run a spec of more than {_MAX_GROUPS} static groups (one compile each)",
+    )  # fmt: skip
     s.set_defaults(fn=_cmd_sweep)
 
     s = sub.add_parser("eval", help="evaluate a run directory's saved learners (or summarise)")
-    s.add_argument("run_dir")
+    s.add_argument("run_dir", help="a directory written by train or sweep")
     s.add_argument("--seed", type=int, default=1, help="PRNG seed of the evaluation episodes")
+    s.add_argument("--quiet", action="store_true", help="no compile messages")
     s.set_defaults(fn=_cmd_eval)
 
     s = sub.add_parser("bench", help="run benchmarks/NAME.py (extra args are passed on)")
@@ -274,20 +357,23 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(fn=_cmd_bench)
 
     s = sub.add_parser("rollout", help="batched random-policy rollout: throughput + picture")
-    s.add_argument("--scene", default="room8")
-    s.add_argument("--n-envs", type=int, default=64)
-    s.add_argument("--steps", type=int, default=60)
+    s.add_argument("--scene", default="room8", help="scene name (default room8)")
+    s.add_argument("--n-envs", type=int, default=64, help="robots stepped in parallel")
+    s.add_argument("--steps", type=int, default=60, help="moves of every robot")
     s.add_argument("--max-steps", type=int, default=60, help="episode step limit")
-    s.add_argument("--reward", default="simple")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--out", default="out")
+    s.add_argument("--reward", default="simple", help="reward system (default simple)")
+    s.add_argument("--seed", type=int, default=0, help="PRNG seed")
+    s.add_argument(
+        "--out", default="out", help="folder of rollout_summary.json and rollout.png (default out)"
+    )
+    s.add_argument("--quiet", action="store_true", help="no compile messages")
     s.set_defaults(fn=_cmd_rollout)
 
     s = sub.add_parser("render", help="PNG of the robot's camera, depth, segmentation and map")
-    s.add_argument("scene")
-    s.add_argument("--out", default="view.png")
-    s.add_argument("--width", type=int, default=84)
-    s.add_argument("--height", type=int, default=84)
+    s.add_argument("scene", help="scene name (see: homing-jax list)")
+    s.add_argument("--out", default="view.png", help="PNG file to write (default view.png)")
+    s.add_argument("--width", type=int, default=84, help="camera image width in pixels")
+    s.add_argument("--height", type=int, default=84, help="camera image height in pixels")
     s.add_argument(
         "--pose",
         type=float,
@@ -299,29 +385,51 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; returns the exit code."""
-    args = build_parser().parse_args(argv)
-    if args.platform != "auto":
-        import jax
+def _on_cpu(platform: str) -> bool:
+    # Decided before JAX starts its backends: asked for, or no GPU plugin installed.
+    import importlib.util
 
+    if platform != "auto" or os.environ.get("JAX_PLATFORMS"):
+        return (platform if platform != "auto" else os.environ["JAX_PLATFORMS"]) == "cpu"
+    plugins = ("jax_cuda12_plugin", "jax_cuda13_plugin", "jax_rocm60_plugin", "libtpu")
+    return all(importlib.util.find_spec(p) is None for p in plugins)
+
+
+def _setup(args) -> None:
+    if _on_cpu(args.platform):
+        # XLA:CPU logs "Very slow compile? If you want to file a bug..." at level ERROR for the
+        # long MJX compiles that are normal here; its real errors reach Python as exceptions.
+        os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+    import jax
+
+    if args.platform != "auto":
         jax.config.update("jax_platforms", args.platform)
+    from homing_jax.io.console import enable_compilation_cache, import_mjx_quietly
+
+    enable_compilation_cache()  # a rerun loads its compiled programs instead of compiling
+    import_mjx_quietly()  # no "Failed to import warp" notices
+
+
+def _error_text(e: Exception) -> str:
+    # A KeyError's str() is the repr of its key (quoted); its message is args[0].
+    text = str(e.args[0]) if isinstance(e, KeyError) and e.args else str(e)
+    return " ".join(text.split()) or type(e).__name__  # one line
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (2: a user error, printed as one line)."""
+    args = build_parser().parse_args(argv)
+    _setup(args)
     if args.distributed:
         _init_distributed()
-    import homing_jax
-
-    homing_jax.import_mjx_quietly()  # stdout: only what the command prints
     try:
         if args.imports:
-            from homing_jax.training.presets import import_user_code
+            from homing_jax.training.sweep_spec import import_user_code
 
-            import_user_code(args.imports)
+            import_user_code(args.imports, "--import")
         return int(args.fn(args) or 0)
-    except KeyError as e:
-        print(f"homing-jax: error: {e.args[0] if e.args else e}", file=sys.stderr)
-        return 2
-    except ValueError as e:
-        print(f"homing-jax: error: {e}", file=sys.stderr)
+    except (UserError, KeyError, ValueError) as e:
+        print(f"homing-jax: error: {_error_text(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("\ninterrupted; every finished chunk is saved: rerun with --resume", file=sys.stderr)

@@ -197,7 +197,7 @@ def test_vmapped_seeds_give_different_trajectories():
     @jax.jit
     @jax.vmap
     def act_update(key, state, o, o_next):
-        a = LEARNER.act(key, state, o, hyper, explore=True)
+        a = LEARNER.act_one(key, state, o, hyper, hyper.eps_pi)
         tr = Transition(o, a, (a == 2).astype(jnp.float32), o_next, a == 2, jnp.bool_(False))
         return LEARNER.update(key, state, tr, hyper)[0], a
 

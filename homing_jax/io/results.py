@@ -246,6 +246,21 @@ class RunStore:
         carry, extra = checkpoint.load_tree(self._ckpt(g, b), template)
         return carry, {k: np.asarray(v) for k, v in extra["metrics"].items()}
 
+    def _bulk(self, g: int, b: int) -> Path:
+        return self.root / "ckpt" / f"g{g:03d}_b{b:03d}_replay.msgpack"
+
+    def save_bulk(self, g: int, b: int, bulk: Any, chunk: int) -> None:
+        """The replay buffers of a batch after ``chunk`` chunks (one atomic file)."""
+        if self.writer:
+            checkpoint.save_tree(self._bulk(g, b), bulk, {"chunk": chunk})
+
+    def load_bulk(self, g: int, b: int, template: Any, chunk: int) -> Any | None:
+        """The replay buffers saved at exactly ``chunk``, or None."""
+        path = self._bulk(g, b)
+        if not path.exists() or int(checkpoint.load_extra(path)["chunk"]) != chunk:
+            return None
+        return checkpoint.load_tree(path, template)[0]
+
     def save_learner(self, g: int, b: int, chunk: int, state: Any, runs) -> None:
         """Learner state of the batch's real (unpadded) runs after ``chunk`` chunks."""
         if self.writer:
@@ -255,7 +270,7 @@ class RunStore:
 
     def _group_metrics(self, g: int) -> tuple[list[list[int]], dict[str, np.ndarray]]:
         runs, parts = [], []
-        for path in sorted((self.root / "ckpt").glob(f"g{g:03d}_b*.msgpack")):
+        for path in sorted((self.root / "ckpt").glob(f"g{g:03d}_b???.msgpack")):
             extra = checkpoint.load_extra(path)
             n = len(extra["runs"])
             runs += [list(r) for r in extra["runs"]]

@@ -1,69 +1,60 @@
-"""The learner protocol shared by DSOM-Q and DQN.
+"""The learner protocol shared by DSOM-Q, DQN and any user learner.
 
-Both learners are pure: ``init`` builds a state pytree, ``act`` picks actions, ``update`` consumes
-a transition (DSOM-Q, online) or a sampled batch (DQN) and returns the new state and a metrics
-dict. Static configuration (shapes, network choice, buffer sizes) is bound when the learner object
-is built; every float that a sweep may vary lives in the learner's ``Hyper`` pytree, which is an
-explicit argument so that ``jax.vmap`` over hyper-parameters needs a single compile.
+A learner is built for one task's observation and action count (``build(obs_spec,
+num_actions, **static)``, registered with :func:`homing_jax.register_learner`) and is then a
+set of pure functions over a state pytree and a traced ``hyper`` pytree:
+
+* ``init(key, hyper) -> state``;
+* ``act(key, state, obs, hyper, epsilon) -> action`` for a batch ``obs [n, *obs_shape]``:
+  epsilon-greedy with ``epsilon [n]`` (0 is greedy), or the learner's own exploration rate
+  when ``epsilon`` is None;
+* ``update(key, state, data, hyper) -> (state, metrics)``: ``data`` is a minibatch
+  (:class:`Transition` with a leading batch axis, sampled from a replay buffer) when
+  ``update_mode == "replay"``, or one unbatched fresh transition when ``update_mode ==
+  "online"`` (the trainer feeds the transitions of all robots in order).
+
+Optional hooks the trainer uses when present: ``action_mask(state) -> [num_actions] bool``
+(actions currently allowed, e.g. DSOM-Q's developmental growth: a fixed data set is then
+sampled among transitions of allowed actions), ``load_params(state, data: bytes) -> state``
+and ``params(state)`` (``init_from`` transfer and model files). Static configuration is bound
+at build time; every float a sweep may vary lives in ``hyper``, so a vmap over hyper-parameters
+needs one compile.
 """
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import jax
-from flax import struct
+
+from homing_jax.types import NStepTransition, ObsSpec, Transition
 
 Array = jax.Array
 PRNGKey = jax.Array
 
-
-@struct.dataclass
-class ObsSpec:
-    """Shape and dtype of one (unbatched) observation."""
-
-    shape: tuple[int, ...] = struct.field(pytree_node=False)
-    dtype: Any = struct.field(pytree_node=False)
+UPDATE_MODES = ("replay", "online")
 
 
-@struct.dataclass
-class Transition:
-    """One environment transition, unbatched (or with leading batch axes when stacked).
-
-    ``terminated`` stops bootstrapping; ``truncated`` only ends the episode (the target still
-    bootstraps from ``next_obs``). ``action_mask`` lists the actions allowed at ``next_obs``.
-    """
-
-    obs: Array
-    action: Array
-    reward: Array
-    next_obs: Array
-    terminated: Array
-    truncated: Array
-
-
-@struct.dataclass
-class NStepTransition(Transition):
-    """An n-step transition (``replay_sample`` with ``n_step > 1``).
-
-    ``reward`` is the discounted sum of the window's rewards and ``discount`` (``gamma**m`` for
-    a window of ``m`` steps) replaces ``gamma`` in the bootstrap; ``terminated``/``truncated``
-    are those of the window's last step.
-    """
-
-    discount: Array
-
-
+@runtime_checkable
 class Learner(Protocol):
-    """What the training loop needs from a learner."""
+    """What the generic trainer needs from a learner (see the module docstring)."""
 
     num_actions: int
+    update_mode: str
 
     def init(self, key: PRNGKey, hyper: Any) -> Any:
         """Return the initial learner state."""
 
-    def act(self, key: PRNGKey, state: Any, obs: Array, hyper: Any, explore: bool) -> Array:
-        """Return an int32 action for ``obs`` (epsilon-greedy when ``explore``)."""
+    def default_hyper(self) -> Any:
+        """The traced hyper-parameters at their defaults."""
+
+    def act(
+        self, key: PRNGKey, state: Any, obs: Array, hyper: Any, epsilon: Array | None = None
+    ) -> Array:
+        """Return int32 actions ``[n]`` for ``obs [n, *obs_shape]``."""
 
     def update(self, key: PRNGKey, state: Any, data: Any, hyper: Any) -> tuple[Any, dict]:
         """Return the new state and a dict of scalar metrics."""
+
+
+__all__ = ["UPDATE_MODES", "Learner", "NStepTransition", "ObsSpec", "Transition"]

@@ -26,8 +26,8 @@ import jax.numpy as jnp
 import optax
 from flax import serialization, struct
 
-from homing_jax.learners.base import Transition
 from homing_jax.learners.networks import make_network
+from homing_jax.types import Transition
 
 Array = jax.Array
 Params = Any
@@ -209,10 +209,24 @@ class DQN:
 
     static: DQNStatic
 
+    update_mode = "replay"  # learns from minibatches sampled from a replay ring
+
     @property
     def num_actions(self) -> int:
         """Number of discrete actions."""
         return self.static.num_actions
+
+    def default_hyper(self) -> DQNHyper:
+        """The report's values (see :class:`DQNHyper`)."""
+        return DQNHyper()
+
+    def params(self, state: DQNState) -> Params:
+        """The online network's params (what a model file holds)."""
+        return state.params
+
+    def load_params(self, state: DQNState, data: bytes) -> DQNState:
+        """``state`` restarted from saved params (target equal to them, fresh Adam)."""
+        return self.init(jax.random.PRNGKey(0), None, params=load_params_bytes(state.params, data))
 
     def init(self, key: Array, hyper: DQNHyper, params: Params | None = None) -> DQNState:
         """Initial state: fresh params from ``key``, or ``params`` (e.g. a loaded model).
@@ -242,7 +256,6 @@ class DQN:
         state: DQNState,
         obs: Array,
         hyper: DQNHyper,
-        explore: bool,
         epsilon: Array | None = None,
     ) -> Array:
         """Epsilon-greedy int32 actions for ``obs`` ``[..., *obs_shape]`` -> ``[...]``.
@@ -252,13 +265,10 @@ class DQN:
             state: learner state.
             obs: one observation or a batch with any leading axes.
             hyper: hyper-parameters; ``hyper.epsilon`` is used when ``epsilon`` is None.
-            explore: static; False gives greedy actions.
-            epsilon: scalar or per-row epsilon broadcastable to the batch shape.
+            epsilon: scalar or per-row epsilon broadcastable to the batch shape (0: greedy).
         """
         q = q_values(self.static, state.params, obs)
         greedy = jnp.argmax(q, axis=-1).astype(jnp.int32)
-        if not explore:
-            return greedy
         eps = hyper.epsilon if epsilon is None else epsilon
         # One bits draw for coin and action (randint costs a second one); the modulo bias is
         # at most num_actions / 2**32.
@@ -266,6 +276,10 @@ class DQN:
         coin = (bits[0] >> 8).astype(jnp.float32) * (2.0**-24)  # uniform in [0, 1)
         random = (bits[1] % jnp.uint32(self.num_actions)).astype(jnp.int32)
         return jnp.where(coin < eps, random, greedy)
+
+    def greedy(self, state: DQNState, obs: Array) -> Array:
+        """Greedy int32 actions for ``obs`` with any leading axes (no key needed)."""
+        return jnp.argmax(q_values(self.static, state.params, obs), axis=-1).astype(jnp.int32)
 
     def update(
         self, key: Array, state: DQNState, batch: Transition, hyper: DQNHyper
@@ -300,3 +314,22 @@ class DQN:
             "lr": jnp.asarray(hyper.lr, jnp.float32),
         }
         return new_state, metrics
+
+
+def build_dqn(obs_spec: Any, num_actions: int, **static: Any) -> DQN:
+    """The ``"dqn"`` learner for an observation spec and an action count.
+
+    Args:
+        obs_spec: the observation the network reads (stacked frames included).
+        num_actions: discrete actions of the task.
+        **static: other :class:`DQNStatic` fields (``network``, ``network_kwargs``, ``loss``,
+            ``double_dqn``, ``target_update``, ``max_grad_norm``, Adam moments).
+    """
+    return DQN(
+        DQNStatic(
+            obs_shape=tuple(obs_spec.shape),
+            num_actions=int(num_actions),
+            obs_dtype=jnp.dtype(obs_spec.dtype).name,
+            **static,
+        )
+    )

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterable, Mapping
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -198,13 +199,40 @@ class DSOMQ:
         """Q(obs, .) [num_actions] (masked actions included; see ``state.mask``)."""
         return q_values(state.q, self.features(state, obs, hyper))
 
-    def act(
-        self, key: Array, state: DSOMQState, obs: Array, hyper: DSOMQHyper, explore: bool | Array
+    def act_one(
+        self, key: Array, state: DSOMQState, obs: Array, hyper: DSOMQHyper, epsilon: Array
     ) -> Array:
-        """Epsilon-greedy (``explore``) or greedy allowed action for ``obs`` (int32)."""
+        """Epsilon-greedy allowed action for one ``obs`` (int32; ``epsilon`` 0 is greedy)."""
         q = self.q_values(state, obs, hyper)
-        epsilon = jnp.where(explore, hyper.eps_pi, 0.0)
         return epsilon_greedy(key, q, state.mask, epsilon)
+
+    def act(
+        self,
+        key: Array,
+        state: DSOMQState,
+        obs: Array,
+        hyper: DSOMQHyper,
+        epsilon: Array | None = None,
+    ) -> Array:
+        """Epsilon-greedy allowed actions ``[n]`` for ``obs [n, dim]`` (learner protocol).
+
+        ``epsilon`` (scalar or ``[n]``) defaults to the paper's behaviour policy ``eps_pi``.
+        """
+        n = obs.shape[0]
+        eps = hyper.eps_pi if epsilon is None else epsilon
+        eps = jnp.broadcast_to(jnp.asarray(eps, jnp.float32), (n,))
+        keys = jax.random.split(key, n)
+        return jax.vmap(self.act_one, (0, None, 0, None, 0))(keys, state, obs, hyper, eps)
+
+    update_mode = "online"  # one update per fresh transition, in order
+
+    def default_hyper(self) -> DSOMQHyper:
+        """The paper's values (developmental: 0.1 -> 0.01 at N_B = 5000)."""
+        return DSOMQHyper()
+
+    def action_mask(self, state: DSOMQState) -> Array:
+        """Actions currently allowed (the developmental motor growth adds some)."""
+        return state.mask
 
     def greedy(self, state: DSOMQState, obs: Array, hyper: DSOMQHyper) -> Array:
         """Greedy allowed action for ``obs`` (no key needed)."""
@@ -246,6 +274,7 @@ class DSOMQ:
         )
         metrics = {
             "td_error": delta,
+            "td_abs": jnp.abs(delta),
             "lr": jnp.asarray(lr, jnp.float32),
             "grew": grew,
             "num_allowed": jnp.sum(state.mask).astype(jnp.int32),
@@ -269,3 +298,23 @@ class DSOMQ:
         )
         learner = DSOMQ(dataclasses.replace(self.static, dsom=new_dsom_static))
         return learner, state.replace(dsom=dsom_state)
+
+
+def build_dsom_q(obs_spec: Any, num_actions: int, **static: Any) -> DSOMQ:
+    """The ``"dsom_q"`` learner for a flat observation of ``dim`` features.
+
+    Args:
+        obs_spec: a 1-D float observation (the retina: one value per stripe).
+        num_actions: size of the task's full action set.
+        **static: ``n_units``, ``topology``, ``nb_link``, ``graph_seed`` (the map; paper
+            defaults), ``initial_actions`` and ``growth`` (the developmental schedule).
+
+    Raises:
+        ValueError: the observation is not 1-D.
+    """
+    if len(tuple(obs_spec.shape)) != 1:
+        raise ValueError(f"dsom_q reads 1-D observations, got shape {tuple(obs_spec.shape)}")
+    map_keys = ("n_units", "topology", "nb_link", "graph_seed", "shortcut_prob")
+    dsom_kw = {k: static.pop(k) for k in map_keys if k in static}
+    dsom = dataclasses.replace(_PAPER_DSOM, dim=int(obs_spec.shape[0]), **dsom_kw)
+    return DSOMQ(DSOMQStatic(dsom=dsom, num_actions=int(num_actions), **static))

@@ -15,7 +15,7 @@ Contract for the training loop (``tasks/core.py`` describes the two autoreset mo
     frame = newest(ts.obs)
     stack = framestack_init(frame, k)                     # what the learner acts on
     loop:
-        a = learner.act(key, ls, stack, hyper, True, epsilon)
+        a = learner.act(key, ls, stack, hyper, epsilon)
         env_state, ts = env.step(key, env_state, a, ...)
         rb = replay_add(static, rb, frame, a, ts.reward, ts.terminated, ts.truncated,
                         autoreset=ts.first & ~ts.done,     # next_step: reset calls
@@ -69,7 +69,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from homing_jax.learners.base import NStepTransition, Transition
+from homing_jax.types import NStepTransition, Transition
 
 Array = jax.Array
 

@@ -41,9 +41,9 @@ import jax.numpy as jnp
 from flax import struct
 from mujoco import mjx
 
-from homing_jax.learners.base import ObsSpec
 from homing_jax.sim.robot import DriveStatic, drive
 from homing_jax.sim.scene import Scene
+from homing_jax.types import ObsSpec
 
 Array = jax.Array
 

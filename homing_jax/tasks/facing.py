@@ -24,6 +24,7 @@ Yaw 0 faces the diamond; positive yaw is to the left (counter-clockwise).
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -31,13 +32,13 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from homing_jax.learners.base import ObsSpec
 from homing_jax.sensors.camera import CameraStatic, make_camera, render
 from homing_jax.sensors.retina import RetinaStatic, retina
 from homing_jax.sim import robot
 from homing_jax.sim.robot import DriveHyper, DriveStatic, drive
 from homing_jax.sim.scene import Scene, load_scene
 from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed
+from homing_jax.types import ObsSpec
 
 Array = jax.Array
 
@@ -51,6 +52,45 @@ STRIPE_WEIGHTS = (0.7, 1.0, 0.7)
 # Free-joint height of the robot at rest on the floor: spawning there (not at 0) makes the first
 # move of an episode turn as far as the later ones (at 0 the robot drops 1.4 mm and slips).
 REST_Z_M = -0.00136
+
+
+@dataclasses.dataclass(frozen=True)
+class Calibration:
+    """How the arena is scored: the rewarded zone and the evaluation's turn noise.
+
+    The paper's arena is not ours, so its threshold (1.4) does not give its rewarded zone here;
+    the threshold and the evaluation noise are fitted jointly to the paper's two hand-made
+    scores (``training/facing_calibration.py``, docs/facing.md).
+
+    Attributes:
+        threshold: reward threshold on ``0.7 B1 + B2 + 0.7 B3`` (sets the rewarded zone).
+        eval_noise_w: relative std of a turn during evaluation (0: deterministic).
+    """
+
+    threshold: float
+    eval_noise_w: float
+
+
+CALIBRATIONS = {
+    # fitted to both hand-made scores (0.138, 0.39): a ~2.9 deg zone, ~1 deg turn noise
+    "paper2": Calibration(threshold=1.47, eval_noise_w=0.03),
+    # the first calibration: the paper's threshold (a 6.25 deg zone), noise-free evaluation;
+    # fits the 3-action score only
+    "legacy_noise_free": Calibration(threshold=1.4, eval_noise_w=0.0),
+}
+DEFAULT_CALIBRATION = "legacy_noise_free"
+
+
+def calibration(name: str = DEFAULT_CALIBRATION) -> Calibration:
+    """The named calibration (see :data:`CALIBRATIONS`)."""
+    if name not in CALIBRATIONS:
+        raise KeyError(f"unknown calibration {name!r}; known: {', '.join(CALIBRATIONS)}")
+    return CALIBRATIONS[name]
+
+
+def task_hyper(name: str = DEFAULT_CALIBRATION, noise_w: float = 0.1) -> FacingHyper:
+    """Task parameters of a calibration (``noise_w``: the training turn noise)."""
+    return FacingHyper(threshold=calibration(name).threshold, drive=DriveHyper(noise_w=noise_w))
 
 
 def start_angles_deg(unique: bool = False) -> np.ndarray:
@@ -112,13 +152,14 @@ class FacingHyper:
     """Traced parameters of the facing task.
 
     Attributes:
-        threshold: reward threshold on ``0.7 B1 + B2 + 0.7 B3`` (paper: 1.4).
+        threshold: reward threshold on ``0.7 B1 + B2 + 0.7 B3`` (paper: 1.4; default: the
+            default calibration's, see :data:`CALIBRATIONS`).
         spawn_jitter_m: half-side of the uniform position jitter of a new episode (0: the
             perception table is exact; > 0 only for the MJX regime).
         drive: actuation noise (``noise_w``: relative std of the turn; default 0.1).
     """
 
-    threshold: float | Array = 1.4
+    threshold: float | Array = CALIBRATIONS[DEFAULT_CALIBRATION].threshold
     spawn_jitter_m: float | Array = 0.0
     drive: DriveHyper = DriveHyper(noise_v=0.0, noise_w=0.1)
 
@@ -144,7 +185,7 @@ class FacingTask(RobotTask):
         self._angles = jnp.deg2rad(jnp.asarray(ACTION_ANGLES_DEG, jnp.float32))
 
     def default_hyper(self) -> FacingHyper:
-        """Paper threshold, 10 % turn noise, no position jitter."""
+        """Default calibration's threshold, 10 % turn noise, no position jitter."""
         return FacingHyper()
 
     def command(self, action: Array, hyper: FacingHyper) -> tuple[Array, Array]:
@@ -301,3 +342,17 @@ def load_table(path: str) -> PerceptionTable:
     """Read a table written by :func:`save_table`."""
     with np.load(path) as z:
         return PerceptionTable(**{k: jnp.asarray(z[k]) for k in z.files})
+
+
+CACHE_DIR = Path(__file__).resolve().parents[2] / "train" / "facing_cache"
+
+
+def cached_table(step_deg: float = 0.25, cache_dir: Path = CACHE_DIR) -> PerceptionTable:
+    """The perception table of the default facing task, rendered once and cached."""
+    path = Path(cache_dir) / f"table_{step_deg:g}deg.npz"
+    if path.is_file():
+        return load_table(str(path))
+    table = perception_table(make_facing(), step_deg)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_table(str(path), table)
+    return table

@@ -46,15 +46,18 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from homing_jax.learners.base import ObsSpec
-from homing_jax.rewards import RewardHyper, RewardInputs, get_reward
+from homing_jax.registry import Registry
+from homing_jax.rewards import RewardHyper, RewardInputs, checked_reward, get_reward
 from homing_jax.sensors.camera import CameraStatic
 from homing_jax.sensors.lidar import LidarStatic, make_lidar, scan
 from homing_jax.sensors.observation import DqnObsStatic, make_dqn_observer, observe_parts
 from homing_jax.sim import robot
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.sim.scene import Scene, load_scene
+from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed
+from homing_jax.tasks.homing_eval import make_evaluator
+from homing_jax.types import ObsSpec
 
 Array = jax.Array
 
@@ -100,8 +103,9 @@ class HomingStatic(RobotTaskStatic):
         super().__post_init__()
         get_action_set(self.action_set)
         get_reward(self.reward)
-        if self.obs not in OBS_MODES:
-            raise KeyError(f"unknown obs mode '{self.obs}'; known: {', '.join(OBS_MODES)}")
+        if self.obs not in OBSERVATIONS:
+            known = ", ".join(OBSERVATIONS.names())
+            raise KeyError(f"unknown obs mode '{self.obs}'; known: {known}")
 
 
 @struct.dataclass
@@ -202,21 +206,50 @@ def report_lidar(n_beams: int = 84) -> LidarStatic:
 # modes that scan the lidar without the camera (HomingTask builds its own lidar for them)
 LIDAR_MODES = ("lidar", "lidar_pose")
 
-# name -> (sense fn, ObsSpec of a HomingStatic, renders the camera)
-OBS_MODES: dict[str, Any] = {
-    "state": (_sense_state, lambda s: ObsSpec(shape=(5,), dtype=jnp.float32), False),
-    "lidar": (_sense_lidar, lambda s: ObsSpec(shape=(s.image_px + 5,), dtype=jnp.float32), False),
-    "lidar_pose": (
-        _sense_lidar_pose,
-        lambda s: ObsSpec(shape=(s.image_px + 9,), dtype=jnp.float32),
-        False,
-    ),
-    "camera_lidar": (
-        _sense_camera_lidar,
-        lambda s: ObsSpec(shape=(s.image_px + 1, s.image_px), dtype=jnp.uint8),
-        True,
-    ),
-}
+@dataclasses.dataclass(frozen=True)
+class ObservationMode:
+    """A homing observation mode.
+
+    Attributes:
+        sense: ``sense(task, key, model, data, task_state, hyper) -> Sensed``: the observation
+            and the ``HomingReadings`` the judge needs (``in_sight``, ``lidar_m``).
+        spec: ``spec(static: HomingStatic) -> ObsSpec``.
+        renders: the mode renders the camera (``task.observer`` is built for it).
+    """
+
+    sense: Any
+    spec: Any
+    renders: bool = False
+
+
+OBSERVATIONS = Registry("observation")
+"""Homing observation modes (static ``obs``); add yours with :func:`register_observation`."""
+
+
+def register_observation(
+    name: str, sense: Any, spec: Any, *, renders: bool = False, replace: bool = False
+) -> ObservationMode:
+    """Register a homing observation mode (see :class:`ObservationMode`).
+
+    Raises:
+        ValueError: ``name`` is taken and ``replace`` is False.
+    """
+    return OBSERVATIONS.register(name, ObservationMode(sense, spec, renders), replace=replace)
+
+
+register_observation("state", _sense_state, lambda s: ObsSpec(shape=(5,), dtype=jnp.float32))
+register_observation(
+    "lidar", _sense_lidar, lambda s: ObsSpec(shape=(s.image_px + 5,), dtype=jnp.float32)
+)
+register_observation(
+    "lidar_pose", _sense_lidar_pose, lambda s: ObsSpec(shape=(s.image_px + 9,), dtype=jnp.float32)
+)
+register_observation(
+    "camera_lidar",
+    _sense_camera_lidar,
+    lambda s: ObsSpec(shape=(s.image_px + 1, s.image_px), dtype=jnp.uint8),
+    renders=True,
+)
 
 
 class HomingTask(RobotTask):
@@ -228,9 +261,10 @@ class HomingTask(RobotTask):
         super().__init__(scene, static)
         self.actions = jnp.asarray(get_action_set(static.action_set), jnp.float32)
         self.num_actions = int(self.actions.shape[0])
-        self.reward_fn = get_reward(static.reward)
-        self._sense_fn, spec_fn, self.renders = OBS_MODES[static.obs]
-        self.obs_spec = spec_fn(static)
+        self.reward_fn = checked_reward(static.reward)  # output checked once, when traced
+        mode = OBSERVATIONS.get(static.obs)
+        self._sense_fn, self.renders = mode.sense, mode.renders
+        self.obs_spec = mode.spec(static)
         self._spawns = jnp.asarray(scene.info.spawn_xy)
         # spawn points are read from the traced model's spawn sites (site_pos), so per-env
         # layouts (tasks/layouts.py) bring their own; same values as _spawns by default
@@ -295,6 +329,25 @@ class HomingTask(RobotTask):
             action=action,
         )
 
+    # -- evaluation and per-robot layouts (used by the generic trainer) -----------------------
+
+    def evaluator(self, n_episodes: int = 100) -> HomingEvaluator:
+        """The report's test: ``n_episodes`` greedy episodes, success, collisions and SPL."""
+        return HomingEvaluator(make_evaluator(self, n_episodes))
+
+    def layout_base_model(self, layouts: lay.LayoutStatic) -> mjx.Model:
+        """The scene's model prepared for per-robot layouts (``tasks/layouts.py``)."""
+        return lay.layout_model(self.scene, layouts)
+
+    def sample_layouts(self, key: Array, layouts: lay.LayoutStatic, n: int) -> lay.LayoutFields:
+        """``n`` procedural layouts of the scene."""
+        return lay.sample_layouts(key, self.scene, layouts, n)
+
+    def layout_models(self, model: mjx.Model, layout: lay.LayoutFields) -> tuple[Any, Any]:
+        """``(batched model, in_axes)`` of one layout per robot."""
+        batched = lay.apply_layout(model, layout)
+        return batched, lay.model_axes(batched)
+
     def judge(self, state, data, task, action, collided, sensed, hyper, model):
         x = self.reward_inputs(state, data, task, action, collided, sensed.readings, hyper)
         reward, terms = self.reward_fn(x, hyper.reward)
@@ -303,6 +356,18 @@ class HomingTask(RobotTask):
         metrics["success"] = x.reached.astype(jnp.float32)
         metrics["target_distance_m"] = x.target_distance_m
         return task.replace(prev_distance_m=x.target_distance_m), reward, terminated, metrics
+
+
+class HomingEvaluator:
+    """Greedy test episodes in the task's scene (see ``tasks/homing_eval.py``)."""
+
+    def __init__(self, fn):
+        self._fn = fn
+
+    def evaluate(self, key: Array, policy: Any, hyper: HomingHyper, model: Any) -> dict:
+        """success_rate, collision_rate, timeout_rate, mean_steps, mean_steps_success,
+        mean_shortest_m, spl, episodes of ``policy`` (jittable)."""
+        return self._fn(key, policy, hyper, model)
 
 
 def make_homing(scene: str = "room8", contact: str = "pairs", **static_kwargs) -> HomingTask:

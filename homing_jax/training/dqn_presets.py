@@ -1,7 +1,7 @@
-"""Presets of the DQN homing trainer: the report's experiments and the GPU-scale settings.
+"""Presets of DQN homing: the report's experiments and the GPU-scale settings.
 
-Registered with :mod:`homing_jax.training.presets` (imported lazily when a preset is looked
-up); the TOML specs in ``train/`` build on them:
+Built-in entries of the preset registry (``training/presets.py`` names them; this module
+imports nothing of it); the TOML specs in ``train/`` build on them:
 
 * ``dqn_room8_table1`` -- Table 1 (room8);
 * ``dqn_partitions_table2`` -- the Table 2 retrain in room10_partitions;
@@ -15,7 +15,8 @@ from __future__ import annotations
 from typing import Any
 
 from homing_jax.learners import exploration as ex
-from homing_jax.training.dqn_homing import DQNHomingStatic, DQNHomingTrainer
+from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
+from homing_jax.training.trainer import Trainer
 
 _REPORT_CNN = {"obs": "camera_lidar", "network": "nature_cnn", "stack": 4}
 
@@ -27,62 +28,51 @@ def _build(
     count_only_successes: bool = True,
     init_params_path: str | None = None,
     **static: Any,
-) -> tuple[DQNHomingTrainer, dict[str, Any]]:
+) -> tuple[Trainer, dict[str, Any]]:
     """A trainer from flat static kwargs (exploration fields flattened) and hyper overrides."""
     explore = ex.ExplorationStatic(strategy, n_episodes, count_only_successes)
     init = None
     if init_params_path:
         with open(init_params_path, "rb") as f:
             init = f.read()
-    return DQNHomingTrainer(DQNHomingStatic(exploration=explore, **static), init), hyper
+    return build_dqn_homing(DQNHomingStatic(exploration=explore, **static), init), hyper
 
 
-def _register_presets() -> None:
-    from homing_jax.training.presets import register_preset
+def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
+    """Table 1 (room8): gamma .975, eps .5->.05, replay 1e4, batch 32, 50 successes."""
+    kw = {**_REPORT_CNN, "scene": "room8", "max_steps": 60, "replay_size": 10_000,
+          "batch_size": 32, "learning_starts": 500, "steps_per_chunk": 500, "n_chunks": 40,
+          "stop_at_budget": True, "double_dqn": False, "max_grad_norm": None, **kw}  # fmt: skip
+    hyper = {"learner.gamma": 0.975, "exploration.eps_start": 0.5, "exploration.eps_end": 0.05}
+    return _build(hyper, n_episodes, n_envs=n_envs, **kw)
 
-    def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
-        """Table 1 (room8): gamma .975, eps .5->.05, replay 1e4, batch 32, 50 successes."""
-        kw = {**_REPORT_CNN, "scene": "room8", "max_steps": 60, "replay_size": 10_000,
-              "batch_size": 32, "learning_starts": 500, "steps_per_chunk": 500, "n_chunks": 40,
-              "stop_at_budget": True, "double_dqn": False, "max_grad_norm": None, **kw}  # fmt: skip
-        hyper = {"dqn.gamma": 0.975, "exploration.eps_start": 0.5, "exploration.eps_end": 0.05}
-        return _build(hyper, n_episodes, n_envs=n_envs, **kw)
+def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
+    """Table 2 retrain (room10_partitions): gamma .99, eps .1->.01, replay 1e5, batch 64."""
+    kw = {**_REPORT_CNN, "scene": "room10_partitions", "max_steps": 100,
+          "replay_size": 100_000, "batch_size": 64, "learning_starts": 1000,
+          "steps_per_chunk": 1000, "n_chunks": 60, "stop_at_budget": True,
+          "double_dqn": False, "max_grad_norm": None, **kw}  # fmt: skip
+    hyper = {"learner.gamma": 0.99, "exploration.eps_start": 0.1, "exploration.eps_end": 0.01}
+    return _build(hyper, n_episodes, n_envs=n_envs, **kw)
 
-    def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
-        """Table 2 retrain (room10_partitions): gamma .99, eps .1->.01, replay 1e5, batch 64."""
-        kw = {**_REPORT_CNN, "scene": "room10_partitions", "max_steps": 100,
-              "replay_size": 100_000, "batch_size": 64, "learning_starts": 1000,
-              "steps_per_chunk": 1000, "n_chunks": 60, "stop_at_budget": True,
-              "double_dqn": False, "max_grad_norm": None, **kw}  # fmt: skip
-        hyper = {"dqn.gamma": 0.99, "exploration.eps_start": 0.1, "exploration.eps_end": 0.01}
-        return _build(hyper, n_episodes, n_envs=n_envs, **kw)
+def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **kw):
+    """Section 2.2.2.1 (room8): gamma .99, eps 1->.05, 100 episodes, batch size varied."""
+    kw = {**_REPORT_CNN, "scene": "room8", "max_steps": 60, "replay_size": 10_000,
+          "learning_starts": 256, "steps_per_chunk": 500, "n_chunks": 40,
+          "count_only_successes": False, "stop_at_budget": True, "double_dqn": False,
+          "max_grad_norm": None, **kw}  # fmt: skip
+    hyper = {"learner.gamma": 0.99, "exploration.eps_start": 1.0, "exploration.eps_end": 0.05}
+    return _build(hyper, n_episodes, batch_size=batch_size, n_envs=n_envs, **kw)
 
-    def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **kw):
-        """Section 2.2.2.1 (room8): gamma .99, eps 1->.05, 100 episodes, batch size varied."""
-        kw = {**_REPORT_CNN, "scene": "room8", "max_steps": 60, "replay_size": 10_000,
-              "learning_starts": 256, "steps_per_chunk": 500, "n_chunks": 40,
-              "count_only_successes": False, "stop_at_budget": True, "double_dqn": False,
-              "max_grad_norm": None, **kw}  # fmt: skip
-        hyper = {"dqn.gamma": 0.99, "exploration.eps_start": 1.0, "exploration.eps_end": 0.05}
-        return _build(hyper, n_episodes, batch_size=batch_size, n_envs=n_envs, **kw)
+def fast(scene: str = "room8", n_envs: int = 1024, n_episodes: int = 20_000, **kw):
+    """GPU-scale: many robots, double DQN, clipped grads, k updates per step."""
+    kw = {**_REPORT_CNN, "max_steps": 60 if scene == "room8" else 100,
+          "replay_size": 1_000_000, "batch_size": 256, "updates_per_step": 2,
+          "learning_starts": 20_000, "steps_per_chunk": 50, "n_chunks": 100, **kw}  # fmt: skip
+    hyper = {"learner.gamma": 0.975, "learner.target_period": 500, "exploration.eps_start": 1.0,
+             "exploration.eps_end": 0.02}  # fmt: skip
+    return _build(hyper, n_episodes, scene=scene, n_envs=n_envs, **kw)
 
-    def fast(scene: str = "room8", n_envs: int = 1024, n_episodes: int = 20_000, **kw):
-        """GPU-scale: many robots, double DQN, clipped grads, k updates per step."""
-        kw = {**_REPORT_CNN, "max_steps": 60 if scene == "room8" else 100,
-              "replay_size": 1_000_000, "batch_size": 256, "updates_per_step": 2,
-              "learning_starts": 20_000, "steps_per_chunk": 50, "n_chunks": 100, **kw}  # fmt: skip
-        hyper = {"dqn.gamma": 0.975, "dqn.target_period": 500, "exploration.eps_start": 1.0,
-                 "exploration.eps_end": 0.02}  # fmt: skip
-        return _build(hyper, n_episodes, scene=scene, n_envs=n_envs, **kw)
-
-    def generic(n_episodes: int = 100, **kw):
-        """DQN homing from DQNHomingStatic fields (exploration flattened), report hyper."""
-        return _build({}, n_episodes, **kw)
-
-    for name, fn in (("dqn_homing", generic), ("dqn_room8_table1", table1),
-                     ("dqn_partitions_table2", table2), ("dqn_batch_size", batch_table),
-                     ("dqn_fast", fast)):  # fmt: skip
-        register_preset(name, fn, overwrite=True)
-
-
-_register_presets()
+def generic(n_episodes: int = 100, **kw):
+    """DQN homing from DQNHomingStatic fields (exploration flattened), report hyper."""
+    return _build({}, n_episodes, **kw)

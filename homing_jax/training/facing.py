@@ -1,22 +1,20 @@
-"""DSOM-Q trainers of the facing task (the paper's Figs. 4 and 5), following ``training.loop``.
+"""The facing study (the DSOM paper's Figs. 4 and 5) as generic-trainer programs.
 
-Two data regimes (``FacingTrainStatic.regime``):
+:func:`build_facing` binds a facing task, a learner and a data regime into one
+:class:`~homing_jax.training.trainer.Trainer`:
 
-* ``"fixed"`` -- the paper's: a set of transitions collected once with a random policy
-  (:func:`collect_samples_mjx` in MJX, or :func:`collect_samples_table`), reused; each iteration
-  is one DSOM-Q update on one sample drawn uniformly among those whose action the learner
-  currently allows (its developmental mask).
-* ``"online"`` -- the agent acts epsilon-greedily in the simulator, one update per move; the
-  simulator is the perception table (``sim="table"``, cheap) or the full MJX task
-  (``sim="mjx"``: physics, camera and retina every move; for GPUs).
+* ``regime="fixed"`` -- the paper's: a set of transitions collected once with a random policy
+  (``tasks/facing_data.py``: in MJX, or on the perception table), reused; each iteration is one
+  update on one sample drawn uniformly among those whose action the learner currently allows
+  (DSOM-Q's developmental mask);
+* ``regime="online"`` -- the robot acts in the simulator, one update per move; the simulator
+  is the perception table (``sim="table"``, cheap) or the full MJX task (``sim="mjx"``).
 
 Every ``eval_every`` iterations the greedy policy is scored with the paper's protocol on the
-perception table (``facing_eval.evaluate``), so one chunk = ``eval_every`` iterations + one
-evaluation, and ``run_chunk`` returns metrics with a leading axis of length 1:
-``eval/success`` (also as ``eval/score``), ``eval/reward_per_move``, ``eval/success_unique``,
-``iteration`` (int32, iterations done), ``train/td_abs`` (mean |TD error| over the chunk),
-``train/reward`` (mean reward of the transitions learned from), ``train/num_allowed``
-(actions allowed at the end).
+perception table (:class:`FacingPaperEval`: 42 start angles, at most 12 moves, turn noise
+``eval.noise_w``), logged as ``eval/success`` (the primary metric), ``eval/reward_per_move``
+and ``eval/success_unique``. The learner is ``"dsom_q"`` (the paper's) or any registered one,
+e.g. ``"dqn"`` with an MLP on the retina.
 
 Scenarios are hyper-parameters (so a sweep vmaps over them): 3 actions is ``n_b = inf``, 5
 actions ``n_b = 0`` (grown at init, ``eps_l_after = eps_l``), developmental ``n_b = N_B`` with
@@ -25,93 +23,70 @@ actions ``n_b = 0`` (grown at init, ``eps_l_after = eps_l``), developmental ``n_
 
 from __future__ import annotations
 
-import dataclasses
 import math
+from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
 
-from homing_jax.learners.base import Transition
-from homing_jax.learners.dsom_q import DSOMQ, DSOMQHyper, DSOMQState, DSOMQStatic
+from homing_jax.learners import exploration as ex
+from homing_jax.learners.dsom_q import DSOMQHyper
+from homing_jax.registry import make_learner
 from homing_jax.sim.robot import DriveHyper
-from homing_jax.tasks.core import EnvState
-from homing_jax.tasks.facing import (
-    FacingHyper,
-    FacingTask,
-    PerceptionTable,
-    table_move,
-    table_retina,
-)
-from homing_jax.training.facing_eval import evaluate
+from homing_jax.tasks import facing as fc
+from homing_jax.tasks.facing_data import cached_samples
+from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
+from homing_jax.training.facing_eval import evaluate as paper_protocol
+from homing_jax.training.trainer import Trainer, TrainHyper, TrainStatic, stacked_obs_spec
 
 Array = jax.Array
 REGIMES = ("fixed", "online")
 SIMS = ("table", "mjx")
 
 
-@dataclasses.dataclass(frozen=True)
-class FacingTrainStatic:
-    """Static config of a facing training run.
-
-    Attributes:
-        regime: ``"fixed"`` (sample set) or ``"online"``.
-        sim: online simulator, ``"table"`` or ``"mjx"``.
-        n_iterations: learner updates per run (a multiple of ``eval_every``).
-        eval_every: iterations between evaluations (paper: 1000).
-        eval_repeats: noisy episodes per start angle (1 is enough when evaluation is noise-free).
-        max_moves: moves per episode (paper: 12).
-        learner: DSOM-Q shapes and action schedule (paper: 64 units, small world, 1 link).
-        scan_unroll: iterations per step of the chunk's ``lax.scan`` (the same updates in the
-            same order). A DSOM-Q update is a few tiny kernels, so on a GPU a chunk is bound by
-            kernel launches; unrolling lets XLA fuse across iterations (8: 1.26x faster chunks
-            on an H100, but a 5x longer compile, see benchmarks/RESULTS.md). 1 keeps compiles
-            shortest.
-        name: run name.
-    """
-
-    regime: str = "fixed"
-    sim: str = "table"
-    n_iterations: int = 20_000
-    eval_every: int = 1000
-    eval_repeats: int = 1
-    max_moves: int = 12
-    learner: DSOMQStatic = DSOMQStatic()
-    scan_unroll: int = 1
-    name: str = "facing"
-
-    def __post_init__(self):
-        if self.regime not in REGIMES:
-            raise ValueError(f"regime must be one of {REGIMES}, got {self.regime!r}")
-        if self.sim not in SIMS:
-            raise ValueError(f"sim must be one of {SIMS}, got {self.sim!r}")
-        if self.n_iterations % self.eval_every:
-            raise ValueError("n_iterations must be a multiple of eval_every")
-        if not isinstance(self.scan_unroll, int) or self.scan_unroll < 1:
-            raise ValueError(f"scan_unroll must be an int >= 1, got {self.scan_unroll!r}")
-
-
 @struct.dataclass
-class FacingTrainHyper:
-    """Traced hyper-parameters.
+class FacingEvalHyper:
+    """Traced evaluation parameters: the turn noise of the test episodes."""
 
-    Attributes:
-        learner: DSOM-Q parameters (scenario via ``n_b``, ``eps_l``, ``eps_l_after``).
-        task: task parameters of the training data (turn noise, threshold).
-        eval_noise_w: turn noise during evaluation (0: deterministic, as the hand-made
-            scores the paper quotes; see docs/facing.md).
+    noise_w: Any = 0.0
+
+
+class FacingPaperEval:
+    """The paper's evaluation on the perception table (fits the trainer's evaluator slot).
+
+    Args:
+        table: the perception table.
+        repeats: noisy episodes per start angle.
+        max_moves: moves per test episode (paper: 12).
+        noise_w: default evaluation turn noise (the calibration's).
     """
 
-    learner: DSOMQHyper = DSOMQHyper()
-    task: FacingHyper = FacingHyper()
-    eval_noise_w: float | Array = 0.0
+    def __init__(self, table, repeats: int = 1, max_moves: int = 12, noise_w: float = 0.0):
+        self.table, self.repeats, self.max_moves = table, repeats, max_moves
+        self.noise_w = float(noise_w)
+
+    def eval_hyper(self) -> FacingEvalHyper:
+        """The evaluation's traced parameters at their defaults."""
+        return FacingEvalHyper(noise_w=self.noise_w)
+
+    def evaluate(self, key, policy, hyper, model, eval_hyper: FacingEvalHyper) -> dict:
+        """``success``, ``reward_per_move``, ``success_unique`` of the greedy ``policy``."""
+        del model
+        task = hyper.replace(drive=DriveHyper(noise_w=eval_hyper.noise_w))
+
+        def one(obs):  # the paper's learners read the retina alone: no frame memory
+            action, _ = policy.act(policy.init(obs[None]), obs[None], jnp.ones((1,), bool))
+            return action[0]
+
+        out = paper_protocol(key, one, self.table, task, self.repeats, self.max_moves)
+        return {k: v for k, v in out.items() if k != "per_start"}
 
 
 def scenario_hyper(
     scenario: str, eps_l: float = 0.1, eps_l_after: float | None = None, n_b: float = 5000.0
-) -> FacingTrainHyper:
-    """Hyper-parameters of a paper scenario with its other values at the paper's.
+) -> DSOMQHyper:
+    """DSOM-Q hyper-parameters of a paper scenario, its other values at the paper's.
 
     Args:
         scenario: ``"3"`` (3 actions), ``"5"`` (5 actions from the start) or ``"dev"``
@@ -120,248 +95,96 @@ def scenario_hyper(
         eps_l_after: learning rate after growth (``"dev"`` only; default ``eps_l``).
         n_b: growth iteration of ``"dev"``.
     """
-    after = eps_l if eps_l_after is None else eps_l_after
     nb = {"3": math.inf, "5": 0.0, "dev": n_b}
     if scenario not in nb:
         raise KeyError(f"unknown scenario {scenario!r}; known: {', '.join(nb)}")
-    after = eps_l if scenario != "dev" else after
-    return FacingTrainHyper(learner=DSOMQHyper(eps_l=eps_l, eps_l_after=after, n_b=nb[scenario]))
+    after = eps_l if (scenario != "dev" or eps_l_after is None) else eps_l_after
+    return DSOMQHyper(eps_l=eps_l, eps_l_after=after, n_b=nb[scenario])
 
 
-@struct.dataclass
-class TableEnv:
-    """Online table-simulator state of one robot: yaw, current retina, moves in episode."""
-
-    yaw_rad: Array
-    obs: Array
-    step: Array
-
-
-@struct.dataclass
-class MjxEnv:
-    """Online MJX state of one robot and its current retina (not re-rendered per update)."""
-
-    state: EnvState
-    obs: Array
-
-
-@struct.dataclass
-class FacingCarry:
-    """Training carry of one run."""
-
-    key: Array
-    learner: DSOMQState
-    env: TableEnv | MjxEnv
-    iteration: Array
-
-
-def table_reset(key: Array, table: PerceptionTable) -> TableEnv:
-    yaw = jax.random.uniform(key, (), minval=-jnp.pi, maxval=jnp.pi)
-    return TableEnv(yaw_rad=yaw, obs=table_retina(table, yaw), step=jnp.int32(0))
-
-
-def table_env_step(key, table, env: TableEnv, action, hyper: FacingHyper, max_moves: int):
-    """One online move on the table with autoreset: ``(env, transition)``."""
-    k_move, k_reset = jax.random.split(key)
-    yaw, obs, r = table_move(k_move, table, env.yaw_rad, action, hyper)
-    terminated = r > 0
-    truncated = (env.step + 1 >= max_moves) & ~terminated
-    tr = Transition(env.obs, action, r, obs, terminated, truncated)
-    fresh = table_reset(k_reset, table)
-    done = terminated | truncated
-    new = jax.tree.map(lambda a, b: jnp.where(done, a, b), fresh, TableEnv(yaw, obs, env.step + 1))
-    return new, tr
-
-
-class FacingTrainer:
-    """DSOM-Q on the facing task (fits ``training.loop.Trainer``).
-
-    Args:
-        static: run configuration.
-        table: the perception table (evaluation; the simulator of ``sim="table"``).
-        samples: the fixed sample set, a :class:`Transition` of arrays with leading axis
-            ``[n_samples]`` (``regime="fixed"`` only).
-        task: the MJX task (``regime="online"`` with ``sim="mjx"`` only).
-    """
-
-    def __init__(
-        self,
-        static: FacingTrainStatic,
-        table: PerceptionTable,
-        samples: Transition | None = None,
-        task: FacingTask | None = None,
-    ):
-        if static.regime == "fixed" and samples is None:
-            raise ValueError("regime 'fixed' needs a sample set")
-        if static.regime == "online" and static.sim == "mjx" and task is None:
-            raise ValueError("sim 'mjx' needs the FacingTask")
-        self.static = static
-        self.name = static.name
-        self.primary_metric = "eval/success"
-        self.table = table
-        self.samples = None
-        if samples is not None:
-            self.samples = jax.tree.map(jnp.asarray, samples)
-            # Indices of the samples usable before / after the motor growth: drawing one of
-            # them uniformly is the paper's "sample that uses an allowed action", O(1) per step.
-            actions = np.asarray(samples.action)
-            self._usable = tuple(
-                jnp.asarray(np.flatnonzero(static.learner.mask(g)[actions]), jnp.int32)
-                for g in (False, True)
-            )
-            if min(u.shape[0] for u in self._usable) == 0:
-                raise ValueError("the sample set has no transition with an allowed action")
-        self.task = task
-        self.learner = DSOMQ(static.learner)
-        self.iterations_per_chunk = static.eval_every
-        self.n_chunks = static.n_iterations // static.eval_every
-
-    def default_hyper(self) -> FacingTrainHyper:
-        """Developmental scenario with the paper's values."""
-        return scenario_hyper("dev", eps_l=0.1, eps_l_after=0.01)
-
-    def learner_state(self, carry: FacingCarry) -> DSOMQState:
-        """The DSOM-Q state."""
-        return carry.learner
-
-    def _env_init(self, key, hyper):
-        if self.static.regime == "online" and self.static.sim == "mjx":
-            state, ts = self.task.reset(key, hyper.task, self.task.scene.mjx_model)
-            return MjxEnv(state=state, obs=ts.obs)
-        return table_reset(key, self.table)
-
-    def init(self, key: Array, hyper: FacingTrainHyper) -> FacingCarry:
-        """Fresh learner (seeded by ``key``) and environment."""
-        k_learn, k_env, k_run = jax.random.split(key, 3)
-        return FacingCarry(
-            key=k_run,
-            learner=self.learner.init(k_learn, hyper.learner),
-            env=self._env_init(k_env, hyper),
-            iteration=jnp.int32(0),
-        )
-
-    def _transition(self, key, carry: FacingCarry, hyper):
-        """Data for one update: ``(env, transition)``."""
-        st = self.static
-        if st.regime == "fixed":
-            before, after = self._usable
-            k_b, k_a = jax.random.split(key)
-            i = jnp.where(
-                carry.learner.grown,
-                after[jax.random.randint(k_a, (), 0, after.shape[0])],
-                before[jax.random.randint(k_b, (), 0, before.shape[0])],
-            )
-            return carry.env, jax.tree.map(lambda x: x[i], self.samples)
-        k_act, k_env = jax.random.split(key)
-        a = self.learner.act(k_act, carry.learner, carry.env.obs, hyper.learner, True)
-        if st.sim == "table":
-            return table_env_step(k_env, self.table, carry.env, a, hyper.task, st.max_moves)
-        return self._mjx_env_step(k_env, carry.env, a, hyper)
-
-    def _mjx_env_step(self, key, env: MjxEnv, action, hyper):
-        state, ts = self.task.step(key, env.state, action, hyper.task, self.task.scene.mjx_model)
-        tr = Transition(env.obs, action, ts.reward, ts.final_obs, ts.terminated, ts.truncated)
-        return MjxEnv(state=state, obs=ts.obs), tr
-
-    def _iteration(self, carry: FacingCarry, hyper: FacingTrainHyper):
-        key, k_data, k_upd = jax.random.split(carry.key, 3)
-        env, tr = self._transition(k_data, carry, hyper)
-        learner, m = self.learner.update(k_upd, carry.learner, tr, hyper.learner)
-        new = FacingCarry(key=key, learner=learner, env=env, iteration=carry.iteration + 1)
-        return new, (jnp.abs(m["td_error"]), tr.reward)
-
-    def evaluate(self, key: Array, learner: DSOMQState, hyper: FacingTrainHyper) -> dict:
-        """Paper protocol on the table with the greedy policy of ``learner``."""
-        eval_task = hyper.task.replace(drive=DriveHyper(noise_w=hyper.eval_noise_w))
-
-        def policy(obs):
-            return self.learner.greedy(learner, obs, hyper.learner)
-
-        st = self.static
-        return evaluate(key, policy, self.table, eval_task, st.eval_repeats, st.max_moves)
-
-    def run_chunk(
-        self, carry: FacingCarry, hyper: FacingTrainHyper
-    ) -> tuple[FacingCarry, dict[str, Array]]:
-        """``eval_every`` iterations then one evaluation (metrics: see module docstring)."""
-        carry, (td_abs, reward) = jax.lax.scan(
-            lambda c, _: self._iteration(c, hyper),
-            carry,
-            None,
-            length=self.iterations_per_chunk,
-            unroll=self.static.scan_unroll,
-        )
-        key, k_eval = jax.random.split(carry.key)
-        carry = carry.replace(key=key)
-        ev = self.evaluate(k_eval, carry.learner, hyper)
-        metrics = {
-            "eval/score": ev["success"],
-            "eval/success": ev["success"],
-            "eval/reward_per_move": ev["reward_per_move"],
-            "eval/success_unique": ev["success_unique"],
-            "iteration": carry.iteration,
-            "train/td_abs": td_abs.mean(),
-            "train/reward": reward.mean(),
-            "train/num_allowed": jnp.sum(carry.learner.mask).astype(jnp.int32),
-        }
-        return carry, jax.tree.map(lambda x: jnp.asarray(x)[None], metrics)
-
-
-# ---------------------------------------------------------------------------------- presets
-
-# scenario name -> (scenario_hyper args); the paper's Figs. 4 and 5 settings
-PAPER_SETTINGS: dict[str, dict] = {
-    "3a_eps0.05": {"scenario": "3", "eps_l": 0.05},
-    "3a_eps0.1": {"scenario": "3", "eps_l": 0.1},
-    "5a_eps0.05": {"scenario": "5", "eps_l": 0.05},
-    "5a_eps0.1": {"scenario": "5", "eps_l": 0.1},
-    "dev_nb5000_eps0.1to0.01": {"scenario": "dev", "eps_l": 0.1, "eps_l_after": 0.01, "n_b": 5e3},
-    "dev_nb5000_eps0.1": {"scenario": "dev", "eps_l": 0.1, "n_b": 5e3},
-    "dev_nb10000_eps0.1": {"scenario": "dev", "eps_l": 0.1, "n_b": 1e4},
-    "dev_nb15000_eps0.1": {"scenario": "dev", "eps_l": 0.1, "n_b": 1.5e4},
-}
-
-
-def build_trainer(
+def build_facing(
     regime: str = "fixed",
     sim: str = "table",
+    learner: str = "dsom_q",
     samples: str = "mjx",
     n_samples: int = 2000,
+    sample_seed: int = 0,
+    n_iterations: int = 20_000,
+    eval_every: int = 1000,
+    eval_repeats: int = 1,
+    max_moves: int = 12,
+    calibration: str = fc.DEFAULT_CALIBRATION,
     table_step_deg: float = 0.25,
-    **static,
-) -> FacingTrainer:
-    """A :class:`FacingTrainer` with the cached table and sample set (see ``facing_data``)."""
-    from homing_jax.training import facing_data  # imports this module: keep it lazy
+    scan_unroll: int = 1,
+    n_envs: int = 1,
+    stack: int = 0,
+    replay_size: int = 2000,
+    batch_size: int = 32,
+    learning_starts: int = 200,
+    n_episodes: int = 0,
+    name: str = "facing",
+    **learner_static: Any,
+) -> Trainer:
+    """A facing training program (see the module docstring).
 
-    table = facing_data.cached_table(table_step_deg)
-    data = facing_data.cached_samples(samples, n_samples) if regime == "fixed" else None
-    task = None
-    if regime == "online" and sim == "mjx":
-        from homing_jax.tasks.facing import make_facing
+    Args:
+        regime: ``"fixed"`` (a sample set) or ``"online"``.
+        sim: online simulator, ``"table"`` or ``"mjx"``.
+        learner: registered learner name (``"dsom_q"``, ``"dqn"``, ...).
+        samples: source of the fixed set, ``"mjx"`` or ``"table"``; ``n_samples`` of them,
+            collected with ``sample_seed`` (independent sets for independent seeds).
+        n_iterations: learner updates per run (a multiple of ``eval_every``).
+        eval_every: iterations between evaluations (paper: 1000).
+        eval_repeats: noisy test episodes per start angle.
+        max_moves: moves per episode (paper: 12).
+        calibration: rewarded zone and evaluation noise (``tasks/facing.py::CALIBRATIONS``).
+        table_step_deg: yaw step of the perception table.
+        scan_unroll: iterations per step of the chunk's scan.
+        n_envs: robots (online) or transitions per iteration (fixed).
+        stack, replay_size, batch_size, learning_starts: for replay learners (DQN).
+        n_episodes: > 0 sets the report's episodic epsilon schedule over that many episodes
+            (online replay learners); 0 leaves exploration to the learner.
+        name: run name.
+        **learner_static: static fields of the learner (DSOM-Q: ``n_units``, ``topology``,
+            ...; DQN: ``network``, ``network_kwargs``, ...).
 
-        task = make_facing()
-    return FacingTrainer(FacingTrainStatic(regime=regime, sim=sim, **static), table, data, task)
+    Raises:
+        ValueError: unknown regime/sim, or ``n_iterations`` not a positive multiple of
+            ``eval_every``.
+    """
+    if regime not in REGIMES:
+        raise ValueError(f"regime must be one of {REGIMES}, got {regime!r}")
+    if sim not in SIMS:
+        raise ValueError(f"sim must be one of {SIMS}, got {sim!r}")
+    if eval_every < 1 or n_iterations < 1 or n_iterations % eval_every:
+        raise ValueError(
+            f"n_iterations ({n_iterations}) must be a positive multiple of eval_every "
+            f"({eval_every} >= 1)"
+        )
+    cal = fc.calibration(calibration)
+    table = fc.cached_table(table_step_deg)
+    env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves))
+    task = env if (regime == "fixed" or sim == "table") else fc.make_facing(max_steps=max_moves)
+    agent = make_learner(learner, stacked_obs_spec(task, stack), task.num_actions, **learner_static)
+    explore = ex.ExplorationStatic("episodic", n_episodes, False) if n_episodes > 0 else None
+    static = TrainStatic(
+        n_envs=n_envs, steps_per_chunk=eval_every, n_chunks=n_iterations // eval_every,
+        stack=stack, data="dataset" if regime == "fixed" else "env", replay_size=replay_size,
+        batch_size=batch_size, learning_starts=learning_starts, exploration=explore,
+        eval_in_chunk=True, scan_unroll=scan_unroll, name=name,
+    )  # fmt: skip
+    dataset = cached_samples(samples, n_samples, sample_seed) if regime == "fixed" else None
+    evaluator = FacingPaperEval(table, eval_repeats, max_moves, cal.eval_noise_w)
+    trainer = Trainer(
+        task, agent, static, dataset=dataset, evaluator=evaluator, primary_metric="eval/success"
+    )
+    trainer.calibration = cal
+    return trainer
 
 
-def _overrides(setting: str) -> dict[str, float]:
-    h = scenario_hyper(**PAPER_SETTINGS[setting]).learner
-    return {"learner.n_b": h.n_b, "learner.eps_l": h.eps_l, "learner.eps_l_after": h.eps_l_after}
-
-
-def _register_presets() -> None:
-    from homing_jax.training.presets import register_preset
-
-    def facing(**kw):
-        """DSOM-Q facing (paper values; developmental 0.1 -> 0.01 at N_B = 5000)."""
-        return build_trainer(**kw), {}
-
-    register_preset("facing", facing, description=facing.__doc__, overwrite=True)
-    for name in PAPER_SETTINGS:
-
-        def preset(setting=name, **kw):
-            return build_trainer(**kw), _overrides(setting)
-
-        register_preset(f"facing_{name}", preset, description=f"facing, {name}", overwrite=True)
-
-
-_register_presets()
+def facing_hyper(trainer: Trainer, **scenario: Any) -> TrainHyper:
+    """The trainer's defaults with the calibration's threshold and a paper scenario."""
+    hyper = trainer.default_hyper()
+    task = hyper.task.replace(threshold=trainer.calibration.threshold)
+    learner = scenario_hyper(**scenario) if scenario else hyper.learner
+    return hyper.replace(task=task, learner=learner)

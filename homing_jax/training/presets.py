@@ -6,19 +6,19 @@ choices such as ``reward="max_distance"`` or ``n_envs=64``) returning a :class:`
 
     from homing_jax.training.presets import register_preset
 
-    @register_preset("dqn_homing", description="DQN homing, report defaults")
-    def dqn_homing(reward: str = "max_distance", n_envs: int = 64, **static):
-        return DQNHomingTrainer(DQNHomingStatic(reward=reward, n_envs=n_envs, **static)), {}
+    @register_preset("my_dqn", description="DQN homing, my defaults")
+    def my_dqn(reward: str = "max_distance", n_envs: int = 64, **static):
+        return build_dqn_homing(DQNHomingStatic(reward=reward, n_envs=n_envs, **static)), {}
 
-Modules that define presets are imported lazily, only when a preset is looked up or listed:
-:data:`PRESET_MODULES` names them and missing ones are skipped (so the registry works while a
-trainer is still being written). Third-party code simply calls :func:`register_preset` before
-running a sweep.
+The built-in presets (``training/dqn_presets.py``, ``training/facing_presets.py``) are entries
+of :data:`PRESETS` from the start, imported on first lookup; a name taken by a built-in or an
+earlier registration is refused unless ``replace=True``. Third-party code calls
+:func:`register_preset` (directly or in a file named by ``imports``) before running a sweep.
 
 Override keys are classified against the built trainer: a key naming a leaf of
 ``trainer.default_hyper()`` (dotted through dataclass fields and dict keys, e.g.
 ``learner.lr``) is *traced* (vmapped in one program); a keyword of the preset function (or, for
-presets taking ``**kwargs``, a field of ``trainer.static``) is *static* (one compile per
+presets taking ``**kwargs``, a field of ``trainer.config``) is *static* (one compile per
 distinct value). Anything else is an error that lists both sets of known keys.
 """
 
@@ -31,22 +31,30 @@ import inspect
 import math
 import os
 import sys
-import warnings
 from collections.abc import Callable, Mapping
 from typing import Any
 
 import jax
 import numpy as np
 
+from homing_jax.registry import Registry
 from homing_jax.training.loop import Trainer
 
-PRESET_MODULES: tuple[str, ...] = (
-    "homing_jax.training.facing",
-    "homing_jax.training.dqn_presets",
-)
-"""Modules imported (when present) before the preset registry is read; they register theirs."""
-
 PresetFn = Callable[..., Any]
+
+_SETTINGS = ("3a_eps0.05", "3a_eps0.1", "5a_eps0.05", "5a_eps0.1", "dev_nb5000_eps0.1to0.01",
+             "dev_nb5000_eps0.1", "dev_nb10000_eps0.1", "dev_nb15000_eps0.1")  # fmt: skip
+_BUILTINS = {
+    "dqn_homing": "homing_jax.training.dqn_presets:generic",
+    "dqn_room8_table1": "homing_jax.training.dqn_presets:table1",
+    "dqn_partitions_table2": "homing_jax.training.dqn_presets:table2",
+    "dqn_batch_size": "homing_jax.training.dqn_presets:batch_table",
+    "dqn_fast": "homing_jax.training.dqn_presets:fast",
+    "facing": "homing_jax.training.facing_presets:facing",
+    "dqn_facing": "homing_jax.training.facing_presets:dqn_facing",
+    **{f"facing_{s}": "homing_jax.training.facing_presets:facing_" + s.replace(".", "_")
+       for s in _SETTINGS},
+}  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,8 +78,8 @@ class Preset:
         return out, {}
 
 
-_PRESETS: dict[str, Preset] = {}
-_loaded = False
+PRESETS = Registry("preset", _BUILTINS)
+"""Preset builders: ``fn(**static) -> trainer`` or ``(trainer, hyper_overrides)``."""
 
 
 def register_preset(
@@ -79,37 +87,14 @@ def register_preset(
     fn: PresetFn | None = None,
     *,
     description: str = "",
-    overwrite: bool = False,
+    replace: bool = False,
 ) -> Any:
     """Register ``fn`` as preset ``name``; usable as ``@register_preset("name")`` too.
 
     Raises:
-        ValueError: ``name`` exists and ``overwrite`` is False.
+        ValueError: ``name`` exists (a built-in or an earlier preset) and ``replace`` is False.
     """
-
-    def deco(f: PresetFn) -> PresetFn:
-        if name in _PRESETS and not overwrite:
-            raise ValueError(f"preset '{name}' is already registered")
-        doc = description or (inspect.getdoc(f) or "").split("\n")[0]
-        _PRESETS[name] = Preset(name, f, doc)
-        return f
-
-    return deco if fn is None else deco(fn)
-
-
-def load_preset_modules() -> None:
-    """Import the modules of :data:`PRESET_MODULES` that exist (once per process)."""
-    global _loaded
-    if _loaded:
-        return
-    _loaded = True
-    for mod in PRESET_MODULES:
-        try:
-            if importlib.util.find_spec(mod) is None:
-                continue
-            importlib.import_module(mod)
-        except Exception as e:  # a colleague's broken module must not break `list`
-            warnings.warn(f"could not import preset module {mod}: {e}", stacklevel=2)
+    return PRESETS.register(name, fn, replace=replace, description=description)
 
 
 _IMPORTED: dict[str, Any] = {}
@@ -146,18 +131,12 @@ def get_preset(name: str) -> Preset:
     Raises:
         KeyError: unknown name; the message lists the known ones.
     """
-    load_preset_modules()
-    try:
-        return _PRESETS[name]
-    except KeyError:
-        known = ", ".join(sorted(_PRESETS)) or "(none registered)"
-        raise KeyError(f"unknown preset '{name}'; known: {known}") from None
+    return Preset(name, PRESETS.get(name), PRESETS.describe_one(name))
 
 
 def list_presets() -> dict[str, str]:
     """Registered preset names mapped to their descriptions."""
-    load_preset_modules()
-    return {k: _PRESETS[k].description for k in sorted(_PRESETS)}
+    return PRESETS.describe()
 
 
 # ----------------------------------------------------------------------------- override keys
@@ -186,7 +165,7 @@ def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
     params = inspect.signature(preset.fn).parameters.values()
     keys = {p.name for p in params if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
     var_kw = any(p.kind == p.VAR_KEYWORD for p in params)
-    static = getattr(trainer, "static", None)
+    static = getattr(trainer, "config", None) or getattr(trainer, "static", None)
     if var_kw and dataclasses.is_dataclass(static):
         keys |= {f.name for f in dataclasses.fields(static)}
     return keys, var_kw

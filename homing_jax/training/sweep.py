@@ -7,10 +7,16 @@ compiles ``jit(vmap(init))`` and ``jit(vmap(run_chunk), donate carry)`` once ove
 size, a multiple of the device count, so every batch reuses the compile), sharded over a 1-D
 ``Mesh`` of all devices with ``NamedSharding(mesh, P("runs"))``.
 
-Every ``checkpoint_every`` chunks (default 1) and after the last, the whole vmapped carry and
-the metrics so far are written to one msgpack checkpoint (atomically), so a sweep killed at
-any point resumes from its last checkpoint and repeats no recorded chunk:
-``run_sweep(..., resume=True)`` (``homing-jax sweep spec.toml --resume``) continues it.
+Every ``checkpoint_every`` chunks (default 1) and after the last, the vmapped carry *without
+its replay buffer* (learner, robots, exploration schedule) and the metrics so far are written
+as one unit: the learner file, then the batch checkpoint whose ``chunk`` commits the unit
+(msgpack, atomic writes), so a sweep killed at any point resumes from its last complete chunk
+and repeats no recorded one: ``run_sweep(..., resume=True)`` (``homing-jax sweep spec.toml
+--resume``). The replay buffer, GBs per run at GPU scale, is written only every
+``replay_checkpoint_every`` chunks (default 0: never). A resume at a chunk whose replay was
+saved is bit-identical to the uninterrupted run; otherwise the replay restarts empty, learning
+pauses until ``learning_starts`` transitions are stored again, and the run continues from the
+saved learner and robots (statistically the same, not bit-identical).
 While chunks run, their metrics reach the host on a worker thread, several short chunks at a
 time (every 0.25 s at most; see ``_InFlight``), so the loop only dispatches; ``timing.json``
 records each chunk step and the launcher's other phases.
@@ -229,9 +235,8 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
             if done[b] == 0:
                 carry, metrics = init(keys, hyper), {}  # compiles on first use
             else:
-                template = init.eval_shape(keys, hyper)
-                carry_np, metrics = store.load_batch(g.index, b, template)
-                carry = _put(carry_np, sharding)
+                carry, metrics = _restore(store, g, b, init.eval_shape(keys, hyper), quiet)
+                carry = _put(carry, sharding)
             store.add_phase("init_s", time.perf_counter() - t_init)
             flight = _InFlight(g.index, b, size, len(runs), metrics, store, bar)
             try:
@@ -249,15 +254,53 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                     if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
                         flight.collect()  # the carry is donated to the next chunk: save it first
                         t_ckpt = time.perf_counter()
-                        host = _get(carry)
-                        store.save_batch(g.index, b, host, flight.metrics, k + 1, runs)
-                        store.save_learner(g.index, b, k + 1, tr.learner_state(host), runs)
+                        every = spec.replay_checkpoint_every
+                        _checkpoint(store, g, b, k + 1, carry, flight.metrics, runs,
+                                    bool(every) and (k + 1) % every == 0)  # fmt: skip
                         store.add_phase("checkpoint_s", time.perf_counter() - t_ckpt)
             finally:
                 flight.close()
         return True
     finally:
         bar.close()
+
+
+def split_carry(carry: Any) -> tuple[Any, Any]:
+    """``(core, bulk)`` of a training carry: ``bulk`` is its replay buffer (None if it has
+    none), ``core`` the rest (learner, robots, schedule), which every checkpoint keeps."""
+    bulk = getattr(carry, "replay", None)
+    if bulk is None or not hasattr(carry, "replace"):
+        return carry, None
+    return carry.replace(replay=None), bulk
+
+
+def _checkpoint(store, g: Group, b: int, chunk: int, carry, metrics, runs, with_bulk: bool):
+    """Write one chunk's files as a unit: bulk (if due), learner, then the batch checkpoint,
+    whose ``chunk`` commits them (a kill before it leaves the previous unit in force)."""
+    core, bulk = split_carry(carry)
+    if bulk is not None and with_bulk:
+        store.save_bulk(g.index, b, _get(bulk), chunk)
+    host = _get(core)
+    store.save_learner(g.index, b, chunk, g.trainer.learner_state(host), runs)
+    store.save_batch(g.index, b, host, metrics, chunk, runs)
+
+
+def _restore(store, g: Group, b: int, template: Any, quiet: bool) -> tuple[Any, dict]:
+    """Carry and metrics of batch ``b``'s checkpoint. A replay saved at the same chunk is
+    restored (then the resume is bit-identical); otherwise the replay restarts empty (zeros are
+    an empty ring) and is refilled by the next ``learning_starts`` transitions."""
+    core_t, bulk_t = split_carry(template)
+    core, metrics = store.load_batch(g.index, b, core_t)
+    if bulk_t is None:
+        return core, metrics
+    chunk = store.chunks_done(g.index, b)
+    bulk = store.load_bulk(g.index, b, bulk_t, chunk)
+    if bulk is None:
+        bulk = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), bulk_t)
+        if not quiet:
+            print(f"group {g.index} batch {b}: no replay saved at chunk {chunk}; "
+                  "it restarts empty and refills before learning resumes")  # fmt: skip
+    return core.replace(replay=bulk), metrics
 
 
 class _InFlight:

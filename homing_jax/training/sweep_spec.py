@@ -7,10 +7,14 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     seeds = 4                      # runs per config (>= 1); seed i uses fold_in(key(seed), i)
     seed = 0
     max_batch = 256                # runs per compiled call (memory bound); "auto" or absent
-    checkpoint_every = 1           # chunks between full-carry checkpoints
+    checkpoint_every = 1           # chunks between checkpoints (learner, envs, schedule)
+    replay_checkpoint_every = 0    # chunks between replay-buffer checkpoints (0: never;
+                                   # a resume then refills the replay, see training/sweep.py)
     primary_metric = "eval/score"  # default: trainer.primary_metric, else "eval/score"
     imports = ["my_rewards.py"]    # user code run first (registers rewards, presets); .py
                                    # paths relative to the spec file, or module names
+    max_groups = 32                # refuse more static groups (compiles) than this; the
+                                   # default guards against a typo compiling for hours
 
     [overrides]                    # dotted key = value, into static or hyper
     reward = "max_distance"
@@ -28,15 +32,20 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
 Every key is classified against the preset's trainer (see :mod:`homing_jax.training.presets`):
 hyper leaves are traced, static keys split configs into *groups* (:func:`plan`), each of which
 :mod:`homing_jax.training.sweep` compiles once. Nothing here compiles: a bad spec or override
-fails before any device work.
+fails before any device work, with a :class:`~homing_jax.errors.UserError` (a ``ValueError``)
+or a ``KeyError`` naming the file, key and what is expected. Static counts (``n_*``,
+``*_every``, ``*_size``, ``*_per_chunk``, ``max_steps``) must be integers >= 1 and a static
+key must keep its default's type (an int stays an int).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import itertools
 import json
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -44,13 +53,19 @@ from typing import Any
 
 import numpy as np
 
+from homing_jax.errors import UserError, user_code
 from homing_jax.training import presets
 from homing_jax.training.loop import Trainer
 
 _SPEC_KEYS = {
     "name", "preset", "seeds", "seed", "max_batch", "checkpoint_every", "primary_metric",
-    "overrides", "axes", "imports",
+    "replay_checkpoint_every",
+    "overrides", "axes", "imports", "max_groups",
 }  # fmt: skip
+MAX_GROUPS = 32
+"""Default cap on a sweep's static groups: each is a compile of seconds to minutes."""
+# Static keys that count something: an integer >= 1 (0 or less would make an empty run).
+_COUNT_KEY = re.compile(r"(^|\.)n_|_every$|_size$|_per_chunk$|^max_steps$")
 _DISTS = ("uniform", "log_uniform")
 # In-process cache, so that repeated sweeps (notebooks, resume, tests) do not rebuild
 # trainers: (preset fn, static overrides) -> built trainer. Small and FIFO: trainers can hold
@@ -77,12 +92,14 @@ class SweepSpec:
     seed: int = 0
     max_batch: int | str | None = None
     checkpoint_every: int = 1
+    replay_checkpoint_every: int = 0
     primary_metric: str | None = None
     overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     grid: dict[str, list[Any]] = dataclasses.field(default_factory=dict)
     random: dict[str, tuple[str, float, float]] = dataclasses.field(default_factory=dict)
     random_count: int = 0
     imports: list[str] = dataclasses.field(default_factory=list)
+    max_groups: int = MAX_GROUPS
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved spec in its TOML structure (written as ``spec.toml``)."""
@@ -93,18 +110,30 @@ class SweepSpec:
             "seed": self.seed,
             "checkpoint_every": self.checkpoint_every,
         }
+        if self.replay_checkpoint_every:
+            d["replay_checkpoint_every"] = self.replay_checkpoint_every
         if self.imports:
             d["imports"] = list(self.imports)
         if self.max_batch is not None:
             d["max_batch"] = self.max_batch
         if self.primary_metric:
             d["primary_metric"] = self.primary_metric
+        if self.max_groups != MAX_GROUPS:
+            d["max_groups"] = self.max_groups
         d["overrides"] = dict(self.overrides)
         rnd: dict[str, Any] = {k: {dist: [lo, hi]} for k, (dist, lo, hi) in self.random.items()}
         if rnd:
             rnd = {"count": self.random_count, **rnd}
         d["axes"] = {"grid": dict(self.grid), "random": rnd}
         return d
+
+
+def _count(d: Mapping[str, Any], key: str) -> int:
+    """An optional integer >= 0 of the spec (0 when absent)."""
+    v = d.get(key, 0)
+    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        raise UserError(f"spec '{key}' must be an integer >= 0, got {v!r}")
+    return v
 
 
 def _flatten(table: Mapping[str, Any], stop, prefix: str = "") -> dict[str, Any]:
@@ -130,6 +159,12 @@ def _parse_random(table: Mapping[str, Any]) -> tuple[dict[str, tuple[str, float,
     table = dict(table)
     count = _positive_int(table, "count", 1) if table else 0
     table.pop("count", None)
+    if count and not table:
+        # else `count` draws of nothing would silently run the grid once
+        raise UserError(
+            f"[axes.random] has count = {count} but no keys; add keys such as "
+            "'\"dqn.lr\" = {log_uniform = [1e-4, 1e-2]}' or remove count"
+        )
     axes = {}
     for key, v in _flatten(table, lambda t: any(d in t for d in _DISTS)).items():
         if not isinstance(v, Mapping) or len(v) != 1 or next(iter(v)) not in _DISTS:
@@ -152,15 +187,15 @@ def parse_spec(
     """Parse a spec from a TOML file path, a dict of the same structure, or pass a SweepSpec.
 
     Raises:
-        ValueError: unknown top-level keys, seeds < 1, malformed axes.
+        UserError: a missing or malformed file, unknown top-level keys, seeds < 1, malformed
+            axes (a ``ValueError``; the message names the file or key).
     """
     if isinstance(spec, SweepSpec):
         return spec
     base = Path.cwd()
     if isinstance(spec, str | Path):
         path = Path(spec)
-        with open(path, "rb") as f:
-            d = tomllib.load(f)
+        d = _load_toml(path)
         name, base = name or path.stem, path.resolve().parent
     else:
         d = dict(spec)
@@ -187,6 +222,12 @@ def parse_spec(
     max_batch = d.get("max_batch")
     if max_batch is not None and max_batch != "auto":
         max_batch = _positive_int(d, "max_batch", 1)
+    for key in ("name", "primary_metric"):
+        if d.get(key) is not None and not isinstance(d[key], str):
+            raise UserError(f"spec '{key}' must be a string, got {d[key]!r}")
+    overrides = d.get("overrides", {})
+    if not isinstance(overrides, Mapping):
+        raise UserError(f"spec 'overrides' must be a table of key = value, got {overrides!r}")
     return SweepSpec(
         preset=d["preset"],
         name=str(d.get("name") or name or "sweep"),
@@ -194,13 +235,29 @@ def parse_spec(
         seed=_positive_int(d, "seed", 0, minimum=0),
         max_batch=max_batch,
         checkpoint_every=_positive_int(d, "checkpoint_every", 1),
+        replay_checkpoint_every=_count(d, "replay_checkpoint_every"),
         primary_metric=d.get("primary_metric"),
-        overrides=_flatten(d.get("overrides", {}), lambda t: False),
+        overrides=_flatten(overrides, lambda t: False),
         grid=grid,
         random=rnd,
         random_count=count,
         imports=imports,
+        max_groups=_positive_int(d, "max_groups", MAX_GROUPS),
     )
+
+
+def _load_toml(path: Path) -> dict[str, Any]:
+    if not path.exists():
+        raise UserError(f"spec file {path} not found (expected a TOML sweep spec)")
+    if not path.is_file():
+        raise UserError(f"spec {path} is not a file (expected a TOML sweep spec)")
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise UserError(f"spec file {path} is not valid TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"spec file {path} is not text (expected a TOML sweep spec)") from None
 
 
 def expand(spec: SweepSpec) -> list[dict[str, Any]]:
@@ -246,27 +303,142 @@ def _resolve_preset(p: str | presets.Preset | Trainer) -> presets.Preset:
     return presets.Preset(getattr(p, "name", "trainer"), lambda: p)
 
 
+def import_user_code(entries: list[str] | tuple[str, ...], origin: str = "import") -> None:
+    """:func:`presets.import_user_code`, with a missing module or file, or one that raises, as a
+    :class:`UserError` naming the entry (``origin`` says where it was asked for).
+
+    Raises:
+        UserError: ``"{origin} 'x.py' failed: x.py:3: ZeroDivisionError: ..."``.
+    """
+    for entry in entries:
+        path = entry if entry.endswith(".py") else None
+        if path is not None and not Path(path).is_file():
+            raise UserError(f"{origin} '{entry}': no such file (expected a .py file)")
+        try:
+            with user_code(f"{origin} '{entry}'", path):
+                presets.import_user_code([entry])
+        except UserError as e:
+            missing = e.__cause__
+            if isinstance(missing, ModuleNotFoundError) and missing.name == entry.split(".")[0]:
+                raise UserError(
+                    f"{origin} '{entry}': no module named '{missing.name}' (expected an "
+                    "importable module name or a .py file)"
+                ) from None
+            raise
+
+
+def _default_of(key: str, preset: presets.Preset, trainer: Trainer) -> Any:
+    # The value a static key has when not overridden: the preset's keyword default, else the
+    # field of the trainer's static dataclass (presets taking **kwargs); None when unknown.
+    param = inspect.signature(preset.fn).parameters.get(key)
+    if param is not None and param.default is not inspect.Parameter.empty:
+        return param.default
+    static = getattr(trainer, "static", None)
+    if dataclasses.is_dataclass(static) and key in {f.name for f in dataclasses.fields(static)}:
+        return getattr(static, key)
+    return None
+
+
+def check_static(
+    static: dict[str, Any], preset: presets.Preset, trainer: Trainer
+) -> dict[str, Any]:
+    """Check static overrides against their defaults before the preset sees them.
+
+    A key whose default is an int must be an integer (an integral float such as TOML's ``2e4``
+    becomes the int); count keys (``n_*``, ``*_every``, ``*_size``, ``*_per_chunk``,
+    ``max_steps``) must be >= 1; rate-like keys >= 0 (:func:`presets.check_static_value`).
+
+    Returns:
+        ``static`` with integral floats of int keys made ints.
+
+    Raises:
+        UserError: the message names the key, its default and the value given.
+    """
+    out = dict(static)
+    for key, value in static.items():
+        presets.check_static_value(key, value)
+        default = _default_of(key, preset, trainer)
+        int_default = isinstance(default, int) and not isinstance(default, bool)
+        count = bool(_COUNT_KEY.search(key))
+        # an unknown default (a key a **kwargs preset passes on) is judged by its name
+        wants_int = int_default or (default is None and count and isinstance(value, str | float))
+        if wants_int and isinstance(value, float) and value.is_integer():
+            value = out[key] = int(value)
+        is_int = isinstance(value, int) and not isinstance(value, bool)
+        if (wants_int and not is_int) or (count and is_int and value < 1):
+            what = "an integer >= 1" if count else "an integer"
+            since = f" (default {default})" if default is not None else ""
+            raise UserError(
+                f"static key '{key}' of preset '{preset.name}' must be {what}{since}, "
+                f"got {value!r}"
+            )
+    return out
+
+
+def _check_trainer(trainer: Trainer, preset: presets.Preset, static: dict[str, Any]) -> None:
+    # Whatever keys a preset derives them from, a run needs a chunk of at least one iteration.
+    for attr in ("n_chunks", "iterations_per_chunk"):
+        n = getattr(trainer, attr, 1)
+        if not isinstance(n, int) or n < 1:
+            raise UserError(
+                f"preset '{preset.name}' with static overrides {static} gives {attr} = {n!r}; "
+                "a run needs at least one chunk of at least one iteration"
+            )
+
+
+def count_groups(spec: SweepSpec) -> int:
+    """The number of static groups (compiles) of ``spec``, without building any trainer."""
+    import_user_code(spec.imports, "spec imports")
+    preset = _resolve_preset(spec.preset)
+    base_trainer, _ = _cached(_TRAINERS, (preset.fn, json.dumps({})), preset.build)
+    return len(_classify(spec, preset, base_trainer)[1])
+
+
+def _classify(spec: SweepSpec, preset: presets.Preset, base_trainer: Trainer):
+    # Cheap pass (no trainer built): every config's (static, hyper) overrides and group key.
+    items, keys = [], {}
+    for cid, overrides in enumerate(expand(spec)):
+        try:
+            static, hyper_ov = presets.split_overrides(overrides, preset, base_trainer)
+            static = check_static(static, preset, base_trainer)
+        except (KeyError, ValueError) as e:
+            msg = e.args[0] if e.args else str(e)
+            raise type(e)(f"config {cid} {overrides}: {msg}") from e
+        gkey = json.dumps(static, sort_keys=True, default=str)
+        keys.setdefault(gkey, static)
+        items.append((cid, overrides, static, hyper_ov, gkey))
+    return items, keys
+
+
 def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
     """Validate every config and group them by static overrides; nothing is compiled.
 
     Returns:
         ``(groups, config_records)``; a record holds the config's overrides and resolved hyper.
+
+    Raises:
+        UserError, KeyError, ValueError: a bad key or value, failing user code, or more
+            groups than ``spec.max_groups`` (checked before any group's trainer is built).
     """
-    presets.import_user_code(spec.imports)  # user rewards/presets register themselves
+    import_user_code(spec.imports, "spec imports")  # user rewards/presets register themselves
     preset = _resolve_preset(spec.preset)
     base_trainer, _ = _cached(_TRAINERS, (preset.fn, json.dumps({})), preset.build)
+    items, keys = _classify(spec, preset, base_trainer)
+    if len(keys) > spec.max_groups:
+        raise UserError(
+            f"the spec makes {len(keys)} static groups, one compile each (often minutes), more "
+            f"than max_groups = {spec.max_groups}; rerun with --yes (or set max_groups in the "
+            "spec) to run them all"
+        )
     groups: dict[str, Group] = {}
     records = []
-    for cid, overrides in enumerate(expand(spec)):
+    for cid, overrides, static, hyper_ov, gkey in items:
         try:
-            static, hyper_ov = presets.split_overrides(overrides, preset, base_trainer)
-            gkey = json.dumps(static, sort_keys=True, default=str)
             if gkey not in groups:
-                for k, v in static.items():
-                    presets.check_static_value(k, v)
                 trainer, preset_hyper = _cached(
                     _TRAINERS, (preset.fn, gkey), lambda static=static: preset.build(**static)
                 )
+                _check_trainer(trainer, preset, static)
                 groups[gkey] = Group(len(groups), static, trainer, [], [], preset_hyper)
             g = groups[gkey]
             hyper = presets.apply_hyper(g.trainer.default_hyper(), g.preset_hyper)
@@ -286,4 +458,14 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
     return list(groups.values()), records
 
 
-__all__ = ["Group", "SweepSpec", "expand", "parse_spec", "plan"]
+__all__ = [
+    "MAX_GROUPS",
+    "Group",
+    "SweepSpec",
+    "check_static",
+    "count_groups",
+    "expand",
+    "import_user_code",
+    "parse_spec",
+    "plan",
+]

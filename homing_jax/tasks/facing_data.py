@@ -4,7 +4,8 @@ The paper trains on one set of 2,000 transitions recorded once on the robot with
 policy. :func:`collect_samples_mjx` records such a set in MJX (physics, camera, retina);
 :func:`collect_samples_table` draws one from the table simulator (cheap, for tests). Both are
 host-side helpers run once; :func:`cached_table` and :func:`cached_samples` keep the results in
-``.npz`` files so a study on CPU does not re-render (``train/facing_cache/``).
+``.npz`` files so a study on CPU does not re-render (``train/facing_cache/``); the table itself
+is cached by ``tasks/facing.py::cached_table``.
 """
 
 from __future__ import annotations
@@ -15,36 +16,38 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from homing_jax.learners.base import Transition
 from homing_jax.tasks.facing import (
+    CACHE_DIR,
     FacingHyper,
     FacingTask,
     PerceptionTable,
-    load_table,
+    cached_table,
     make_facing,
-    perception_table,
-    save_table,
 )
-from homing_jax.training.facing import table_env_step, table_reset
+from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
+from homing_jax.types import Transition
 
 Array = jax.Array
-CACHE_DIR = Path(__file__).resolve().parents[2] / "train" / "facing_cache"
 
 
 def collect_samples_table(
     key: Array, table: PerceptionTable, hyper: FacingHyper, n: int = 2000, max_moves: int = 12
 ) -> Transition:
     """``n`` transitions of a uniform random 5-action policy on the table simulator."""
+    env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves))
     k_env, k_run = jax.random.split(key)
 
-    def random_move(env, k):
+    def random_move(c, k):
+        state, obs = c
         k_a, k_s = jax.random.split(k)
-        a = jax.random.randint(k_a, (), 0, 5)
-        return table_env_step(k_s, table, env, a, hyper, max_moves)
+        a = jax.random.randint(k_a, (), 0, env.num_actions)
+        state, ts = env.step(k_s, state, a, hyper)
+        return (state, ts.obs), Transition(obs, a, ts.reward, ts.final_obs, ts.terminated,
+                                           ts.truncated)  # fmt: skip
 
-    env0 = table_reset(k_env, table)
-    return jax.jit(lambda e, ks: jax.lax.scan(random_move, e, ks)[1])(
-        env0, jax.random.split(k_run, n)
+    state0, ts0 = env.reset(k_env, hyper)
+    return jax.jit(lambda c, ks: jax.lax.scan(random_move, c, ks)[1])(
+        (state0, ts0.obs), jax.random.split(k_run, n)
     )
 
 
@@ -76,17 +79,6 @@ def collect_samples_mjx(
     out = jax.jit(jax.vmap(robot_run))(jax.random.split(key, n_envs))
     flat = jax.tree.map(lambda x: np.asarray(x).reshape((-1,) + x.shape[2:])[:n], out)
     return Transition(**{f.name: getattr(flat, f.name) for f in dataclasses.fields(Transition)})
-
-
-def cached_table(step_deg: float = 0.25, cache_dir: Path = CACHE_DIR) -> PerceptionTable:
-    """The perception table of the default facing task, rendered once and cached."""
-    path = Path(cache_dir) / f"table_{step_deg:g}deg.npz"
-    if path.is_file():
-        return load_table(str(path))
-    table = perception_table(make_facing(), step_deg)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    save_table(str(path), table)
-    return table
 
 
 def cached_samples(

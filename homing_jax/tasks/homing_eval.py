@@ -1,4 +1,4 @@
-"""Greedy test episodes of a DQN homing policy: success, collision, mean steps and SPL.
+"""Greedy test episodes of a homing policy: success, collision, mean steps and SPL.
 
 The report tests a model for 100 episodes (Table 1: 100/100 in room8; 52/100 for the room8
 model in room10_partitions; 63/100 after the Table 2 retrain). :func:`evaluate` runs
@@ -14,8 +14,10 @@ autoresets, so a robot's outcome is taken at its *first* ``done``; an episode en
   ``l_i`` comes from Dijkstra on an 8-connected occupancy grid of the scene whose obstacles are
   inflated by the robot's bumper radius (:func:`occupancy_grid`, :func:`geodesic_distance`).
 
-Cross-scene tests evaluate the same params in another scene (:func:`evaluate_in_scene`); the
-observation shapes of every homing mode are scene independent.
+The policy is an :class:`~homing_jax.types.EvalPolicy` (the trainer builds it from any learner
+and its frame stacking), so this module knows no learner. Cross-scene tests evaluate the same
+policy in another scene's task; the observation shapes of every homing mode are scene
+independent.
 """
 
 from __future__ import annotations
@@ -29,11 +31,9 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from homing_jax.learners import replay as rp
-from homing_jax.learners.dqn import DQN
 from homing_jax.sim import robot
 from homing_jax.sim.scene import Scene
-from homing_jax.tasks.homing import HomingTask, make_homing
+from homing_jax.types import EvalPolicy
 
 Array = jax.Array
 
@@ -168,8 +168,8 @@ class ShortestPaths:
 # -- greedy episodes ---------------------------------------------------------------------------
 
 
-def greedy_episodes(env: HomingTask, dqn: DQN, stack: int, n_episodes: int):
-    """Build ``run(key, learner_state, task_hyper, model) -> dict of [n_episodes] arrays``.
+def greedy_episodes(env: Any, n_episodes: int):
+    """Build ``run(key, policy, task_hyper, model) -> dict of [n_episodes] arrays``.
 
     Each robot plays one greedy episode (``max_steps`` moves are scanned; moves after its first
     ``done`` are ignored). Outputs: ``success``, ``collision``, ``steps``, ``path_m``,
@@ -178,7 +178,7 @@ def greedy_episodes(env: HomingTask, dqn: DQN, stack: int, n_episodes: int):
 
     move_s = float(env.static.drive.substeps * env.scene.mj_model.opt.timestep)
 
-    def run(key, learner, hyper, model):
+    def run(key, policy: EvalPolicy, hyper, model):
         k0, k_run = jax.random.split(key)
         state, ts = jax.vmap(env.reset, (0, None, None))(
             jax.random.split(k0, n_episodes), hyper, model
@@ -186,7 +186,9 @@ def greedy_episodes(env: HomingTask, dqn: DQN, stack: int, n_episodes: int):
         pose0 = jax.vmap(robot.pose, (0, None))(state.data, env.info)
         init = {
             "state": state,
-            "stack": rp.framestack_init(ts.obs, stack),
+            "obs": ts.obs,
+            "first": ts.first,
+            "pstate": policy.init(ts.obs),
             "alive": jnp.ones((n_episodes,), bool),
             "success": jnp.zeros((n_episodes,), bool),
             "collision": jnp.zeros((n_episodes,), bool),
@@ -195,7 +197,7 @@ def greedy_episodes(env: HomingTask, dqn: DQN, stack: int, n_episodes: int):
         }
 
         def body(c, k):
-            action = dqn.act(k, learner, c["stack"], None, False)
+            action, pstate = policy.act(c["pstate"], c["obs"], c["first"])
             st, ts = jax.vmap(env.step, (0, 0, 0, None, None))(
                 jax.random.split(k, n_episodes), c["state"], action, hyper, model
             )
@@ -204,7 +206,9 @@ def greedy_episodes(env: HomingTask, dqn: DQN, stack: int, n_episodes: int):
             done = ts.terminated | ts.truncated
             out = {
                 "state": st,
-                "stack": rp.framestack_push(c["stack"], ts.obs, ts.first),
+                "obs": ts.obs,
+                "first": ts.first,
+                "pstate": pstate,
                 "alive": a & ~done,
                 "success": c["success"] | (a & done & (ts.metrics["success"] > 0)),
                 "collision": c["collision"] | (a & ts.terminated & (ts.metrics["collision"] > 0)),
@@ -255,71 +259,19 @@ def summarize(out: dict[str, Array], shortest_m: Array) -> dict[str, Array]:
     }
 
 
-def make_evaluator(
-    env: HomingTask, dqn: DQN, stack: int, n_episodes: int = 100, grid_res_m: float = 0.05
-):
-    """Build a jittable ``evaluator(learner, task_hyper, key, model=None) -> metrics``.
+def make_evaluator(env: Any, n_episodes: int = 100, grid_res_m: float = 0.05):
+    """Build a jittable ``evaluator(key, policy, task_hyper, model=None) -> metrics``.
 
     The occupancy grid and distance fields are computed once here, on the host; the returned
     function is pure, so ``training.sweep`` can vmap it over runs.
     """
     paths = ShortestPaths(env.scene, grid_res_m)
-    run = greedy_episodes(env, dqn, stack, n_episodes)
+    run = greedy_episodes(env, n_episodes)
 
-    def evaluator(learner, hyper, key, model=None):
+    def evaluator(key, policy, hyper, model=None):
         model = env.scene.mjx_model if model is None else model
-        out = run(key, learner, hyper, model)
+        out = run(key, policy, hyper, model)
         short = paths.lengths_jax(out["start_xy"], out["target_xy"], hyper.target_radius_m)
         return summarize(out, short)
 
     return evaluator
-
-
-def evaluate(
-    env: HomingTask,
-    dqn: DQN,
-    learner: Any,
-    *,
-    stack: int,
-    n_episodes: int = 100,
-    key: Array | None = None,
-    hyper: Any = None,
-    model: Any = None,
-    grid_res_m: float = 0.05,
-) -> dict[str, float]:
-    """``n_episodes`` greedy test episodes of ``learner`` (a ``DQNState``) in ``env``.
-
-    Args:
-        env: the homing task (its scene and ``max_steps`` define the test).
-        dqn: the DQN whose network reads the env's stacked observations.
-        learner: DQN state (``params`` are used).
-        stack: frames per observation the network expects.
-        n_episodes: test episodes (the report: 100).
-        key: PRNG key of the spawns (``PRNGKey(0)`` when None).
-        hyper: task hyper (``env.default_hyper()`` when None).
-        model: mjx model (the env's scene model when None).
-        grid_res_m: occupancy-grid cell size of the shortest paths.
-
-    Returns:
-        success_rate, collision_rate, timeout_rate, mean_steps, mean_steps_success,
-        mean_shortest_m, spl, episodes.
-    """
-    key = jax.random.PRNGKey(0) if key is None else key
-    hyper = env.default_hyper() if hyper is None else hyper
-    model = env.scene.mjx_model if model is None else model
-    fn = jax.jit(make_evaluator(env, dqn, stack, n_episodes, grid_res_m))
-    return {k: float(v) for k, v in fn(learner, hyper, key, model).items()}
-
-
-def evaluate_in_scene(trainer: Any, learner: Any, scene: str, max_steps: int, **kwargs):
-    """Cross-scene test: the trainer's task config in ``scene`` with ``max_steps`` moves."""
-    st = trainer.static
-    env = make_homing(
-        scene,
-        obs=st.obs,
-        action_set=st.action_set,
-        reward=st.reward,
-        max_steps=max_steps,
-        image_px=trainer.env.static.image_px,
-    )
-    return evaluate(env, trainer.dqn, learner, stack=st.stack, **kwargs)

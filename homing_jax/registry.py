@@ -1,0 +1,140 @@
+"""Named registries: tasks, learners and presets (one table each, for the CLI and the API).
+
+A :class:`Registry` is a plain mapping from names to objects that
+
+* refuses a duplicate name unless the caller passes ``replace=True``;
+* lists the known names on a miss;
+* holds the built-in entries as ``"module:attribute"`` strings, imported on first lookup, so
+  ``import homing_jax`` stays light and no module of the package has to import this one back
+  (no import cycles). Built-ins count as registered from the start: a user entry with a
+  built-in's name is refused like any duplicate, whatever the import order.
+
+The other registries use the same class: observation modes (``tasks/homing.py``), rewards
+(``rewards/registry.py``) and networks (``learners/networks.py``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any
+
+
+class Registry:
+    """A registry of named objects (see the module docstring).
+
+    Args:
+        kind: what it holds, for messages (``"task"``, ``"preset"``, ...).
+        builtins: name -> ``"module:attribute"`` of the built-in entries.
+    """
+
+    def __init__(self, kind: str, builtins: Mapping[str, str] | None = None):
+        self.kind = kind
+        self._items: dict[str, Any] = dict(builtins or {})
+        self._descriptions: dict[str, str] = {}
+
+    def register(
+        self, name: str, obj: Any = None, *, replace: bool = False, description: str = ""
+    ) -> Any:
+        """Register ``obj`` as ``name``; without ``obj``, return a decorator.
+
+        Raises:
+            ValueError: ``name`` is taken (a built-in or an earlier entry) and ``replace`` is
+                False; or ``name`` is not a non-empty string.
+        """
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"a {self.kind} name must be a non-empty string, got {name!r}")
+
+        def deco(o: Any) -> Any:
+            if name in self._items and not replace:
+                raise ValueError(
+                    f"{self.kind} '{name}' is already registered; pass replace=True to replace it"
+                )
+            self._items[name] = o
+            doc = description or (inspect.getdoc(o) or "").split("\n")[0]
+            self._descriptions[name] = doc
+            return o
+
+        return deco if obj is None else deco(obj)
+
+    def get(self, name: str) -> Any:
+        """The entry called ``name`` (a built-in is imported on first use).
+
+        Raises:
+            KeyError: unknown name; the message lists the known ones.
+        """
+        try:
+            item = self._items[name]
+        except KeyError:
+            known = ", ".join(sorted(self._items)) or "(none registered)"
+            raise KeyError(f"unknown {self.kind} '{name}'; known: {known}") from None
+        if isinstance(item, str) and ":" in item:
+            mod, attr = item.split(":", 1)
+            item = getattr(importlib.import_module(mod), attr)
+            self._items[name] = item
+        return item
+
+    def describe_one(self, name: str) -> str:
+        """The one-line description of ``name`` (its docstring's first line by default)."""
+        item = self.get(name)
+        return self._descriptions.get(name) or (inspect.getdoc(item) or "").split("\n")[0]
+
+    def describe(self) -> dict[str, str]:
+        """Every name mapped to its one-line description (imports the built-ins)."""
+        return {name: self.describe_one(name) for name in sorted(self._items)}
+
+    def names(self) -> list[str]:
+        """Registered names, sorted (imports nothing)."""
+        return sorted(self._items)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._items
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+
+TASKS = Registry(
+    "task",
+    {
+        "homing": "homing_jax.tasks.homing:make_homing",
+        "facing": "homing_jax.tasks.facing:make_facing",
+        "facing_table": "homing_jax.tasks.facing_table:make_facing_table",
+    },
+)
+"""Task factories: ``factory(scene=None, **static) -> env`` (env protocol, ``tasks/core.py``)."""
+
+LEARNERS = Registry(
+    "learner",
+    {
+        "dqn": "homing_jax.learners.dqn:build_dqn",
+        "dsom_q": "homing_jax.learners.dsom_q:build_dsom_q",
+    },
+)
+"""Learner builders: ``build(obs_spec, num_actions, **static) -> learner`` (learners/base.py)."""
+
+
+def register_task(name: str, factory: Callable | None = None, *, replace: bool = False) -> Any:
+    """Register a task factory ``factory(scene=None, **static) -> env``; usable as a decorator.
+
+    The env follows the protocol of ``homing_jax.tasks.core`` (``reset``, ``step``,
+    ``num_actions``, ``obs_spec``, ``default_hyper``; ``evaluator(n)`` or ``evaluate`` for tests).
+    """
+    return TASKS.register(name, factory, replace=replace)
+
+
+def register_learner(name: str, build: Callable | None = None, *, replace: bool = False) -> Any:
+    """Register a learner builder ``build(obs_spec, num_actions, **static) -> learner``."""
+    return LEARNERS.register(name, build, replace=replace)
+
+
+def make_task(name: str, scene: str | None = None, **static: Any) -> Any:
+    """Build the task ``name`` (its default scene when ``scene`` is None)."""
+    factory = TASKS.get(name)
+    return factory(**static) if scene is None else factory(scene, **static)
+
+
+def make_learner(name: str, obs_spec: Any, num_actions: int, **static: Any) -> Any:
+    """Build the learner ``name`` for an observation spec and an action count."""
+    return LEARNERS.get(name)(obs_spec, num_actions, **static)

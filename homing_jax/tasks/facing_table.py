@@ -1,0 +1,124 @@
+"""The facing task on its perception table: the same robot and reward without physics.
+
+:class:`FacingTableEnv` follows the env protocol (``tasks/core.py``) with the ``same_step``
+autoreset: a move turns the robot's yaw by the action's calibrated angle (times the drive's
+turn noise, ``tasks/facing.py::table_move``), the retina is read from the table, a rewarded
+stop ends the episode (terminated), ``max_moves`` moves truncate it. It is the cheap simulator
+of the DSOM paper's online regime and lets any learner train on the facing task in
+microseconds per move; ``model`` arguments are accepted and ignored.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from homing_jax.tasks.core import Timestep, tree_where
+from homing_jax.tasks.facing import (
+    FacingHyper,
+    PerceptionTable,
+    cached_table,
+    table_move,
+    table_retina,
+)
+from homing_jax.types import ObsSpec
+
+Array = jax.Array
+
+
+@struct.dataclass
+class TableState:
+    """One robot on the table: yaw, moves in the episode and the return so far."""
+
+    yaw_rad: Array
+    step: Array
+    episode_return: Array
+
+
+@dataclasses.dataclass(frozen=True)
+class FacingTableStatic:
+    """Static config: moves per episode (paper: 12); ``autoreset`` is always ``same_step``."""
+
+    max_steps: int = 12
+    autoreset: str = "same_step"
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if self.autoreset != "same_step":
+            raise ValueError("the table env resets in the same step only")
+
+
+class FacingTableEnv:
+    """The facing task on a :class:`PerceptionTable` (see the module docstring)."""
+
+    num_actions = 5
+    obs_spec = ObsSpec(shape=(3,), dtype=jnp.float32)
+
+    def __init__(self, table: PerceptionTable, static: FacingTableStatic = FacingTableStatic()):
+        self.table = table
+        self.static = static
+
+    def default_hyper(self) -> FacingHyper:
+        """The facing task's traced parameters (turn noise, reward threshold)."""
+        return FacingHyper()
+
+    def _fresh(self, key: Array) -> tuple[TableState, Array]:
+        yaw = jax.random.uniform(key, (), minval=-jnp.pi, maxval=jnp.pi)
+        zero = jnp.float32(0.0)
+        return TableState(yaw, jnp.int32(0), zero), table_retina(self.table, yaw)
+
+    @staticmethod
+    def _metrics(success, done, ret, n) -> dict[str, Array]:
+        f = jnp.float32
+        return {
+            "success": success.astype(f),
+            "collision": f(0.0),
+            "episode_done": done.astype(f),
+            "episode_return": jnp.where(done, ret, 0.0).astype(f),
+            "episode_length": jnp.where(done, n, 0).astype(f),
+        }
+
+    def reset(self, key: Array, hyper: FacingHyper, model=None) -> tuple[TableState, Timestep]:
+        """A random yaw in [-pi, pi) and its retina (``first`` Timestep, zero reward)."""
+        del hyper, model
+        state, obs = self._fresh(key)
+        false = jnp.bool_(False)
+        metrics = self._metrics(false, false, jnp.float32(0.0), 0)
+        return state, Timestep(obs, jnp.float32(0.0), false, false, jnp.bool_(True), obs, metrics)
+
+    def step(self, key: Array, state: TableState, action: Array, hyper: FacingHyper, model=None):
+        """One move; an ended episode restarts in the same call (``final_obs`` keeps its last
+        retina)."""
+        del model
+        k_move, k_reset = jax.random.split(key)
+        new_yaw, obs, reward = table_move(k_move, self.table, state.yaw_rad, action, hyper)
+        terminated = reward > 0
+        n = state.step + 1
+        truncated = (n >= self.static.max_steps) & ~terminated
+        done = terminated | truncated
+        ret = state.episode_return + reward
+        moved = TableState(new_yaw, n, ret.astype(jnp.float32))
+        fresh, obs0 = self._fresh(k_reset)
+        new = tree_where(done, fresh, moved)
+        metrics = self._metrics(terminated, done, ret, n)
+        ts = Timestep(
+            jnp.where(done, obs0, obs), reward.astype(jnp.float32), terminated, truncated, done,
+            obs, metrics,
+        )  # fmt: skip
+        return new, ts
+
+
+def make_facing_table(
+    scene: str = "facing_arena", *, table: PerceptionTable | None = None, step_deg: float = 0.25,
+    max_steps: int = 12,
+) -> FacingTableEnv:  # fmt: skip
+    """The facing table env of ``scene`` (its cached perception table unless ``table``)."""
+    if table is None:
+        if scene != "facing_arena":
+            raise ValueError("only the facing_arena table is cached; pass table= for others")
+        table = cached_table(step_deg)
+    return FacingTableEnv(table, FacingTableStatic(max_steps=max_steps))

@@ -1,0 +1,64 @@
+"""Presets of the facing study: the DSOM paper's settings, and DQN on the facing task.
+
+Built-in entries of the preset registry (``training/presets.py`` names them; this module
+imports nothing of it). Every preset takes the keywords of
+:func:`~homing_jax.training.facing.build_facing` as static keys.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from homing_jax.training.facing import build_facing, scenario_hyper
+from homing_jax.training.trainer import Trainer
+
+# setting name -> scenario_hyper arguments; the paper's Figs. 4 and 5 settings
+PAPER_SETTINGS: dict[str, dict] = {
+    "3a_eps0.05": {"scenario": "3", "eps_l": 0.05},
+    "3a_eps0.1": {"scenario": "3", "eps_l": 0.1},
+    "5a_eps0.05": {"scenario": "5", "eps_l": 0.05},
+    "5a_eps0.1": {"scenario": "5", "eps_l": 0.1},
+    "dev_nb5000_eps0.1to0.01": {"scenario": "dev", "eps_l": 0.1, "eps_l_after": 0.01, "n_b": 5e3},
+    "dev_nb5000_eps0.1": {"scenario": "dev", "eps_l": 0.1, "n_b": 5e3},
+    "dev_nb10000_eps0.1": {"scenario": "dev", "eps_l": 0.1, "n_b": 1e4},
+    "dev_nb15000_eps0.1": {"scenario": "dev", "eps_l": 0.1, "n_b": 1.5e4},
+}
+
+
+def _calibrated(trainer: Trainer, extra: dict[str, Any]) -> tuple[Trainer, dict[str, Any]]:
+    return trainer, {"task.threshold": trainer.calibration.threshold, **extra}
+
+
+def scenario_overrides(setting: str) -> dict[str, float]:
+    """The dotted hyper overrides of a paper setting (``learner.n_b``, ``learner.eps_l``, ...)."""
+    h = scenario_hyper(**PAPER_SETTINGS[setting])
+    return {"learner.n_b": h.n_b, "learner.eps_l": h.eps_l, "learner.eps_l_after": h.eps_l_after}
+
+
+def facing(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
+    """DSOM-Q facing (paper values; developmental 0.1 -> 0.01 at N_B = 5000)."""
+    return _calibrated(build_facing(**kw), {})
+
+
+def dqn_facing(
+    network: str = "mlp", n_envs: int = 8, n_episodes: int = 2000, **kw: Any
+) -> tuple[Trainer, dict[str, Any]]:
+    """DQN (MLP on the retina) on the facing table, online, the report's episodic schedule."""
+    kw = {"regime": "online", "sim": "table", "n_iterations": 5000, "eval_every": 500,
+          "batch_size": 32, "learning_starts": 256, "replay_size": 20_000, **kw}  # fmt: skip
+    trainer = build_facing(
+        learner="dqn", network=network, n_envs=n_envs, n_episodes=n_episodes, **kw
+    )
+    return _calibrated(trainer, {"exploration.eps_end": 0.05})
+
+
+def _setting_preset(setting: str):
+    def preset(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
+        return _calibrated(build_facing(**kw), scenario_overrides(setting))
+
+    preset.__doc__ = f"DSOM-Q facing, paper setting {setting}."
+    return preset
+
+
+for _name in PAPER_SETTINGS:
+    globals()[f"facing_{_name}".replace(".", "_")] = _setting_preset(_name)

@@ -1,0 +1,514 @@
+"""The one generic trainer: any task x any learner -> a chunked, pure, vmappable program.
+
+``make_trainer(task, learner, static)`` builds, for a task that follows the env protocol
+(``tasks/core.py``: ``reset``/``step`` written for one robot, ``num_actions``, ``obs_spec``)
+and a learner that follows the learner protocol (``learners/base.py``)::
+
+    carry = trainer.init(key, hyper)                       # robots, learner, replay, schedule
+    carry, metrics = trainer.run_chunk(carry, hyper)       # steps_per_chunk iterations
+    scores = trainer.evaluate(learner_state, hyper, key)   # greedy test episodes (the task's)
+
+One *iteration* is one move of all ``n_envs`` robots (``data = "env"``) or one draw from a fixed
+transition set (``data = "dataset"``, the DSOM paper's regime)::
+
+    act (epsilon from the exploration schedule, or the learner's own) -> vmapped task.step
+    -> replay add / fresh transitions -> frame stacks -> schedule -> learner updates
+
+The parts are composed, not copied: frame stacking (``stack``) and the replay ring
+(``learners/replay.py``) for learners whose ``update_mode`` is ``"replay"``; the report's
+epsilon strategies and adaptive learning rate (``learners/exploration.py``) when
+``exploration`` is set; per-robot procedural layouts when ``layouts`` is set (the task must
+offer ``layout_models``). An online learner (``update_mode = "online"``) is updated on every
+robot's fresh transition, in robot order; reset calls of a ``next_step`` autoreset (no
+transition) are skipped. Evaluation is the task's: ``task.evaluate(key, policy, hyper, model)``
+(or an ``evaluator`` passed in) runs the greedy :class:`~homing_jax.types.EvalPolicy` the
+trainer builds from the learner and its frame stack; with ``eval_in_chunk`` every chunk ends
+with one evaluation, logged as ``eval/<name>``.
+
+Metrics leave a chunk with a leading axis of length 1 (see :mod:`homing_jax.training.metrics`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from homing_jax.learners import exploration as ex
+from homing_jax.learners import replay as rp
+from homing_jax.learners.base import UPDATE_MODES
+from homing_jax.training import metrics as tm
+from homing_jax.types import EvalPolicy, ObsSpec, Transition
+
+Array = jax.Array
+DATA_SOURCES = ("env", "dataset")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainStatic:
+    """Static config of a training program (changing a field recompiles).
+
+    Attributes:
+        n_envs: robots acting in parallel (``data="env"``), or transitions drawn per iteration
+            (``data="dataset"``).
+        steps_per_chunk: iterations per ``run_chunk``; n_chunks: chunks in the run.
+        stack: 0 feeds the raw observation; k >= 1 the last k frames on a trailing axis.
+        data: ``"env"`` (robots act in the task) or ``"dataset"`` (a fixed transition set).
+        replay_size: transitions kept in total, split over the robots (replay learners).
+        batch_size: transitions per replay update; n_step: steps per replay transition.
+        updates_per_step: learner updates per iteration.
+        learning_starts: transitions stored before replay updates begin.
+        exploration: the report's epsilon strategy and schedule, or None for the learner's
+            own exploration rate.
+        adaptive_lr: set the learner's ``lr`` from the schedule's collision/success counts.
+        stop_at_budget: stop learning once ``exploration.n_episodes`` episodes are counted.
+        layouts: per-robot procedural layouts (a ``tasks.layouts.LayoutStatic``), or None.
+        eval_episodes: test episodes of ``evaluate`` (tasks with a fixed protocol ignore it).
+        eval_in_chunk: end every chunk with one evaluation (``eval/<name>`` metrics).
+        scan_unroll: iterations per step of the chunk's ``lax.scan`` (same updates, same
+            order; larger values fuse tiny kernels on a GPU at the price of compile time).
+        name: run name.
+    """
+
+    n_envs: int = 1
+    steps_per_chunk: int = 100
+    n_chunks: int = 10
+    stack: int = 0
+    data: str = "env"
+    replay_size: int = 10_000
+    batch_size: int = 32
+    n_step: int = 1
+    updates_per_step: int = 1
+    learning_starts: int = 1000
+    exploration: ex.ExplorationStatic | None = None
+    adaptive_lr: bool = False
+    stop_at_budget: bool = False
+    layouts: Any = None
+    eval_episodes: int = 100
+    eval_in_chunk: bool = False
+    scan_unroll: int = 1
+    name: str = "run"
+
+    def __post_init__(self) -> None:
+        ints = ("n_envs", "steps_per_chunk", "n_chunks", "batch_size", "n_step", "scan_unroll")
+        for f in ints:
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{f} must be an integer >= 1, got {v!r}")
+        for f in ("stack", "updates_per_step", "learning_starts", "replay_size"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"{f} must be an integer >= 0, got {v!r}")
+        if self.data not in DATA_SOURCES:
+            raise ValueError(f"data must be one of {DATA_SOURCES}, got {self.data!r}")
+        if self.stop_at_budget and self.exploration is None:
+            raise ValueError("stop_at_budget needs an exploration schedule (its n_episodes)")
+
+
+@struct.dataclass
+class TrainHyper:
+    """Traced hyper-parameters: the learner's, the exploration schedule's, the task's and the
+    evaluator's (None where a part is absent)."""
+
+    learner: Any = None
+    exploration: Any = None
+    task: Any = None
+    eval: Any = None
+
+
+@struct.dataclass
+class TrainCarry:
+    """Full training state of one run (donated between chunks).
+
+    ``replay`` is the part that checkpoints may leave out (see ``training/sweep.py``).
+    """
+
+    key: Array
+    learner: Any
+    iteration: Array  # int32, iterations done
+    totals: Array  # float32 [4]: env_steps, episodes, successes, updates
+    lr: Array
+    env_state: Any = None  # [n] task states (data="env")
+    obs: Any = None  # [n, ...] what the learner acts on (stacked when stack >= 1)
+    frame: Any = None  # [n, ...] newest raw observation (replay)
+    explore: Any = None  # ex.ExplorationState [n], or None
+    counted: Array | None = None  # int32, episodes counted by the schedule (all robots)
+    layout: Any = None  # per-robot layout fields, or None
+    replay: Any = None  # rp.ReplayState, or None
+
+
+class Trainer:
+    """A task and a learner bound into one chunked program (see the module docstring).
+
+    Args:
+        task: follows the env protocol; also ``default_hyper()`` and, for ``evaluate``,
+            ``evaluate(key, policy, hyper, model)`` unless ``evaluator`` is given.
+        learner: follows the learner protocol, built for ``stacked_obs_spec(task, stack)``.
+        static: the program's static config.
+        dataset: the fixed transition set (``data="dataset"``), leading axis ``[N]``.
+        evaluator: an object with ``evaluate(key, policy, hyper, model)`` (and optionally
+            ``default_hyper()``) used instead of the task's.
+        init_params: bytes of learner params to start from (``learner.load_params``).
+        name: run name (default ``static.name``).
+        primary_metric: the metric sweep summaries rank by.
+    """
+
+    def __init__(
+        self, task, learner, static: TrainStatic, *, dataset: Transition | None = None,
+        evaluator: Any = None, init_params: bytes | None = None, name: str | None = None,
+        primary_metric: str = "success_rate",
+    ):  # fmt: skip
+        if learner.update_mode not in UPDATE_MODES:
+            raise ValueError(f"learner update_mode must be one of {UPDATE_MODES}")
+        if learner.num_actions != task.num_actions:
+            raise ValueError(
+                f"learner has {learner.num_actions} actions, the task {task.num_actions}"
+            )
+        if static.data == "dataset" and dataset is None:
+            raise ValueError("data='dataset' needs a dataset of transitions")
+        if init_params is not None and not hasattr(learner, "load_params"):
+            raise ValueError(f"{type(learner).__name__} cannot load params (no load_params)")
+        self.task, self.learner, self.static = task, learner, static
+        self._evaluator = evaluator
+        self.name = name or static.name
+        self.primary_metric = primary_metric
+        self.n_chunks = static.n_chunks
+        self.iterations_per_chunk = static.steps_per_chunk
+        self._init_params = init_params
+        self.replay_static = None
+        if learner.update_mode == "replay" and static.data == "env":
+            self.replay_static = _replay_static(task, static)
+        self.dataset = None if dataset is None else _sorted_dataset(dataset, task.num_actions)
+        self.model = getattr(task, "scene", None) and task.scene.mjx_model
+        if static.layouts is not None:
+            self.model = task.layout_base_model(static.layouts)
+
+    # -- hyper and init -----------------------------------------------------------------------
+
+    def default_hyper(self) -> TrainHyper:
+        """Defaults of every part (the learner's, the schedule's, the task's, the evaluator's)."""
+        ev = getattr(self.evaluator, "eval_hyper", None)
+        return TrainHyper(
+            learner=self.learner.default_hyper(),
+            exploration=None if self.static.exploration is None else ex.ExplorationHyper(),
+            task=self.task.default_hyper(),
+            eval=ev() if callable(ev) else None,
+        )
+
+    def learner_state(self, carry: TrainCarry) -> Any:
+        """The learner state of ``carry`` (what model checkpoints keep)."""
+        return carry.learner
+
+    def init_learner(self, key: Array, hyper: TrainHyper) -> Any:
+        """Fresh learner state, with the ``init_params`` loaded when given (transfer)."""
+        state = self.learner.init(key, hyper.learner)
+        if self._init_params is not None:
+            state = self.learner.load_params(state, self._init_params)
+        return state
+
+    def init(self, key: Array, hyper: TrainHyper) -> TrainCarry:
+        """Reset all robots (env data), an empty replay, a fresh or loaded learner."""
+        st = self.static
+        k_env, k_net, k_run = jax.random.split(key, 3)
+        carry = TrainCarry(
+            key=k_run,
+            learner=self.init_learner(k_net, hyper),
+            iteration=jnp.int32(0),
+            totals=jnp.zeros((4,), jnp.float32),
+            lr=jnp.asarray(getattr(hyper.learner, "lr", 0.0), jnp.float32),
+        )
+        if st.data == "dataset":
+            return carry
+        layout = None
+        if st.layouts is not None:  # its own stream: the other keys stay as without layouts
+            layout = self.task.sample_layouts(jax.random.fold_in(key, 0x1A7), st.layouts, st.n_envs)
+        model, m_axes = self._model(layout)
+        env_state, ts = jax.vmap(self.task.reset, (0, None, m_axes))(
+            jax.random.split(k_env, st.n_envs), hyper.task, model
+        )
+        explore = counted = None
+        if st.exploration is not None:
+            explore = ex.exploration_init(st.exploration, hyper.exploration, (st.n_envs,))
+            counted = jnp.zeros((), jnp.int32)
+        replay = None if self.replay_static is None else rp.replay_init(self.replay_static)
+        return carry.replace(
+            env_state=env_state, obs=self._stack_init(ts.obs), frame=ts.obs, explore=explore,
+            counted=counted, layout=layout, replay=replay,
+        )  # fmt: skip
+
+    def _model(self, layout) -> tuple[Any, Any]:
+        if layout is None:
+            return self.model, None
+        return self.task.layout_models(self.model, layout)
+
+    def _stack_init(self, obs):
+        return obs if self.static.stack == 0 else rp.framestack_init(obs, self.static.stack)
+
+    def _stack_push(self, stack, obs, first):
+        return obs if self.static.stack == 0 else rp.framestack_push(stack, obs, first)
+
+    # -- evaluation ---------------------------------------------------------------------------
+
+    def policy(self, learner_state: Any, hyper: TrainHyper) -> EvalPolicy:
+        """The greedy policy of ``learner_state`` with this trainer's frame stacking."""
+        key = jax.random.PRNGKey(0)  # greedy actions draw nothing
+
+        def act(pstate, obs, first):
+            stack = self._stack_push(pstate, obs, first)
+            eps = jnp.zeros(jax.tree.leaves(obs)[0].shape[:1], jnp.float32)
+            return self.learner.act(key, learner_state, stack, hyper.learner, eps), stack
+
+        return EvalPolicy(init=self._stack_init, act=act)
+
+    @property
+    def evaluator(self) -> Any:
+        """The evaluation protocol: the one passed in, ``task.evaluator(eval_episodes)``
+        (built on first use: it may precompute on the host), or the task itself."""
+        if self._evaluator is None:
+            make = getattr(self.task, "evaluator", None)
+            self._evaluator = make(self.static.eval_episodes) if callable(make) else self.task
+        return self._evaluator
+
+    def evaluate(self, learner_state: Any, hyper: TrainHyper, key: Array) -> dict[str, Array]:
+        """Greedy test of ``learner_state`` by the task's protocol (jittable, vmappable).
+
+        The one evaluation signature of every trainer: learner state, hyper, key.
+        """
+        if not hasattr(self.evaluator, "evaluate"):
+            raise TypeError(f"{type(self.evaluator).__name__} offers no evaluate()")
+        policy = self.policy(learner_state, hyper)
+        if hyper.eval is None:
+            return self.evaluator.evaluate(key, policy, hyper.task, self.model)
+        return self.evaluator.evaluate(key, policy, hyper.task, self.model, hyper.eval)
+
+    # -- one iteration ------------------------------------------------------------------------
+
+    def _epsilon(self, carry: TrainCarry) -> Array | None:
+        st = self.static
+        if st.exploration is None:
+            return None
+        if self.replay_static is None:
+            return carry.explore.epsilon
+        warm = carry.replay.count * st.n_envs >= max(st.learning_starts, st.batch_size)
+        return jnp.where(warm, carry.explore.epsilon, 1.0)  # uniform random until learning
+
+    def _env_iteration(self, carry: TrainCarry, hyper: TrainHyper):
+        st = self.static
+        key, k_act, k_env, k_learn = jax.random.split(carry.key, 4)
+        eps = self._epsilon(carry)
+        action = self.learner.act(k_act, carry.learner, carry.obs, hyper.learner, eps)
+        model, m_axes = self._model(carry.layout)
+        env_state, ts = jax.vmap(self.task.step, (0, 0, 0, None, m_axes))(
+            jax.random.split(k_env, st.n_envs), carry.env_state, action, hyper.task, model
+        )
+        done = ts.terminated | ts.truncated
+        moved = ~ts.first | done  # False on next_step reset calls: no transition
+        obs = self._stack_push(carry.obs, ts.obs, ts.first)
+        explore, counted = carry.explore, carry.counted
+        if st.exploration is not None:
+            explore, counted = tm.schedule_step(st.exploration, hyper.exploration, carry, ts)
+        lhyper = hyper.learner
+        lr = carry.lr
+        if st.adaptive_lr:
+            lr = ex.exploration_learning_rate(hyper.exploration, explore).astype(jnp.float32)
+            lhyper = lhyper.replace(lr=lr)
+        replay = carry.replay
+        if self.replay_static is not None:
+            replay = rp.replay_add(
+                self.replay_static, replay, carry.frame, action, ts.reward, ts.terminated,
+                ts.truncated, autoreset=ts.first & ~done,
+                final_frame=ts.final_obs if self.replay_static.final_capacity else None,
+            )  # fmt: skip
+            active = self._replay_active(carry, replay)
+            learner, lm = self._learn_replay(carry.learner, replay, lhyper, k_learn, active)
+        else:
+            next_obs = self._stack_push(carry.obs, ts.final_obs, jnp.zeros_like(ts.first))
+            tr = Transition(carry.obs, action, ts.reward, next_obs, ts.terminated, ts.truncated)
+            active = self._budget_left(carry)
+            learner, lm = self._learn_online(carry.learner, tr, moved & active, lhyper, k_learn)
+        n_up = jnp.sum(lm["_applied"])
+        succ = ts.metrics.get("success", jnp.zeros_like(ts.reward)) * done
+        totals = carry.totals + jnp.stack(
+            [jnp.float32(st.n_envs), jnp.sum(done), jnp.sum(succ), n_up]
+        )
+        new = carry.replace(
+            key=key, learner=learner, iteration=carry.iteration + 1, totals=totals, lr=lr,
+            env_state=env_state, obs=obs, frame=ts.obs, explore=explore, counted=counted,
+            replay=replay,
+        )  # fmt: skip
+        eps_mean = None if eps is None else jnp.mean(eps)
+        return new, tm.step_metrics(ts, done, moved, eps_mean, lm)
+
+    def _budget_left(self, carry: TrainCarry) -> Array:
+        st = self.static
+        if not st.stop_at_budget:
+            return jnp.bool_(True)
+        return carry.counted < st.exploration.n_episodes
+
+    def _replay_active(self, carry: TrainCarry, replay) -> Array:
+        st = self.static
+        filled = replay.count * st.n_envs >= max(st.learning_starts, st.batch_size + st.stack)
+        # each stream must hold a whole transition (n_step + 1 slots), however many streams
+        return filled & self._budget_left(carry) & rp.replay_can_sample(self.replay_static, replay)
+
+    def _learn_replay(self, learner, replay, hyper, key, active):
+        """``updates_per_step`` updates on sampled minibatches, applied only where ``active``."""
+        n = self.static.updates_per_step
+        squeeze = self.static.stack == 0
+
+        def one(ls, k):
+            batch = rp.replay_sample(self.replay_static, replay, k, hyper.gamma)
+            if squeeze:  # the ring stores a one-frame stack; the learner reads raw obs
+                batch = batch.replace(obs=batch.obs[..., 0], next_obs=batch.next_obs[..., 0])
+            new, m = self.learner.update(k, ls, batch, hyper)
+            new = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, ls)
+            return new, {**_scalars(m), "_applied": active.astype(jnp.float32)}
+
+        return _scan_updates(one, learner, key, n)
+
+    def _learn_online(self, learner, tr: Transition, valid, hyper, key):
+        """One update per robot's fresh transition, in robot order, skipping non-transitions."""
+        n_up = self.static.updates_per_step
+
+        def one(ls, xs):
+            k, t, ok = xs
+            new, m = self.learner.update(k, ls, t, hyper)
+            new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, ls)
+            return new, {**_scalars(m), "_applied": ok.astype(jnp.float32)}
+
+        def sweep_robots(ls, k):
+            keys = jax.random.split(k, self.static.n_envs)
+            return jax.lax.scan(one, ls, (keys, tr, valid))
+
+        learner, m = _scan_updates(sweep_robots, learner, key, n_up)
+        return learner, jax.tree.map(lambda x: x.reshape(-1), m)
+
+    def _dataset_iteration(self, carry: TrainCarry, hyper: TrainHyper):
+        st = self.static
+        key, k_draw, k_learn = jax.random.split(carry.key, 3)
+        mask_fn = getattr(self.learner, "action_mask", None)
+        allowed = None if mask_fn is None else mask_fn(carry.learner)
+        replay_mode = self.learner.update_mode == "replay"
+        per_update = st.batch_size if replay_mode else st.n_envs
+
+        def one(ls, k):
+            k_d, k_u = jax.random.split(k)
+            batch = self.dataset.draw(k_d, per_update, allowed if not replay_mode else None)
+            if replay_mode:
+                new, m = self.learner.update(k_u, ls, batch, hyper.learner)
+                return new, {**_scalars(m), "_applied": jnp.float32(1.0), "_r": batch.reward}
+
+            def each(s, xs):
+                kk, t = xs
+                s2, m2 = self.learner.update(kk, s, t, hyper.learner)
+                return s2, _scalars(m2)
+
+            new, m = jax.lax.scan(each, ls, (jax.random.split(k_u, per_update), batch))
+            m = jax.tree.map(jnp.mean, m)
+            return new, {**m, "_applied": jnp.float32(per_update), "_r": batch.reward}
+
+        learner, lm = _scan_updates(one, carry.learner, k_draw, st.updates_per_step)
+        del k_learn
+        reward = lm.pop("_r")
+        totals = carry.totals.at[3].add(jnp.sum(lm["_applied"]))
+        new = carry.replace(key=key, learner=learner, iteration=carry.iteration + 1,
+                            totals=totals)  # fmt: skip
+        return new, tm.dataset_step_metrics(reward, lm)
+
+    # -- the chunk ----------------------------------------------------------------------------
+
+    def run_chunk(self, carry: TrainCarry, hyper: TrainHyper) -> tuple[TrainCarry, dict]:
+        """``steps_per_chunk`` iterations in one ``lax.scan`` (+ one evaluation with
+        ``eval_in_chunk``); metrics of shape ``[1]``."""
+        step = self._dataset_iteration if self.static.data == "dataset" else self._env_iteration
+
+        def body(c, _):
+            return step(c, hyper)
+
+        carry, sm = jax.lax.scan(
+            body, carry, None, length=self.static.steps_per_chunk, unroll=self.static.scan_unroll
+        )
+        out = tm.chunk_metrics(self.static, carry, sm)
+        if self.static.eval_in_chunk:
+            key, k_eval = jax.random.split(carry.key)
+            carry = carry.replace(key=key)
+            ev = self.evaluate(carry.learner, hyper, k_eval)
+            out.update({f"eval/{k}": v for k, v in ev.items() if jnp.ndim(v) == 0})
+        return carry, {k: jnp.asarray(v, jnp.float32)[None] for k, v in out.items()}
+
+
+def _scalars(m: dict) -> dict[str, Array]:
+    """The learner's scalar metrics as float32 (its own ``lr`` is the carry's)."""
+    return {k: jnp.asarray(v, jnp.float32) for k, v in m.items() if jnp.ndim(v) == 0 and k != "lr"}
+
+
+def _scan_updates(one, learner, key, n: int):
+    """``n`` applications of ``one`` (a scan body); with ``n == 0`` zero-length metrics of the
+    same names, found by tracing one abstract update."""
+    if n == 0:
+        _, shapes = jax.eval_shape(one, learner, key)
+        return learner, jax.tree.map(lambda s: jnp.zeros((0, *s.shape), s.dtype), shapes)
+    return jax.lax.scan(one, learner, jax.random.split(key, n))
+
+
+def stacked_obs_spec(task, stack: int) -> ObsSpec:
+    """The observation a learner reads under frame stacking ``stack`` (0: the task's own)."""
+    spec = task.obs_spec
+    if stack == 0:
+        return spec
+    return ObsSpec(shape=(*tuple(spec.shape), stack), dtype=spec.dtype)
+
+
+def _replay_static(task, st: TrainStatic) -> rp.ReplayStatic:
+    spec = task.obs_spec
+    stack = max(st.stack, 1)
+    cap = max(st.replay_size // st.n_envs, stack + st.n_step + 1)
+    task_static = getattr(task, "static", None)
+    same_step = getattr(task_static, "autoreset", "next_step") == "same_step"
+    max_steps = getattr(task_static, "max_steps", 1)
+    # next_step: a truncated move's last frame is the next (autoreset) slot's frame
+    return rp.ReplayStatic(
+        capacity=cap, n_streams=st.n_envs, frame_shape=tuple(spec.shape),
+        frame_dtype=jnp.dtype(spec.dtype).name, stack=stack, batch_size=st.batch_size,
+        final_capacity=cap // max_steps + 1 if same_step else 0, n_step=st.n_step,
+    )  # fmt: skip
+
+
+@struct.dataclass
+class _Dataset:
+    """A fixed transition set sorted by action, drawn from in O(num_actions) per sample."""
+
+    data: Transition  # [N, ...], sorted by action
+    counts: Array  # [A] int32
+    offsets: Array  # [A] int32
+
+    def draw(self, key: Array, n: int, allowed: Array | None) -> Transition:
+        """``n`` transitions drawn uniformly among those whose action is ``allowed``."""
+        c = self.counts if allowed is None else jnp.where(allowed, self.counts, 0)
+        cum = jnp.cumsum(c)
+        u = jax.random.randint(key, (n,), 0, jnp.maximum(cum[-1], 1))
+        a = jnp.searchsorted(cum, u, side="right")
+        idx = self.offsets[a] + u - (cum[a] - c[a])
+        return jax.tree.map(lambda x: x[idx], self.data)
+
+
+def _sorted_dataset(data: Transition, num_actions: int) -> _Dataset:
+    actions = np.asarray(data.action).astype(np.int64)
+    if actions.ndim != 1 or actions.size == 0:
+        raise ValueError("the dataset needs a leading axis of at least one transition")
+    if actions.min() < 0 or actions.max() >= num_actions:
+        raise ValueError(f"dataset actions must lie in [0, {num_actions})")
+    order = np.argsort(actions, kind="stable")
+    counts = np.bincount(actions, minlength=num_actions).astype(np.int32)
+    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
+    sorted_data = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[order]), data)
+    return _Dataset(sorted_data, jnp.asarray(counts), jnp.asarray(offsets))
+
+
+def make_trainer(task, learner, static: TrainStatic, **kwargs: Any) -> Trainer:
+    """Bind ``task`` and ``learner`` into a :class:`Trainer` (see its arguments)."""
+    return Trainer(task, learner, static, **kwargs)

@@ -1,0 +1,67 @@
+"""Pytree types shared by tasks, learners and the trainer (so neither side imports the other).
+
+* :class:`ObsSpec` -- shape and dtype of one observation (what a task promises, what a learner
+  is built for);
+* :class:`Transition` / :class:`NStepTransition` -- what a learner learns from;
+* :class:`EvalPolicy` -- the greedy policy a trainer hands to a task's ``evaluate``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+from flax import struct
+
+Array = jax.Array
+PRNGKey = jax.Array
+
+
+@struct.dataclass
+class ObsSpec:
+    """Shape and dtype of one (unbatched) observation."""
+
+    shape: tuple[int, ...] = struct.field(pytree_node=False)
+    dtype: Any = struct.field(pytree_node=False)
+
+
+@struct.dataclass
+class Transition:
+    """One environment transition, unbatched (or with leading batch axes when stacked).
+
+    ``terminated`` stops bootstrapping; ``truncated`` only ends the episode (the target still
+    bootstraps from ``next_obs``).
+    """
+
+    obs: Array
+    action: Array
+    reward: Array
+    next_obs: Array
+    terminated: Array
+    truncated: Array
+
+
+@struct.dataclass
+class NStepTransition(Transition):
+    """An n-step transition (``replay_sample`` with ``n_step > 1``).
+
+    ``reward`` is the discounted sum of the window's rewards and ``discount`` (``gamma**m`` for
+    a window of ``m`` steps) replaces ``gamma`` in the bootstrap; ``terminated``/``truncated``
+    are those of the window's last step.
+    """
+
+    discount: Array
+
+
+class EvalPolicy(NamedTuple):
+    """A greedy policy over a batch of test episodes, as a pair of pure functions.
+
+    ``init(obs[n, ...]) -> pstate`` starts every episode (e.g. fills a frame stack);
+    ``act(pstate, obs[n, ...], first[n]) -> (action[n] int32, pstate)`` pushes the newest
+    observation (restarting where ``first``) and picks the greedy actions. A task's
+    ``evaluate(key, policy, hyper, model)`` drives it; tasks never see the learner itself.
+    """
+
+    init: Callable[[Any], Any]
+    act: Callable[[Any, Any, Array], tuple[Array, Any]]
