@@ -3,6 +3,20 @@
 from homing_jax.rewards import library as _library  # noqa: F401  (registers the systems)
 from homing_jax.rewards.inputs import RewardInputs
 from homing_jax.rewards.library import RewardHyper
-from homing_jax.rewards.registry import get_reward, list_rewards, register_reward
+from homing_jax.rewards.registry import (
+    check_reward_output,
+    checked_reward,
+    get_reward,
+    list_rewards,
+    register_reward,
+)
 
-__all__ = ["RewardInputs", "RewardHyper", "get_reward", "list_rewards", "register_reward"]
+__all__ = [
+    "RewardHyper",
+    "RewardInputs",
+    "check_reward_output",
+    "checked_reward",
+    "get_reward",
+    "list_rewards",
+    "register_reward",
+]

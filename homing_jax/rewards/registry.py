@@ -8,11 +8,14 @@ registry is a plain dict that rejects duplicates and lists the known names on a 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import functools
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 
+from homing_jax.errors import UserError
 from homing_jax.rewards.inputs import RewardInputs
 
 RewardFn = Callable[[RewardInputs, Any], tuple[jax.Array, dict[str, jax.Array]]]
@@ -49,6 +52,83 @@ def get_reward(name: str) -> RewardFn:
         return _REWARDS[name]
     except KeyError:
         raise KeyError(f"unknown reward '{name}'; known: {', '.join(sorted(_REWARDS))}") from None
+
+
+def _describe(x: Any) -> str:
+    if isinstance(x, jax.Array | jax.ShapeDtypeStruct) or hasattr(x, "dtype"):
+        return f"an array of shape {tuple(x.shape)} and dtype {x.dtype}"
+    return f"a Python {type(x).__name__}"
+
+
+def _is_float_scalar(x: Any) -> bool:
+    # An array (not a Python number: those cannot depend on the inputs) of shape () and a float
+    # dtype; under vmap a reward sees one robot, so its reward is a scalar there.
+    return (
+        (isinstance(x, jax.Array) or hasattr(x, "dtype"))
+        and tuple(x.shape) == ()
+        and jnp.issubdtype(x.dtype, jnp.floating)
+    )
+
+
+def check_reward_output(name: str, out: Any) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Check what reward ``name`` returned for one robot: ``(reward, terms)``.
+
+    ``reward`` must be a float array of shape ``()`` and ``terms`` a dict of such arrays keyed
+    by strings. The checks read only shapes and dtypes, so under ``jit`` they run once, while
+    tracing.
+
+    Raises:
+        UserError: the message names the reward, what it returned and what is expected.
+    """
+    expected = "(reward, terms): a float32 scalar array and a dict of float32 scalar arrays"
+    if not isinstance(out, tuple) or len(out) != 2:
+        got = f"a tuple of {len(out)}" if isinstance(out, tuple) else _describe(out)
+        raise UserError(f"reward '{name}' returned {got}; expected {expected}")
+    reward, terms = out
+    if not _is_float_scalar(reward):
+        raise UserError(
+            f"reward '{name}' returned a reward that is {_describe(reward)}; expected a float "
+            "scalar array of shape () (one robot: use jnp operations, e.g. jnp.float32(1.0) "
+            "or jnp.where(...), not Python floats)"
+        )
+    if not isinstance(terms, Mapping):
+        raise UserError(
+            f"reward '{name}' returned terms that are {_describe(terms)}; expected {expected} "
+            "(an empty dict when there are no terms)"
+        )
+    for k, v in terms.items():
+        if not isinstance(k, str) or not _is_float_scalar(v):
+            raise UserError(
+                f"reward '{name}': term {k!r} is {_describe(v)}; expected a float scalar array "
+                "of shape () keyed by a string"
+            )
+    return reward, dict(terms)
+
+
+def checked_reward(name: str) -> RewardFn:
+    """The reward called ``name``, wrapped so that its output is checked when traced.
+
+    Use this where a task calls its reward: a wrong return (a Python float, a batched array,
+    no terms dict) or a traced value turned into a Python one (``float(x)``, ``if x:``) then
+    fails with a message naming the reward instead of deep inside JAX.
+
+    Raises:
+        KeyError: unknown name; the message lists the known ones.
+    """
+    fn = get_reward(name)
+
+    @functools.wraps(fn)
+    def checked(inputs: RewardInputs, hyper: Any) -> tuple[jax.Array, dict[str, jax.Array]]:
+        try:
+            out = fn(inputs, hyper)
+        except (jax.errors.ConcretizationTypeError, jax.errors.TracerIntegerConversionError) as e:
+            raise UserError(
+                f"reward '{name}' turns a traced value into a Python value (float(), int(), "
+                f"bool() or an `if` on an array); use jnp.where: {str(e).splitlines()[0]}"
+            ) from e
+        return check_reward_output(name, out)
+
+    return checked
 
 
 def list_rewards() -> list[str]:
