@@ -8,7 +8,7 @@ import json
 import pytest
 from test_sweep import register_toy
 
-from homing_jax.cli import main, parse_assignments
+from homing_jax.cli import main, parse_assignments, parse_value
 
 TOY_TOML = """
 name = "toy-cli"
@@ -125,3 +125,219 @@ def test_user_reward_file_in_spec_and_flag(tmp_path):
     (tmp_path / "other.py").write_text(USER_REWARD.format(name="test_flag_file_reward"))
     argv = ["--import", str(tmp_path / "other.py"), "train", "toy", "reward=test_flag_file_reward"]
     assert main([*argv, "--out", str(tmp_path / "b"), "--quiet"]) == 0
+
+
+# --------------------------------------------------------------------------- user errors
+
+
+def _error(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("homing-jax: error: "), err  # one line, no trace
+    return err[0].removeprefix("homing-jax: error: ")
+
+
+def _spec(tmp_path, text: str, name: str = "s.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+def test_missing_spec_file(tmp_path, capsys):
+    assert main(["sweep", str(tmp_path / "nope.toml")]) == 2
+    assert (
+        _error(capsys)
+        == f"spec file {tmp_path / 'nope.toml'} not found (expected a TOML sweep spec)"
+    )
+
+
+def test_out_is_a_file_checked_before_planning(tmp_path, capsys):
+    out = tmp_path / "f.txt"
+    out.write_text("")
+    # the spec's override key is bad too: the cheap --out check must speak first
+    spec = _spec(tmp_path, 'preset = "toy"\n[overrides]\ngamma = 0.9\n')
+    assert main(["sweep", spec, "--out", str(out)]) == 2
+    assert (
+        _error(capsys) == f"--out {out} is a file; expected a run directory (new, or to --resume)"
+    )
+    assert main(["train", "toy", "--out", str(out)]) == 2
+    assert _error(capsys).startswith(f"--out {out} is a file")
+
+
+def test_resume_without_a_run(tmp_path, capsys):
+    assert main(["train", "toy", "--out", str(tmp_path / "new"), "--resume"]) == 2
+    assert _error(capsys) == (
+        f"nothing to resume in {tmp_path / 'new'} (no spec.toml); drop --resume to start it"
+    )
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ("x = 1 / 0\n", "--import '{p}' failed: bad.py:1: ZeroDivisionError: division by zero"),
+        (None, "--import '{p}': no such file (expected a .py file)"),
+    ],
+)
+def test_import_flag_that_raises_or_is_missing(body, message, tmp_path, capsys):
+    path = tmp_path / "bad.py"
+    if body is not None:
+        path.write_text(body)
+    assert main(["--import", str(path), "list"]) == 2
+    assert _error(capsys) == message.format(p=path)
+
+
+def test_import_of_a_missing_module(capsys):
+    assert main(["--import", "no_such_module_hj", "list"]) == 2
+    assert _error(capsys) == (
+        "--import 'no_such_module_hj': no module named 'no_such_module_hj' (expected an "
+        "importable module name or a .py file)"
+    )
+
+
+def test_spec_import_that_raises(tmp_path, capsys):
+    (tmp_path / "broken.py").write_text("import json\n\nraise RuntimeError('no rewards today')\n")
+    spec = _spec(tmp_path, 'preset = "toy"\nimports = ["broken.py"]\n')
+    out = tmp_path / "run"
+    assert main(["sweep", spec, "--out", str(out)]) == 2
+    assert _error(capsys) == (
+        f"spec imports '{tmp_path / 'broken.py'}' failed: broken.py:3: RuntimeError: "
+        "no rewards today"
+    )
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        # the toy's counts stand for any preset's (facing's n_iterations, eval_every: same rule)
+        ("n_chunks = 0", "must be an integer >= 1 (default 3), got 0"),
+        ("n_chunks = -2", "must be an integer >= 1 (default 3), got -2"),
+        ('n_chunks = "many"', "must be an integer >= 1 (default 3), got 'many'"),
+        ("n_chunks = 2000.5", "must be an integer >= 1 (default 3), got 2000.5"),
+        ("iterations_per_chunk = 0", "must be an integer >= 1 (default 8), got 0"),
+    ],
+)
+def test_bad_counts_fail_before_anything_is_written(override, message, tmp_path, capsys):
+    spec = _spec(tmp_path, f'preset = "toy"\n[overrides]\n{override}\n')
+    out = tmp_path / "run"
+    assert main(["sweep", spec, "--out", str(out)]) == 2
+    key = override.split(" = ")[0]
+    value = override.split(" = ")[1]
+    assert _error(capsys) == (
+        f"config 0 {{'{key}': {parse_value(value)!r}}}: static key '{key}' of preset 'toy' "
+        + message
+    )
+    assert not out.exists()  # nothing written: a rerun into the same folder works
+    fixed = _spec(tmp_path, 'preset = "toy"\n[overrides]\nn_chunks = 1\n')
+    assert main(["sweep", fixed, "--out", str(out), "--quiet"]) == 0
+
+
+def test_integral_float_count_is_an_int(tmp_path):
+    spec = _spec(tmp_path, 'preset = "toy"\n[overrides]\nn_chunks = 2e0\n')
+    assert main(["sweep", spec, "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    cfg = json.loads((tmp_path / "r" / "configs.json").read_text())
+    assert cfg["configs"][0]["static"] == {"n_chunks": 2}
+
+
+def test_random_count_without_keys(tmp_path, capsys):
+    spec = _spec(tmp_path, 'preset = "toy"\n[axes.random]\ncount = 5\n')
+    assert main(["sweep", spec, "--out", str(tmp_path / "r")]) == 2
+    assert _error(capsys).startswith("[axes.random] has count = 5 but no keys;")
+
+
+def test_many_groups_need_yes(tmp_path, capsys):
+    spec = _spec(tmp_path, 'preset = "toy"\nmax_groups = 2\n[axes.grid]\nn_arms = [2, 3, 4]\n')
+    out = tmp_path / "r"
+    assert main(["sweep", spec, "--out", str(out)]) == 2
+    assert _error(capsys) == (
+        "the spec makes 3 static groups, one compile each (often minutes), more than "
+        "max_groups = 2; rerun with --yes (or set max_groups in the spec) to run them all"
+    )
+    assert not out.exists()
+    assert main(["sweep", spec, "--out", str(out), "--quiet", "--yes"]) == 0
+    assert "max_groups = 3" in (out / "spec.toml").read_text()  # eval/resume plan the same
+    assert main(["eval", str(out), "--quiet"]) == 0
+
+
+def test_default_group_cap_is_32(tmp_path, capsys):
+    from homing_jax.training.sweep_spec import MAX_GROUPS, parse_spec
+
+    assert MAX_GROUPS == 32 and parse_spec({"preset": "toy"}).max_groups == 32
+    grid = ", ".join(str(n) for n in range(2, 35))  # 33 static groups
+    spec = _spec(tmp_path, f'preset = "toy"\n[axes.grid]\nn_arms = [{grid}]\n')
+    assert main(["sweep", spec, "--out", str(tmp_path / "r")]) == 2
+    assert _error(capsys).startswith("the spec makes 33 static groups")
+
+
+def test_eval_of_a_folder_without_a_run(tmp_path, capsys):
+    assert main(["eval", str(tmp_path)]) == 2
+    assert _error(capsys) == f"{tmp_path} is not a run directory (no spec.toml)"
+
+
+# --------------------------------------------------------------------------- show, overrides
+
+
+def test_show_lists_static_and_traced_keys(capsys):
+    assert main(["show", "toy"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = {ln.split()[0]: ln.split() for ln in lines[2:]}
+    assert rows["n_arms"][:4] == ["n_arms", "static", "int", "3"]
+    assert rows["sleep_s"][:4] == ["sleep_s", "static", "float", "0.0"]
+    assert rows["lr"][:4] == ["lr", "traced", "float32", "0.2"]
+    assert set(rows) >= {"n_chunks", "iterations_per_chunk", "reward", "eps"}
+
+
+def test_show_reads_help_from_attributes():
+    from homing_jax.training.describe import docstring_fields
+
+    class Cfg:
+        """A config.
+
+        Attributes:
+            lr: learning rate, a long sentence that
+                goes on here.
+            a / b: shared help.
+            c, d (int): also shared.
+        """
+
+    assert docstring_fields(Cfg) == {
+        "lr": "learning rate, a long sentence that goes on here.",
+        "a": "shared help.", "b": "shared help.", "c": "also shared.", "d": "also shared.",
+    }  # fmt: skip
+
+
+def test_sweep_overrides_merge_into_the_spec(tmp_path, capsys):
+    spec = _spec(tmp_path, TOY_TOML)
+    out = tmp_path / "r"
+    assert main(["sweep", spec, "eps=0.3", "n_arms=2", "--out", str(out), "--quiet"]) == 0
+    cfg = json.loads((out / "configs.json").read_text())
+    assert [c["overrides"] for c in cfg["configs"]] == [
+        {"eps": 0.3, "n_arms": 2, "lr": 0.1}, {"eps": 0.3, "n_arms": 2, "lr": 0.4},
+    ]  # fmt: skip
+    assert main(["sweep", spec, "gamma=1", "--out", str(tmp_path / "r2")]) == 2
+    assert "unknown override key 'gamma'" in _error(capsys)
+    assert main(["sweep", spec, "lr=0.2", "--out", str(tmp_path / "r3")]) == 2
+    assert _error(capsys) == (
+        f"{spec}: lr vary on the spec's axes; an override would be replaced by them "
+        "(edit the axes instead)"
+    )
+
+
+def test_help_texts(capsys):
+    from homing_jax.cli import build_parser
+
+    top = build_parser().format_help()
+    assert "``" not in top and "`" not in top
+    for cmd, words in [
+        ("sweep", ["train/sweeps/quickstart.toml", "--yes", "key=value", "runs/<spec name>"]),
+        ("train", ["(default runs/<preset>_<YYYYmmdd-", "a new one per call"]),
+        ("rollout", ["robots stepped in parallel", "moves of every robot", "PRNG seed"]),
+        ("render", ["PNG file to write", "camera image width"]),
+    ]:
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        for w in words:
+            assert w in text, (cmd, w)
+    from pathlib import Path
+
+    assert (Path(__file__).parents[1] / "train/sweeps/quickstart.toml").exists()
