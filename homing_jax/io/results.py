@@ -401,9 +401,14 @@ class SweepResults:
         return [k for k in keys if len(vals(k)) > 1]
 
     def label(self, row: dict[str, Any]) -> str:
-        """A short label of a config for legends: its swept values."""
-        parts = [f"{k}={row[k]:.3g}" if isinstance(row[k], float) else f"{k}={row[k]}"
-                 for k in self.varying_keys]  # fmt: skip
+        """A short label of a config for legends: its case name and other swept values."""
+        keys = self.varying_keys
+        if "case" in keys:  # a case's keys are named by its label
+            in_case = {k for c in self.configs if "case" in c["overrides"] for k in c["overrides"]}
+            keys = ["case"] + [k for k in keys if k not in in_case]
+        parts = [str(row[k]) if k == "case" else
+                 f"{k}={row[k]:.3g}" if isinstance(row[k], float) else f"{k}={row[k]}"
+                 for k in keys if k in row]  # fmt: skip
         return ", ".join(parts) or f"config {row['config_id']}"
 
     @property

@@ -75,6 +75,9 @@ class DQNHomingStatic:
             ``sum_k gamma^k r_{t+k} + gamma^m max Q``, windows cut at episode ends, see
             ``learners/replay.py``).
         eval_episodes: greedy test episodes of the trainer's ``evaluate``.
+        eval_in_chunk: end every chunk with that greedy test (``eval/success_rate``,
+            ``eval/spl``, ...: learning curves of the greedy policy, at the cost of
+            ``eval_episodes`` x ``max_steps`` extra moves per chunk).
         layouts: per-env procedural rooms (see module docstring): ``None``/``False`` (off),
             ``True`` (``LayoutStatic()`` ranges), a dict of ``LayoutStatic`` fields (TOML) or
             a ``LayoutStatic``.
@@ -104,6 +107,7 @@ class DQNHomingStatic:
     max_grad_norm: float | None = 10.0
     n_step: int = 1
     eval_episodes: int = 100
+    eval_in_chunk: bool = False
     layouts: Any = None
 
     def __post_init__(self) -> None:
@@ -160,7 +164,7 @@ def build_dqn_homing(
         updates_per_step=static.updates_per_step, learning_starts=static.learning_starts,
         exploration=static.exploration, adaptive_lr=static.adaptive_lr,
         stop_at_budget=static.stop_at_budget, layouts=static.layouts,
-        eval_episodes=static.eval_episodes, name=name,
+        eval_episodes=static.eval_episodes, eval_in_chunk=static.eval_in_chunk, name=name,
     )  # fmt: skip
     trainer = Trainer(env, learner, train, init_params=init_params, name=name)
     trainer.config = static  # the flat config: what presets and `show` expose

@@ -109,6 +109,7 @@ def build_facing(
     samples: str = "mjx",
     n_samples: int = 2000,
     sample_seed: int = 0,
+    n_sample_sets: int = 1,
     n_iterations: int = 20_000,
     eval_every: int = 1000,
     eval_repeats: int = 1,
@@ -132,7 +133,10 @@ def build_facing(
         sim: online simulator, ``"table"`` or ``"mjx"``.
         learner: registered learner name (``"dsom_q"``, ``"dqn"``, ...).
         samples: source of the fixed set, ``"mjx"`` or ``"table"``; ``n_samples`` of them,
-            collected with ``sample_seed`` (independent sets for independent seeds).
+            collected with ``sample_seed``.
+        n_sample_sets: independently collected sets (seeds ``sample_seed``,
+            ``sample_seed + 1``, ...), all held by the program; the traced ``data.index``
+            chooses a run's set, so a sweep spreads seeds over data sets in one compile.
         n_iterations: learner updates per run (a multiple of ``eval_every``).
         eval_every: iterations between evaluations (paper: 1000).
         eval_repeats: noisy test episodes per start angle.
@@ -173,7 +177,10 @@ def build_facing(
         batch_size=batch_size, learning_starts=learning_starts, exploration=explore,
         eval_in_chunk=True, scan_unroll=scan_unroll, name=name,
     )  # fmt: skip
-    dataset = cached_samples(samples, n_samples, sample_seed) if regime == "fixed" else None
+    dataset = None
+    if regime == "fixed":
+        seeds = range(sample_seed, sample_seed + max(n_sample_sets, 1))
+        dataset = [cached_samples(samples, n_samples, s) for s in seeds]
     evaluator = FacingPaperEval(table, eval_repeats, max_moves, cal.eval_noise_w)
     trainer = Trainer(
         task, agent, static, dataset=dataset, evaluator=evaluator, primary_metric="eval/success"

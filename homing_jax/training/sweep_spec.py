@@ -24,6 +24,14 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     "dqn.lr" = [1e-4, 3e-4]
     n_envs = [32, 64]              # a static key: one compile per value
 
+    [[axes.cases]]                 # named settings (several keys together), crossed with
+    case = "5 actions"             # the grid; `case` is an optional label
+    "learner.n_b" = 0.0
+    [[axes.cases]]
+    case = "developmental"
+    "learner.n_b" = 5000.0
+    "learner.eps_l_after" = 0.01
+
     [axes.random]                  # `count` draws, crossed with the grid
     count = 8
     "exploration.eps_end" = { uniform = [0.01, 0.1] }
@@ -96,6 +104,7 @@ class SweepSpec:
     primary_metric: str | None = None
     overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     grid: dict[str, list[Any]] = dataclasses.field(default_factory=dict)
+    cases: list[dict[str, Any]] = dataclasses.field(default_factory=list)
     random: dict[str, tuple[str, float, float]] = dataclasses.field(default_factory=dict)
     random_count: int = 0
     imports: list[str] = dataclasses.field(default_factory=list)
@@ -125,6 +134,8 @@ class SweepSpec:
         if rnd:
             rnd = {"count": self.random_count, **rnd}
         d["axes"] = {"grid": dict(self.grid), "random": rnd}
+        if self.cases:
+            d["axes"]["cases"] = [dict(c) for c in self.cases]
         return d
 
 
@@ -210,8 +221,13 @@ def parse_spec(
     if "preset" not in d:
         raise ValueError("spec needs a 'preset'")
     axes = dict(d.get("axes", {}))
-    if set(axes) - {"grid", "random"}:
-        raise ValueError(f"unknown axes kinds {sorted(set(axes) - {'grid', 'random'})}")
+    kinds = {"grid", "random", "cases"}
+    if set(axes) - kinds:
+        raise UserError(f"unknown axes kinds {sorted(set(axes) - kinds)}; known: {sorted(kinds)}")
+    cases = axes.get("cases", [])
+    if not isinstance(cases, list) or not all(isinstance(c, Mapping) and c for c in cases):
+        raise UserError("spec 'axes.cases' must be a list of non-empty tables ([[axes.cases]])")
+    cases = [_flatten(c, lambda t: False) for c in cases]
     grid = _flatten(axes.get("grid", {}), lambda t: False)
     for k, v in grid.items():
         if not isinstance(v, list) or not v:
@@ -239,6 +255,7 @@ def parse_spec(
         primary_metric=d.get("primary_metric"),
         overrides=_flatten(overrides, lambda t: False),
         grid=grid,
+        cases=cases,
         random=rnd,
         random_count=count,
         imports=imports,
@@ -261,7 +278,8 @@ def _load_toml(path: Path) -> dict[str, Any]:
 
 
 def expand(spec: SweepSpec) -> list[dict[str, Any]]:
-    """All configs of a spec: overrides + (grid product x random draws), in a fixed order."""
+    """All configs of a spec: overrides + (cases x grid product x random draws), in a fixed
+    order. A case's ``case`` key is a label: it is kept in the config record, not applied."""
     rng = np.random.default_rng(spec.seed)
     draws = []
     for _ in range(spec.random_count if spec.random else 1):
@@ -276,9 +294,11 @@ def expand(spec: SweepSpec) -> list[dict[str, Any]]:
         draws.append(draw)
     keys = list(spec.grid)
     configs = []
-    for values in itertools.product(*(spec.grid[k] for k in keys)):
-        for draw in draws:
-            configs.append({**spec.overrides, **dict(zip(keys, values, strict=True)), **draw})
+    for case in spec.cases or [{}]:
+        for values in itertools.product(*(spec.grid[k] for k in keys)):
+            for draw in draws:
+                grid = dict(zip(keys, values, strict=True))
+                configs.append({**spec.overrides, **case, **grid, **draw})
     return configs
 
 
@@ -399,7 +419,8 @@ def _classify(spec: SweepSpec, preset: presets.Preset, base_trainer: Trainer):
     items, keys = [], {}
     for cid, overrides in enumerate(expand(spec)):
         try:
-            static, hyper_ov = presets.split_overrides(overrides, preset, base_trainer)
+            applied = {k: v for k, v in overrides.items() if k != "case"}  # a case's label
+            static, hyper_ov = presets.split_overrides(applied, preset, base_trainer)
             static = check_static(static, preset, base_trainer)
         except (KeyError, ValueError) as e:
             msg = e.args[0] if e.args else str(e)

@@ -111,13 +111,14 @@ class TrainStatic:
 
 @struct.dataclass
 class TrainHyper:
-    """Traced hyper-parameters: the learner's, the exploration schedule's, the task's and the
-    evaluator's (None where a part is absent)."""
+    """Traced hyper-parameters: the learner's, the exploration schedule's, the task's, the
+    evaluator's and the fixed data set's choice (None where a part is absent)."""
 
     learner: Any = None
     exploration: Any = None
     task: Any = None
     eval: Any = None
+    data: Any = None
 
 
 @struct.dataclass
@@ -149,7 +150,9 @@ class Trainer:
             ``evaluate(key, policy, hyper, model)`` unless ``evaluator`` is given.
         learner: follows the learner protocol, built for ``stacked_obs_spec(task, stack)``.
         static: the program's static config.
-        dataset: the fixed transition set (``data="dataset"``), leading axis ``[N]``.
+        dataset: the fixed transition set (``data="dataset"``), leading axis ``[N]``, or a
+            list of such sets of equal size (the traced ``hyper.data.index`` picks one, so a
+            sweep over independently collected sets needs one compile).
         evaluator: an object with ``evaluate(key, policy, hyper, model)`` (and optionally
             ``default_hyper()``) used instead of the task's.
         init_params: bytes of learner params to start from (``learner.load_params``).
@@ -183,6 +186,7 @@ class Trainer:
         if learner.update_mode == "replay" and static.data == "env":
             self.replay_static = _replay_static(task, static)
         self.dataset = None if dataset is None else _sorted_dataset(dataset, task.num_actions)
+        self.n_datasets = 0 if dataset is None else int(self.dataset.counts.shape[0])
         self.model = getattr(task, "scene", None) and task.scene.mjx_model
         if static.layouts is not None:
             self.model = task.layout_base_model(static.layouts)
@@ -197,6 +201,7 @@ class Trainer:
             exploration=None if self.static.exploration is None else ex.ExplorationHyper(),
             task=self.task.default_hyper(),
             eval=ev() if callable(ev) else None,
+            data=DataHyper() if self.dataset is not None and self.n_datasets > 1 else None,
         )
 
     def learner_state(self, carry: TrainCarry) -> Any:
@@ -397,7 +402,8 @@ class Trainer:
 
         def one(ls, k):
             k_d, k_u = jax.random.split(k)
-            batch = self.dataset.draw(k_d, per_update, allowed if not replay_mode else None)
+            index = 0 if hyper.data is None else jnp.clip(hyper.data.index, 0, self.n_datasets - 1)
+            batch = self.dataset.draw(k_d, per_update, None if replay_mode else allowed, index)
             if replay_mode:
                 new, m = self.learner.update(k_u, ls, batch, hyper.learner)
                 return new, {**_scalars(m), "_applied": jnp.float32(1.0), "_r": batch.reward}
@@ -479,34 +485,50 @@ def _replay_static(task, st: TrainStatic) -> rp.ReplayStatic:
 
 
 @struct.dataclass
+class DataHyper:
+    """Traced choice of the fixed data set (when the trainer holds several)."""
+
+    index: Any = 0
+
+
+@struct.dataclass
 class _Dataset:
-    """A fixed transition set sorted by action, drawn from in O(num_actions) per sample."""
+    """Fixed transition sets, each sorted by action, drawn from in O(num_actions) per sample."""
 
-    data: Transition  # [N, ...], sorted by action
-    counts: Array  # [A] int32
-    offsets: Array  # [A] int32
+    data: Transition  # [S, N, ...], each set sorted by action
+    counts: Array  # [S, A] int32
+    offsets: Array  # [S, A] int32
 
-    def draw(self, key: Array, n: int, allowed: Array | None) -> Transition:
-        """``n`` transitions drawn uniformly among those whose action is ``allowed``."""
-        c = self.counts if allowed is None else jnp.where(allowed, self.counts, 0)
+    def draw(self, key: Array, n: int, allowed: Array | None, index: Array) -> Transition:
+        """``n`` transitions of set ``index`` drawn uniformly among those whose action is
+        ``allowed``."""
+        counts, offsets = self.counts[index], self.offsets[index]
+        c = counts if allowed is None else jnp.where(allowed, counts, 0)
         cum = jnp.cumsum(c)
         u = jax.random.randint(key, (n,), 0, jnp.maximum(cum[-1], 1))
         a = jnp.searchsorted(cum, u, side="right")
-        idx = self.offsets[a] + u - (cum[a] - c[a])
-        return jax.tree.map(lambda x: x[idx], self.data)
+        idx = offsets[a] + u - (cum[a] - c[a])
+        return jax.tree.map(lambda x: x[index][idx], self.data)
 
 
-def _sorted_dataset(data: Transition, num_actions: int) -> _Dataset:
-    actions = np.asarray(data.action).astype(np.int64)
-    if actions.ndim != 1 or actions.size == 0:
-        raise ValueError("the dataset needs a leading axis of at least one transition")
-    if actions.min() < 0 or actions.max() >= num_actions:
-        raise ValueError(f"dataset actions must lie in [0, {num_actions})")
-    order = np.argsort(actions, kind="stable")
-    counts = np.bincount(actions, minlength=num_actions).astype(np.int32)
-    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int32)
-    sorted_data = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[order]), data)
-    return _Dataset(sorted_data, jnp.asarray(counts), jnp.asarray(offsets))
+def _sorted_dataset(data: Transition | list[Transition], num_actions: int) -> _Dataset:
+    sets = data if isinstance(data, list | tuple) else [data]
+    sorted_sets, counts, offsets = [], [], []
+    for d in sets:
+        actions = np.asarray(d.action).astype(np.int64)
+        if actions.ndim != 1 or actions.size == 0:
+            raise ValueError("a data set needs a leading axis of at least one transition")
+        if actions.size != np.asarray(sets[0].action).size:
+            raise ValueError("data sets must all hold the same number of transitions")
+        if actions.min() < 0 or actions.max() >= num_actions:
+            raise ValueError(f"data set actions must lie in [0, {num_actions})")
+        order = np.argsort(actions, kind="stable")
+        c = np.bincount(actions, minlength=num_actions).astype(np.int32)
+        counts.append(c)
+        offsets.append(np.concatenate([[0], np.cumsum(c)[:-1]]).astype(np.int32))
+        sorted_sets.append(jax.tree.map(lambda x, o=order: np.asarray(x)[o], d))
+    stacked = jax.tree.map(lambda *xs: jnp.asarray(np.stack(xs)), *sorted_sets)
+    return _Dataset(stacked, jnp.asarray(np.stack(counts)), jnp.asarray(np.stack(offsets)))
 
 
 def make_trainer(task, learner, static: TrainStatic, **kwargs: Any) -> Trainer:
