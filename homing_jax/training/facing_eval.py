@@ -16,6 +16,9 @@ Hand-made policies are functions of the retina only (a robot has no yaw sensor):
 
 * :func:`rule_policy` -- stop when the reward test passes; turn toward the brighter side stripe
   (slowly when the target is near the centre, if slow turns are allowed); turn right when blind.
+* :func:`overshoot_policy` -- 5 actions, turn toward the brighter side stripe: fast when the
+  target is almost centred (the turn overshoots it), slowly when it is off-centre (the
+  correction after an overshoot), fast when only a side stripe sees it.
 * :func:`planned_policy` -- the best reactive policy we could build by hand: the retina is
   decoded to a yaw by nearest neighbour in the perception table, and the action is read from a
   yaw-indexed plan computed by value iteration with the noise model; every blind perception
@@ -32,10 +35,13 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.stats import norm
 
+from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks.facing import (
+    DEFAULT_CALIBRATION,
     STOP,
     FacingHyper,
     PerceptionTable,
+    calibration,
     facing_score,
     start_angles_deg,
     table_move,
@@ -44,6 +50,27 @@ from homing_jax.tasks.facing import (
 
 Array = jax.Array
 Policy = Callable[[Array], Array]  # retina [3] -> int32 action
+
+# Evaluation turn noise of the default calibration (``tasks.facing.CALIBRATIONS``).
+EVAL_NOISE_W = calibration().eval_noise_w
+
+
+def eval_hyper(name: str = DEFAULT_CALIBRATION) -> FacingHyper:
+    """Task parameters of the evaluation under a calibration (its threshold and turn noise)."""
+    cal = calibration(name)
+    return FacingHyper(threshold=cal.threshold, drive=DriveHyper(noise_w=cal.eval_noise_w))
+
+
+def eval_repeats(noise_w: float, noisy: int = 256) -> int:
+    """Episodes per start: 1 when deterministic; else ``noisy`` (standard error <= 0.005)."""
+    return 1 if float(noise_w) == 0.0 else noisy
+
+
+def success_stderr(per_start: Array, repeats: int) -> Array:
+    """Standard error of ``success`` from the per-start means of ``repeats`` noisy episodes."""
+    n = per_start.shape[-1]
+    var = per_start * (1.0 - per_start) * repeats / max(repeats - 1, 1)  # Bernoulli, unbiased
+    return jnp.sqrt(jnp.sum(var, axis=-1) / repeats) / n
 
 
 def episode_from(
@@ -98,17 +125,25 @@ def evaluate(
     }
 
 
+def _threshold(threshold: float | Array | None) -> float | Array:
+    return calibration().threshold if threshold is None else threshold
+
+
 def rule_policy(
-    num_actions: int, slow_below: float = 0.3, threshold: float = 1.4, blind_action: int = 0
+    num_actions: int,
+    slow_below: float | Array = 0.3,
+    threshold: float | Array | None = None,
+    blind_action: int | Array = 0,
 ) -> Policy:
-    """Hand-written rule (see module docstring).
+    """Hand-written rule (see module docstring); every argument but ``num_actions`` may be traced.
 
     Args:
         num_actions: 3 (turn-right, turn-left, stop) or 5 (plus the slow turns).
         slow_below: with 5 actions, turn slowly when ``|B1 - B3| < slow_below`` and B2 > 0.
-        threshold: the reward threshold the stop test uses.
+        threshold: the reward threshold the stop test uses (None: the default calibration's).
         blind_action: action when nothing blue is seen.
     """
+    threshold = _threshold(threshold)
 
     def act(obs):
         left = obs[0] > obs[2]  # target left of centre -> turn left (+yaw)
@@ -118,6 +153,40 @@ def rule_policy(
             big = jnp.where(near, jnp.where(left, 4, 3), big)
         blind = jnp.sum(obs) <= 0.0
         a = jnp.where(blind, blind_action, big)
+        return jnp.where(facing_score(obs) > threshold, STOP, a).astype(jnp.int32)
+
+    return act
+
+
+def overshoot_policy(
+    fast_above: float | Array = 0.3,
+    slow_above: float | Array = 0.05,
+    threshold: float | Array | None = None,
+    blind_action: int | Array = 0,
+) -> Policy:
+    """5-action rule that overshoots with a fast turn and corrects with a slow one.
+
+    The turn is toward the brighter side stripe; its size is chosen on the centre stripe B2,
+    which falls monotonically with the target's offset until it leaves the stripe (~22 deg):
+
+    * ``B2 >= fast_above`` (target nearly centred, not rewarded): fast turn -- it carries the
+      target past the centre, e.g. from 14 deg to 20 deg on the other side;
+    * ``slow_above <= B2 < fast_above``: slow turn -- the correction (20 deg back to 0);
+    * ``B2 < slow_above`` (only a side stripe sees blue): fast turn.
+
+    Args:
+        fast_above: B2 level above which the turn is fast (> 1: never).
+        slow_above: B2 level below which the turn is fast again (0: slow down to B2 = 0).
+        threshold: the reward threshold the stop test uses (None: the default calibration's).
+        blind_action: action when nothing blue is seen.
+    """
+    threshold = _threshold(threshold)
+
+    def act(obs):
+        left = obs[0] > obs[2]
+        slow = (obs[1] >= slow_above) & (obs[1] < fast_above)
+        turn = jnp.where(slow, jnp.where(left, 4, 3), jnp.where(left, 1, 0))
+        a = jnp.where(jnp.sum(obs) <= 0.0, blind_action, turn)
         return jnp.where(facing_score(obs) > threshold, STOP, a).astype(jnp.int32)
 
     return act
@@ -140,7 +209,7 @@ def plan(
     actions: Sequence[int],
     blind_action: int,
     noise_w: float,
-    threshold: float = 1.4,
+    threshold: float | None = None,
     gamma: float = 0.9,
     iters: int = 60,
 ) -> np.ndarray:
@@ -149,6 +218,7 @@ def plan(
     The value of stopping in a rewarded cell is 1 (terminal); elsewhere stopping keeps the
     robot where it is. Blind cells (all-zero retina) all take ``blind_action``.
     """
+    threshold = _threshold(threshold)
     ret = np.asarray(table.retina)
     n = ret.shape[0]
     step = float(table.step_rad)
