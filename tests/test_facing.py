@@ -69,14 +69,15 @@ def test_rule3_scores_deterministic_and_by_hand(table):
     m1 = evaluate(key, policy, table, NOISE_FREE)
     m2 = evaluate(jax.random.PRNGKey(5), policy, table, NOISE_FREE)
     np.testing.assert_array_equal(np.asarray(m1["per_start"]), np.asarray(m2["per_start"]))
-    # By hand, 34-degree turns and a +-3.3 degree window: 0 and +-2 stop at once; +-30 land at
-    # -+4 and bounce back and forth. At +-35 the stripes see no blue, so the blind action (turn
-    # right) applies: +35 lands at +1 and stops; -35 turns away, comes round to +19 and then
-    # bounces between +19 and -15. -90 turns right 7 times to +32, then once more to -2: won.
+    # By hand, 34-degree turns and the default [-1.30, +1.53] degree window: 0 stops at once;
+    # +-2 are outside it and bounce back and forth. At +-35 the stripes see no blue, so the
+    # blind action (turn right) applies: +35 lands at +1 and stops; -35 turns away, comes round
+    # to +19 and then bounces between +19 and -15. -90 turns right 7 times to +32, then once
+    # more to -2: outside the window (it was won with the legacy 6.7-degree window).
     starts = F.start_angles_deg()
     won = set(starts[np.asarray(m1["per_start"]) > 0].tolist())
-    assert won == {0.0, 2.0, -2.0, 35.0, -90.0}
-    assert float(m1["success"]) == pytest.approx(6 / 42)
+    assert won == {0.0, 35.0}
+    assert float(m1["success"]) == pytest.approx(3 / 42)
     r, moves = episode_from(key, policy, table, NOISE_FREE, jnp.deg2rad(35.0))
     assert float(r) == 1.0 and int(moves) == 2
 

@@ -72,13 +72,14 @@ class Calibration:
 
 
 CALIBRATIONS = {
-    # fitted to both hand-made scores (0.138, 0.39): a ~2.9 deg zone, ~1 deg turn noise
-    "paper2": Calibration(threshold=1.47, eval_noise_w=0.03),
-    # the first calibration: the paper's threshold (a 6.25 deg zone), noise-free evaluation;
-    # fits the 3-action score only
+    # fitted to both hand-made scores (0.138, 0.39; docs/facing.md): zone [-1.30, +1.53] deg,
+    # 2 % turn noise (0.68 deg on a fast turn) in evaluation
+    "paper2": Calibration(threshold=1.48, eval_noise_w=0.02),
+    # the first calibration: the paper's threshold (zone [-3.23, +3.49] deg), noise-free
+    # evaluation; it fits the 3-action score only
     "legacy_noise_free": Calibration(threshold=1.4, eval_noise_w=0.0),
 }
-DEFAULT_CALIBRATION = "legacy_noise_free"
+DEFAULT_CALIBRATION = "paper2"
 
 
 def calibration(name: str = DEFAULT_CALIBRATION) -> Calibration:
