@@ -10,7 +10,8 @@ from sensor_helpers import jit_quick
 
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dqn import params_to_bytes
-from homing_jax.training.dqn_homing import DQNHomingStatic, DQNHomingTrainer
+from homing_jax.training import metrics as tm
+from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
 from homing_jax.training.loop import as_arrays
 
 # One static config for every compiled test (the mjx step scan costs most of the compile).
@@ -39,7 +40,7 @@ KEYS = (
 def _hyper(trainer):
     h = trainer.default_hyper()
     h = h.replace(
-        dqn=h.dqn.replace(gamma=0.975, target_period=200),
+        learner=h.learner.replace(gamma=0.975, target_period=200),
         exploration=h.exploration.replace(eps_start=1.0, eps_end=0.05),
     )
     return as_arrays(h)
@@ -48,7 +49,7 @@ def _hyper(trainer):
 @pytest.fixture(scope="module")
 def run():
     """Four chunks of the tiny run (about 12 s after a ~25 s compile on 2 cores)."""
-    tr = DQNHomingTrainer(STATIC)
+    tr = build_dqn_homing(STATIC)
     hyper = _hyper(tr)
     # 800 moves of 16 robots run here: optimised, but at backend level 1, which compiles
     # about 15 % faster than the default and runs as fast (the same metrics)
@@ -81,11 +82,12 @@ def test_learns_room8_state(run):
     assert max(sr[2:]) > sr[0] + 0.25, sr
 
 
-def test_count_only_successful_episodes():
-    tr = DQNHomingTrainer(STATIC)
+def test_count_only_successful_episodes(run):
+    env = run[0].task
     for only, expect in ((True, 1), (False, 3)):
         static = ex.ExplorationStatic(strategy="episodic", n_episodes=10, count_only_successes=only)
-        tr.static = DQNHomingStatic(exploration=static, n_envs=4)
+        tr = build_dqn_homing(dataclasses.replace(STATIC, exploration=static, n_envs=4), env=env)
+        assert tr.static.exploration == static
         hyper = tr.default_hyper()
         carry = _FakeCarry(ex.exploration_init(static, hyper.exploration, (4,)), jnp.int32(0))
         ts = _FakeTs(
@@ -95,7 +97,7 @@ def test_count_only_successful_episodes():
             first=jnp.zeros(4, bool),
             metrics={"success": jnp.array([1.0, 0, 0, 0]), "collision": jnp.array([0, 1.0, 0, 0])},
         )
-        explore, counted = tr._schedule(carry, hyper, ts)
+        explore, counted = tm.schedule_step(tr.static.exploration, hyper.exploration, carry, ts)
         assert int(counted) == expect
         eps = ex.linear_episode_epsilon(1.0, 0.05, expect, 10)
         np.testing.assert_allclose(explore.epsilon[:3], eps, rtol=1e-6)
@@ -114,7 +116,7 @@ class _FakeTs:
 def test_transfer_loads_params_exactly_and_vmapped_seeds_differ(run):
     tr, carry, _ = run
     saved = params_to_bytes(carry.learner.params)
-    tr2 = DQNHomingTrainer(STATIC, init_params=saved, env=tr.env)
+    tr2 = build_dqn_homing(STATIC, init_params=saved, env=tr.task)
     hyper = _hyper(tr2)
     loaded = jit_quick(tr2.init_learner)(jax.random.PRNGKey(7), hyper)  # what tr2.init uses
     leaves = zip(jax.tree.leaves(carry.learner.params), jax.tree.leaves(loaded.params), strict=True)
@@ -129,10 +131,10 @@ def test_transfer_loads_params_exactly_and_vmapped_seeds_differ(run):
     assert not np.allclose(w[0], w[1])
 
 
-def test_reset_calls_leave_exploration_unchanged():
-    tr = DQNHomingTrainer(STATIC)
+def test_reset_calls_leave_exploration_unchanged(run):
     static = ex.ExplorationStatic(strategy="episodic_action", n_episodes=10)
-    tr.static = DQNHomingStatic(exploration=static, n_envs=2)
+    config = dataclasses.replace(STATIC, exploration=static, n_envs=2)
+    tr = build_dqn_homing(config, env=run[0].task)
     hyper = tr.default_hyper()
     explore = ex.exploration_init(static, hyper.exploration, (2,)).replace(
         epsilon=jnp.array([0.5, 0.5], jnp.float32)
@@ -145,7 +147,8 @@ def test_reset_calls_leave_exploration_unchanged():
         first=jnp.array([True, False]),  # stream 0: a next_step reset call, no action taken
         metrics={"success": jnp.zeros(2), "collision": jnp.zeros(2)},
     )
-    new, counted = tr._schedule(_FakeCarry(explore, jnp.int32(0)), hyper, ts)
+    carry = _FakeCarry(explore, jnp.int32(0))
+    new, counted = tm.schedule_step(tr.static.exploration, hyper.exploration, carry, ts)
     assert int(counted) == 0
     assert float(new.epsilon[0]) == 0.5 and float(new.episode_return[0]) == 0.0
     assert float(new.epsilon[1]) < 0.5 and float(new.episode_return[1]) == -1.0
@@ -155,7 +158,7 @@ def test_replay_slots_follow_the_next_step_autoreset(run):
     """Every slot after a done one is the reset call's (autoreset, never sampled) and the slot
     after that starts the next episode; truncations need no side ring."""
     tr, carry, _ = run
-    assert tr.env.static.autoreset == "next_step" and tr.replay_static.final_capacity == 0
+    assert tr.task.static.autoreset == "next_step" and tr.replay_static.final_capacity == 0
     rb = jax.tree.map(np.asarray, carry.replay)
     cap, count = tr.replay_static.capacity, int(rb.count)
     order = (int(rb.ptr) - count + np.arange(count)) % cap  # written slots, oldest first
@@ -167,13 +170,13 @@ def test_replay_slots_follow_the_next_step_autoreset(run):
     assert not (auto & done).any() and (rb.reward[order][auto] == 0).all()
 
 
-def test_nstep_chunk_runs_with_finite_loss():
+def test_nstep_chunk_runs_with_finite_loss(run):
     """n_step=3 wired through: the replay ring gets it, one short chunk learns (finite loss)."""
     static = dataclasses.replace(
         STATIC, n_envs=4, steps_per_chunk=40, n_chunks=1, replay_size=400, batch_size=16,
         learning_starts=48, n_step=3,
     )  # fmt: skip
-    tr = DQNHomingTrainer(static)
+    tr = build_dqn_homing(static, env=run[0].task)
     assert tr.replay_static.n_step == 3
     hyper = _hyper(tr)
     carry = jit_quick(tr.init)(jax.random.PRNGKey(0), hyper)

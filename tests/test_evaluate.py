@@ -1,9 +1,11 @@
-"""Evaluation: SPL formula, grid shortest paths on a toy grid, metrics of constructed episodes."""
+"""Homing evaluation (tasks/homing_eval.py): SPL formula, grid shortest paths on a toy grid,
+metrics of constructed episodes, greedy episodes of an EvalPolicy."""
 
 import numpy as np
 import pytest
+from sensor_helpers import jit_quick
 
-from homing_jax.training.evaluate import ShortestPaths, geodesic_distance, spl, summarize
+from homing_jax.tasks.homing_eval import ShortestPaths, geodesic_distance, spl, summarize
 
 
 def test_geodesic_distance_around_a_wall():
@@ -63,14 +65,39 @@ def test_shortest_paths_room10_partitions_lookup():
 
 def test_evaluate_greedy_episodes_end_to_end(homing_env):
     import jax
+    import jax.numpy as jnp
 
-    from homing_jax.learners.dqn import DQN, DQNHyper, DQNStatic
-    from homing_jax.training.evaluate import evaluate
+    from homing_jax.learners.dqn import DQNHyper
+    from homing_jax.tasks.homing_eval import make_evaluator
+    from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
+    from homing_jax.types import EvalPolicy
 
-    dqn = DQN(DQNStatic(obs_shape=(5, 1), num_actions=homing_env.num_actions, network="mlp",
-                        obs_dtype="float32"))  # fmt: skip
-    learner = dqn.init(jax.random.PRNGKey(0), DQNHyper())
-    m = evaluate(homing_env, dqn, learner, stack=1, n_episodes=4)
+    static = DQNHomingStatic(obs="state", reward="simple", network="mlp", n_envs=2,
+                             replay_size=100)  # fmt: skip
+    tr = build_dqn_homing(static, env=homing_env)
+    hyper = tr.default_hyper()
+    learner = tr.learner.init(jax.random.PRNGKey(0), DQNHyper())
+
+    def by_hand(ls):  # the greedy network on a one-frame stack, no frame memory
+        def act(pstate, obs, first):
+            del first
+            return tr.learner.greedy(ls, obs[..., None]), pstate
+
+        return EvalPolicy(init=lambda obs: None, act=act)
+
+    # the trainer's policy picks the same actions (its stack restarts where first)
+    obs = jax.random.normal(jax.random.PRNGKey(1), (6, 5))
+    first = jnp.ones((6,), bool)
+    mine, trainers = by_hand(learner), tr.policy(learner, hyper)
+    a_hand, _ = mine.act(mine.init(obs), obs, first)
+    a_tr, stack = trainers.act(trainers.init(obs), obs, first)
+    np.testing.assert_array_equal(np.asarray(a_hand), np.asarray(a_tr))
+    assert stack.shape == (6, 5, 1)
+
+    evaluator = make_evaluator(homing_env, 4)
+    # the policy holds functions: closed over; the learner state is an argument
+    fn = jit_quick(lambda k, ls, h: evaluator(k, by_hand(ls), h))
+    m = {k: float(v) for k, v in fn(jax.random.PRNGKey(0), learner, hyper.task).items()}
     assert m["episodes"] == 4
     assert m["success_rate"] + m["collision_rate"] + m["timeout_rate"] == pytest.approx(1.0)
     assert 1 <= m["mean_steps"] <= homing_env.static.max_steps

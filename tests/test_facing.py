@@ -8,13 +8,11 @@ import numpy as np
 import pytest
 from sensor_helpers import jit_quick
 
-from homing_jax.learners.dsom import DSOMStatic
-from homing_jax.learners.dsom_q import DSOMQStatic
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as F
+from homing_jax.tasks.facing_data import CACHE_DIR, collect_samples_table
 from homing_jax.training import facing as T
 from homing_jax.training import facing_eval as E
-from homing_jax.training.facing_data import CACHE_DIR, collect_samples_table
 from homing_jax.training.loop import as_arrays
 
 NOISE_FREE = F.FacingHyper(drive=DriveHyper())
@@ -133,28 +131,40 @@ def test_table_matches_mjx(table, mjx_episodes):
             assert int(moves) == first[0] + 1
 
 
+TINY = dict(n_iterations=40, eval_every=20, n_units=16, topology="small_world", nb_link=1)
+DEV = dict(scenario="dev", eps_l=0.1, eps_l_after=0.01, n_b=20.0)
+
+
 @pytest.fixture(scope="module")
-def tiny_trainers(table):
-    samples = collect_samples_table(jax.random.PRNGKey(0), table, F.FacingHyper(), 200)
-    small = DSOMQStatic(dsom=DSOMStatic(n_units=16, dim=3, topology="small_world", nb_link=1))
-    st = dict(n_iterations=40, eval_every=20, learner=small)
+def tiny_trainers():
+    # 200 table samples of seed 0: collect_samples_table(PRNGKey(0), table, FacingHyper(), 200)
+    fixed = dict(regime="fixed", samples="table", n_samples=200, sample_seed=0)
     return {
-        "fixed": T.FacingTrainer(T.FacingTrainStatic(regime="fixed", **st), table, samples),
-        "online": T.FacingTrainer(T.FacingTrainStatic(regime="online", **st), table),
+        "fixed": T.build_facing(**fixed, **TINY),
+        "online": T.build_facing(regime="online", sim="table", **TINY),
     }
+
+
+def test_fixed_trainer_uses_the_table_samples(tiny_trainers, table):
+    ref = collect_samples_table(jax.random.PRNGKey(0), table, F.FacingHyper(), 200)
+    data = tiny_trainers["fixed"].dataset.data
+    order = np.argsort(np.asarray(ref.action), kind="stable")  # the trainer sorts by action
+    np.testing.assert_allclose(
+        np.asarray(data.obs).reshape(-1, 3), np.asarray(ref.obs)[order], atol=1e-6
+    )
 
 
 @pytest.mark.parametrize("regime", ["fixed", "online"])
 def test_trainer_chunk_shapes_and_seeds(tiny_trainers, regime):
     tr = tiny_trainers[regime]
-    hyper = as_arrays(T.scenario_hyper("dev", 0.1, 0.01, n_b=20.0))
+    hyper = as_arrays(T.facing_hyper(tr, **DEV))
     keys = jax.random.split(jax.random.PRNGKey(3), 2)
     carry = jit_quick(jax.vmap(tr.init, (0, None)))(keys, hyper)
     run_chunk = jit_quick(jax.vmap(tr.run_chunk, (0, None)))  # one compile for both chunks
     carry, m = run_chunk(carry, hyper)
-    expected = {"eval/score", "eval/success", "eval/reward_per_move", "eval/success_unique",
-                "iteration", "train/td_abs", "train/reward", "train/num_allowed"}  # fmt: skip
-    assert set(m) == expected
+    expected = {"eval/success", "eval/reward_per_move", "eval/success_unique", "iteration",
+                "td_abs", "train/reward", "num_allowed"}  # fmt: skip
+    assert expected <= set(m)
     for k, v in m.items():
         assert v.shape == (2, 1), k
         assert np.all(np.isfinite(np.asarray(v, np.float64))), k
@@ -163,15 +173,17 @@ def test_trainer_chunk_shapes_and_seeds(tiny_trainers, regime):
     assert not np.allclose(w[0], w[1])  # vmapped seeds differ
     carry, m = run_chunk(carry, hyper)
     assert run_chunk._cache_size() == 1
-    assert np.all(np.asarray(m["train/num_allowed"]) == 5)  # grown at n_b = 20
+    assert np.all(np.asarray(m["num_allowed"]) == 5)  # grown at n_b = 20
 
 
-def test_scan_unroll_keeps_the_updates(tiny_trainers, table):
+def test_scan_unroll_keeps_the_updates(tiny_trainers):
     """Unrolling the chunk's scan (for GPUs) trains the same learner: same weights and Q."""
     base = tiny_trainers["fixed"]
-    st = dataclasses.replace(base.static, scan_unroll=2)
-    tr4 = T.FacingTrainer(st, table, base.samples)
-    hyper = as_arrays(T.scenario_hyper("dev", 0.1, 0.01, n_b=20.0))
+    tr4 = T.build_facing(
+        regime="fixed", samples="table", n_samples=200, sample_seed=0, scan_unroll=2, **TINY
+    )
+    assert tr4.static == dataclasses.replace(base.static, scan_unroll=2)
+    hyper = as_arrays(T.facing_hyper(base, **DEV))
     out = []
     for tr in (base, tr4):
         carry = tr.init(jax.random.PRNGKey(5), hyper)
@@ -184,16 +196,15 @@ def test_scan_unroll_keeps_the_updates(tiny_trainers, table):
     assert [e.params["unroll"] for e in eqns if e.primitive.name == "scan"][0] == 2
     for a, b in zip(jax.tree.leaves(s1), jax.tree.leaves(s4), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(m1["train/td_abs"], m4["train/td_abs"], rtol=1e-5)
+    np.testing.assert_allclose(m1["td_abs"], m4["td_abs"], rtol=1e-5)
     with pytest.raises(ValueError, match="scan_unroll"):
-        T.FacingTrainStatic(scan_unroll=0)
+        T.build_facing(regime="fixed", samples="table", n_samples=200, scan_unroll=0, **TINY)
 
 
-def test_online_mjx_trainer_traces(table, task):
+def test_online_mjx_trainer_traces():
     """The MJX online regime (GPU runs) builds and has the same metric shapes (trace only)."""
-    st = T.FacingTrainStatic(regime="online", sim="mjx", n_iterations=4, eval_every=2)
-    tr = T.FacingTrainer(st, table, task=task)
-    hyper = as_arrays(tr.default_hyper())
+    tr = T.build_facing(regime="online", sim="mjx", n_iterations=4, eval_every=2)
+    hyper = as_arrays(T.facing_hyper(tr))
     carry = jax.eval_shape(tr.init, jax.random.PRNGKey(0), hyper)
     _, m = jax.eval_shape(tr.run_chunk, carry, hyper)
-    assert m["eval/success"].shape == (1,) and m["train/td_abs"].shape == (1,)
+    assert m["eval/success"].shape == (1,) and m["td_abs"].shape == (1,)

@@ -13,7 +13,7 @@ from homing_jax.sensors.lidar import cast_lidar
 from homing_jax.sim import robot
 from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.homing import make_homing
-from homing_jax.training.dqn_homing import DQNHomingStatic, DQNHomingTrainer
+from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
 from homing_jax.training.loop import as_arrays
 
 SCENE = "room10_partitions"
@@ -202,7 +202,8 @@ def test_trainer_with_layouts_runs_a_chunk():
         0.8,
         1.2,
     )
-    tr = DQNHomingTrainer(static)
+    tr = build_dqn_homing(static)
+    assert tr.static.layouts == static.layouts
     hyper = as_arrays(tr.default_hyper())
     carry = jit_quick(tr.init)(jax.random.PRNGKey(0), hyper)  # compiled: not op by op
     assert carry.layout.geom_pos.shape[0] == 4

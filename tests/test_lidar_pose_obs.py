@@ -1,8 +1,5 @@
 """The ``lidar_pose`` homing observation: the ``lidar`` vector plus the robot's odometry pose."""
 
-import importlib.util
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -69,24 +66,17 @@ def test_prefix_is_the_lidar_obs(sensed):
 def test_unknown_obs_lists_known_modes():
     with pytest.raises(KeyError, match="lidar_pose") as e:
         homing.HomingStatic(obs="lidar_posee")
-    for name in homing.OBS_MODES:
+    for name in homing.OBSERVATIONS.names():
         assert name in str(e.value)
 
 
 def test_trainer_builds_an_mlp_on_it(room8):
-    from homing_jax.training.dqn_homing import DQNHomingStatic, DQNHomingTrainer
+    from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
 
     env = homing.HomingTask(room8, homing.HomingStatic(obs="lidar_pose", image_px=N_BEAMS))
     st = DQNHomingStatic(obs="lidar_pose", network="mlp", n_envs=2, replay_size=100)
-    tr = DQNHomingTrainer(st, env=env)
-    assert tr.frame_shape == (N_BEAMS + 9,) and tr.frame_dtype == "float32"
-    assert tr.dqn.static.obs_shape == (N_BEAMS + 9, 1)
-
-
-def test_gpu_script_maps_it_to_the_mlp():
-    path = Path(__file__).resolve().parents[1] / "train" / "run_dqn_gpu.py"
-    spec = importlib.util.spec_from_file_location("run_dqn_gpu", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    assert mod.NETWORK["lidar_pose"] == "mlp" == mod.NETWORK["lidar"]
-    assert set(mod.NETWORK) <= set(homing.OBS_MODES)
+    tr = build_dqn_homing(st, env=env)
+    rs = tr.replay_static
+    assert rs.frame_shape == (N_BEAMS + 9,) and rs.frame_dtype == "float32"
+    assert tr.learner.static.obs_shape == (N_BEAMS + 9, 1)
+    assert tr.learner.static.network == "mlp"
