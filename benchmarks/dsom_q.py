@@ -4,19 +4,22 @@ Two measurements per agent count (agents = vmapped seeds, each its own learner):
 
 * ``update``: the bare DSOM-Q update (``DSOMQ.update``) on transitions of the fixed sample set,
   ``lax.scan`` over ``--iterations`` steps;
-* ``trainer``: ``FacingTrainer.run_chunk`` (``eval_every`` updates plus one evaluation of 42
-  starts x 12 moves on the perception table), the unit the study and the sweep run.
+* ``trainer``: the generic trainer's ``run_chunk`` of ``build_facing`` (``eval_every``
+  updates plus one evaluation of 42 starts x 12 moves on the perception table), the unit the
+  study and the sweep run.
 
 Compile time is reported apart from the steady-state rate. ``--study`` instead times the whole
-Fig. 4/5 study end to end (8 settings x ``--seeds`` runs x 20,000 iterations, one program)::
+Fig. 4/5 study end to end through the sweep launcher (``homing_jax.sweep``: preset ``facing``,
+the 8 ``PAPER_SETTINGS`` as ``[[axes.cases]]`` x ``--seeds`` runs x ``--n-iterations``
+iterations, one static group, one program) and reports the launcher's phases from the run
+directory's ``timing.json``::
 
     .venv/bin/python benchmarks/dsom_q.py --agents 1 10 100 1000 10000
     .venv/bin/python benchmarks/dsom_q.py --study --seeds 100
+    .venv/bin/python benchmarks/dsom_q.py --study --seeds 2 --n-iterations 200 --eval-every 100
 """
 
 from __future__ import annotations
-
-import sys
 
 import homing_jax
 
@@ -24,6 +27,8 @@ homing_jax.import_mjx_quietly()  # mujoco.mjx prints import notes: keep the JSON
 
 import argparse
 import json
+import math
+import tempfile
 import time
 from pathlib import Path
 
@@ -31,7 +36,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from homing_jax.training.facing import build_trainer, scenario_hyper
+from homing_jax.training.facing import build_facing, facing_hyper, scenario_hyper
+from homing_jax.training.facing_presets import PAPER_SETTINGS, scenario_overrides
 from homing_jax.training.loop import as_arrays
 
 
@@ -41,10 +47,10 @@ def _timed(fn, *args):
     return out, time.perf_counter() - t
 
 
-def bench_update(trainer, n_agents: int, iterations: int, repeats: int) -> dict:
+def bench_update(trainer, samples, n_agents: int, iterations: int, repeats: int) -> dict:
     """Bare vmapped DSOM-Q updates on random samples of the fixed set."""
-    learner, samples = trainer.learner, trainer.samples
-    hyper = as_arrays(scenario_hyper("5").learner)
+    learner = trainer.learner
+    hyper = as_arrays(scenario_hyper("5"))
     n = samples.action.shape[0]
 
     def run(state, key):
@@ -67,7 +73,7 @@ def bench_update(trainer, n_agents: int, iterations: int, repeats: int) -> dict:
 
 def bench_trainer(trainer, n_agents: int, repeats: int) -> dict:
     """Vmapped ``run_chunk`` (updates + one evaluation)."""
-    hyper = as_arrays(scenario_hyper("dev", 0.1, 0.01))
+    hyper = as_arrays(facing_hyper(trainer, scenario="dev", eps_l=0.1, eps_l_after=0.01))
     keys = jax.random.split(jax.random.PRNGKey(0), n_agents)
     carry = jax.jit(jax.vmap(trainer.init, (0, None)))(keys, hyper)
     chunk = jax.jit(jax.vmap(trainer.run_chunk, (0, None)))
@@ -86,15 +92,55 @@ def bench_trainer(trainer, n_agents: int, repeats: int) -> dict:
     }
 
 
-def bench_study(seeds: int, regime: str) -> dict:
-    """The whole study (train/run_facing_study.run_all), end to end."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "train"))
-    from run_facing_study import run_all  # noqa: PLC0415 (a script, not a package)
+# The 3-action settings never grow (n_b = inf), but hyper overrides must be finite: any n_b
+# above the run's last iteration is the same program and the same run.
+NEVER_N_B = 1e9
 
-    trainer = build_trainer(regime=regime)
-    t = time.perf_counter()
-    _, timing = run_all(trainer, seeds, 0.0)
-    return {"wall_s": time.perf_counter() - t, **timing}
+
+def study_spec(seeds: int, regime: str, n_iterations: int, eval_every: int) -> dict:
+    """The Fig. 4/5 study as one sweep spec: the 8 paper settings as cases x ``seeds``."""
+    cases = []
+    for name in PAPER_SETTINGS:
+        ov = scenario_overrides(name)
+        if not math.isfinite(ov["learner.n_b"]):
+            ov["learner.n_b"] = max(NEVER_N_B, 2.0 * n_iterations)
+        cases.append({"case": name, **ov})
+    return {
+        "name": "facing_study",
+        "preset": "facing",
+        "seeds": seeds,
+        "primary_metric": "eval/success",
+        "overrides": {"regime": regime, "n_iterations": n_iterations, "eval_every": eval_every},
+        "axes": {"cases": cases},
+    }
+
+
+def bench_study(seeds: int, regime: str, n_iterations: int, eval_every: int) -> dict:
+    """The whole study through the launcher, end to end (plan, compile, chunks, files)."""
+    spec = study_spec(seeds, regime, n_iterations, eval_every)
+    with tempfile.TemporaryDirectory() as out:
+        t = time.perf_counter()
+        res = homing_jax.sweep(spec, Path(out) / "run", quiet=True)
+        wall_s = time.perf_counter() - t
+        doc = json.loads((res.run_dir / "timing.json").read_text())
+        levels = {str(r.get("case", r["config_id"])): r["level"] for r in res.summary}
+    chunks = doc.get("chunks", [])
+    steady = [c["seconds"] for c in chunks[1:]]
+    runs = len(PAPER_SETTINGS) * seeds
+    steady_s = float(sum(steady))
+    return {
+        "runs": runs,
+        "n_iterations": n_iterations,
+        "wall_s": round(wall_s, 3),
+        "launcher_phases_s": {k: round(v, 3) for k, v in doc.get("phases", {}).items()},
+        "first_chunk_s_incl_compile": round(chunks[0]["seconds"], 3) if chunks else None,
+        "steady_chunk_s": round(float(np.median(steady)), 5) if steady else None,
+        "chunks": len(chunks),
+        "iterations_per_s_after_compile": round(
+            runs * eval_every * len(steady) / steady_s, 1
+        ) if steady_s > 0 else None,
+        "eval_success_level": {k: round(float(v), 4) for k, v in levels.items()},
+    }  # fmt: skip
 
 
 def main() -> None:
@@ -105,19 +151,24 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--study", action="store_true", help="time the Fig. 4/5 study instead")
     ap.add_argument("--seeds", type=int, default=100, help="seeds per setting for --study")
+    ap.add_argument("--n-iterations", type=int, default=20_000, help="iterations per run (study)")
+    ap.add_argument("--eval-every", type=int, default=1000, help="iterations per chunk (study)")
     args = ap.parse_args()
     out = {"device": str(jax.devices()[0]), "backend": jax.default_backend()}
     if args.study:
         out.update(mode="study", seeds=args.seeds, regime=args.regime)
-        out.update(bench_study(args.seeds, args.regime))
+        out.update(bench_study(args.seeds, args.regime, args.n_iterations, args.eval_every))
         print(json.dumps(out))
         return
-    trainer = build_trainer(regime=args.regime, eval_every=args.iterations)
-    if trainer.samples is None:  # online: the bare update still needs transitions
-        trainer.samples = jax.tree.map(jnp.asarray, build_trainer(regime="fixed").samples)
+    trainer = build_facing(
+        regime=args.regime, eval_every=args.iterations, n_iterations=args.iterations
+    )
+    fixed = trainer if trainer.dataset is not None else build_facing(regime="fixed")
+    # the first fixed set, [N, ...] (online: the bare update still needs transitions)
+    samples = jax.tree.map(lambda x: jnp.asarray(x[0]), fixed.dataset.data)
     rows = []
     for n in args.agents:
-        up = bench_update(trainer, n, args.iterations, args.repeats)
+        up = bench_update(trainer, samples, n, args.iterations, args.repeats)
         tr = bench_trainer(trainer, n, args.repeats)
         rows.append({
             "agents": n,
