@@ -198,7 +198,8 @@ def _cmd_bench(args) -> int:
     path = root / f"{args.name}.py"
     if not path.exists():
         known = ", ".join(sorted(p.stem for p in root.glob("*.py"))) or "(none)"
-        raise KeyError(f"unknown benchmark '{args.name}' in {root}; known: {known}")
+        hint = "" if root.is_dir() else "; benchmarks need a source checkout: cd there or --dir"
+        raise KeyError(f"unknown benchmark '{args.name}' in {root}; known: {known}{hint}")
     sys.argv = [str(path), *args.args]
     runpy.run_path(str(path), run_name="__main__")
     return 0

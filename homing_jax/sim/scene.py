@@ -24,6 +24,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
+from homing_jax import resources
+
 ROBOT_BODY = "robot"
 ROBOT_JOINT = "robot_root"
 WHEEL_GEOMS = ("wheel_left", "wheel_right")
@@ -45,7 +47,7 @@ def mjcf_dir() -> Path:
     env = os.environ.get("HOMING_JAX_MJCF")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "envs_mjcf"
+    return resources.data_dir("scenes")
 
 
 def list_scenes() -> list[str]:

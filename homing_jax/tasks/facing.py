@@ -32,6 +32,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from homing_jax import resources
 from homing_jax.sensors.camera import CameraStatic, make_camera, render
 from homing_jax.sensors.retina import RetinaStatic, retina
 from homing_jax.sim import robot
@@ -345,12 +346,12 @@ def load_table(path: str) -> PerceptionTable:
         return PerceptionTable(**{k: jnp.asarray(z[k]) for k in z.files})
 
 
-CACHE_DIR = Path(__file__).resolve().parents[2] / "train" / "facing_cache"
+CACHE_DIR = resources.data_dir("facing_cache")  # packaged, read only: see resources.cache_file
 
 
 def cached_table(step_deg: float = 0.25, cache_dir: Path = CACHE_DIR) -> PerceptionTable:
     """The perception table of the default facing task, rendered once and cached."""
-    path = Path(cache_dir) / f"table_{step_deg:g}deg.npz"
+    path = resources.cache_file(f"table_{step_deg:g}deg.npz", cache_dir)
     if path.is_file():
         return load_table(str(path))
     table = perception_table(make_facing(), step_deg)

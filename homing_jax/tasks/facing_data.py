@@ -16,6 +16,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from homing_jax import resources
 from homing_jax.tasks.facing import (
     CACHE_DIR,
     FacingHyper,
@@ -87,7 +88,7 @@ def cached_samples(
     """The fixed sample set (``source`` ``"mjx"`` or ``"table"``), collected once and cached."""
     if source not in ("mjx", "table"):
         raise ValueError(f"source must be 'mjx' or 'table', got {source!r}")
-    path = Path(cache_dir) / f"samples_{source}_{n}_seed{seed}.npz"
+    path = resources.cache_file(f"samples_{source}_{n}_seed{seed}.npz", cache_dir)
     if path.is_file():
         with np.load(path) as z:
             return Transition(**{k: z[k] for k in z.files})

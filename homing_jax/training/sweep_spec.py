@@ -61,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from homing_jax import resources
 from homing_jax.errors import UserError, user_code
 from homing_jax.training import presets
 from homing_jax.training.loop import Trainer
@@ -205,7 +206,7 @@ def parse_spec(
         return spec
     base = Path.cwd()
     if isinstance(spec, str | Path):
-        path = Path(spec)
+        path = resources.spec_file(spec)  # a file, else a packaged spec's name
         d = _load_toml(path)
         name, base = name or path.stem, path.resolve().parent
     else:
