@@ -15,6 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 from mujoco import mjx
+from scipy.spatial import ConvexHull, QhullError
 
 from homing_jax.sensors.camera import CameraStatic, make_camera, render
 from homing_jax.sensors.lidar import LidarStatic, beam_angles, cast_lidar, make_lidar
@@ -24,23 +25,14 @@ _T = mujoco.mjtGeom
 
 
 def _hull(pts: np.ndarray) -> np.ndarray:
-    """Convex hull of 2-D points (monotone chain), counter-clockwise."""
-    pts = np.unique(np.round(pts, 9), axis=0)
+    """Convex hull of 2-D points, counter-clockwise; collinear points give their two ends."""
+    pts = np.unique(np.round(pts, 9), axis=0)  # sorted: for collinear points, along the line
     if len(pts) < 3:
         return pts
-
-    def turn(o, a, b):  # z of the cross product (a - o) x (b - o)
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    def half(seq):
-        out: list[np.ndarray] = []
-        for p in seq:
-            while len(out) >= 2 and turn(out[-2], out[-1], p) <= 0:
-                out.pop()
-            out.append(p)
-        return out[:-1]
-
-    return np.array(half(pts) + half(pts[::-1]))
+    try:
+        return pts[ConvexHull(pts).vertices]  # 2-D vertices come counter-clockwise
+    except QhullError:  # no area (a segment seen from above)
+        return pts[[0, -1]]
 
 
 def _local_points(gtype: int, size: np.ndarray) -> np.ndarray:

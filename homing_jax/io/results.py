@@ -21,6 +21,7 @@ the spec's ``primary_metric``, else the trainer's ``primary_metric`` attribute, 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import threading
@@ -30,6 +31,10 @@ from typing import Any
 
 import jax
 import numpy as np
+import tomli_w
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
 
 from homing_jax.io import checkpoint
 
@@ -45,42 +50,16 @@ def run_id(config_id: int, seed: int) -> str:
 # ----------------------------------------------------------------------------- TOML output
 
 
-def _toml_key(k: str) -> str:
-    bare = k.replace("_", "").replace("-", "").isalnum()
-    return k if bare else json.dumps(k)
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    raise ValueError(f"cannot write {v!r} to TOML")
-
-
 def to_toml(d: dict[str, Any]) -> str:
-    """TOML text of a spec dict: scalars first, then one ``[table]`` per nested dict."""
-    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in d.items() if not isinstance(v, dict)]
+    """TOML text of a spec dict (``tomli-w``; read back by ``tomllib`` to the same dict).
 
-    def tables(prefix: str, t: dict[str, Any]) -> None:
-        flat = {k: v for k, v in t.items() if not isinstance(v, dict) or prefix == "axes.random"}
-        lines.extend(
-            ["", f"[{prefix}]"] + [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in flat.items()]
-        )
-        for k, v in t.items():
-            if isinstance(v, dict) and prefix != "axes.random":
-                tables(f"{prefix}.{k}", v)
-
-    for k, v in d.items():
-        if isinstance(v, dict):
-            tables(k, v)
-    return "\n".join(lines) + "\n"
+    Raises:
+        ValueError: a value TOML cannot hold (``None``, an object).
+    """
+    try:
+        return tomli_w.dumps(d)
+    except TypeError as e:
+        raise ValueError(f"cannot write the spec to TOML: {e}") from None
 
 
 # ----------------------------------------------------------------------------- summary
@@ -138,15 +117,17 @@ def summarize(
 
 
 def format_table(rows: list[dict[str, Any]], keys: list[str]) -> str:
-    """A fixed-width text table of ``rows`` restricted to ``keys``."""
-
-    def cell(v: Any) -> str:
-        return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-    cells = [[cell(r.get(k, "")) for k in keys] for r in rows]
-    widths = [max([len(k)] + [len(c[i]) for c in cells]) for i, k in enumerate(keys)]
-    fmt = "  ".join(f"{{:>{w}}}" for w in widths)
-    return "\n".join([fmt.format(*keys)] + [fmt.format(*c) for c in cells])
+    """A plain-text table of ``rows`` restricted to ``keys`` (``rich``; no colour codes, so it
+    reads the same in a terminal, a log file or a test)."""
+    table = Table(box=None, pad_edge=False, header_style=None)
+    for k in keys:
+        table.add_column(Text(k), justify="right", no_wrap=True)
+    for r in rows:  # Text cells: a value like "[a, b]" is not read as rich markup
+        v = [r.get(k, "") for k in keys]
+        table.add_row(*(Text(f"{x:.4g}" if isinstance(x, float) else str(x)) for x in v))
+    out = io.StringIO()
+    Console(file=out, width=10_000, no_color=True, highlight=False).print(table)
+    return "\n".join(line.rstrip() for line in out.getvalue().splitlines())
 
 
 def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], metric: str) -> Path:
