@@ -68,7 +68,7 @@ def test_train_a_trainer_object(tmp_path):
 def test_make_builds_tasks_and_lists_known():
     env = hj.make("homing", scene="room8", obs="state", reward="simple")
     assert env.num_actions > 0
-    with pytest.raises(KeyError, match="known: facing, homing"):
+    with pytest.raises(KeyError, match="known: facing, facing_table, homing"):
         hj.make("flying")
 
 
@@ -84,4 +84,4 @@ def test_custom_reward_reaches_the_homing_trainer():
     # Wiring only (no compile): the static override selects the user's function by name.
     trainer, _, static, _ = presets.resolve("dqn_homing", {"reward": "test_homing_reward"})
     assert static == {"reward": "test_homing_reward"}
-    assert trainer.env.static.reward == "test_homing_reward"
+    assert trainer.task.static.reward == "test_homing_reward"

@@ -6,7 +6,6 @@ import jax
 import pytest
 
 from homing_jax.training import presets
-from homing_jax.training.evaluate import evaluate_in_scene
 from homing_jax.training.loop import as_arrays
 
 MODEL = Path(__file__).resolve().parent.parent / "train" / "models"
@@ -19,13 +18,14 @@ def test_partitions_pose_model_reaches_90_percent():
         "scene": "room10_partitions", "obs": "lidar_pose", "network": "mlp", "stack": 1,
         "n_envs": 1, "replay_size": 1000, "network_kwargs": {"hidden_sizes": [256, 256]},
         "init_params_path": str(MODEL / "partitions_lidar_pose_mlp256.msgpack"),
+        "eval_episodes": 100,
     }  # fmt: skip
     trainer, hyper, _, _ = presets.resolve("dqn_fast", overrides)
-    carry = jax.jit(trainer.init)(jax.random.PRNGKey(0), as_arrays(hyper))
-    r = evaluate_in_scene(
-        trainer, carry.learner, "room10_partitions", 100, n_episodes=100,
-        key=jax.random.PRNGKey(10_000),
-    )  # fmt: skip
+    assert trainer.task.static.max_steps == 100
+    hyper = as_arrays(hyper)
+    learner = jax.jit(trainer.init_learner)(jax.random.PRNGKey(0), hyper)  # the loaded model
+    r = jax.jit(trainer.evaluate)(learner, hyper, jax.random.PRNGKey(10_000))
+    r = {k: float(v) for k, v in r.items()}
     assert r["episodes"] == 100
     assert r["success_rate"] >= 0.9, r
     assert r["collision_rate"] + r["success_rate"] + r["timeout_rate"] == pytest.approx(1.0)

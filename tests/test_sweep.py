@@ -133,7 +133,7 @@ def toy_preset(
 
 
 def register_toy() -> None:
-    presets.register_preset("toy", toy_preset, overwrite=True)
+    presets.register_preset("toy", toy_preset, replace=True)
 
 
 register_toy()
