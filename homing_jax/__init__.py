@@ -29,13 +29,18 @@ __version__ = "0.1.0"
 
 
 def import_mjx_quietly() -> None:
-    """Import ``mujoco.mjx`` with its import notes (no MuJoCo Warp) sent to stderr, so that a
-    program's stdout carries only what it prints itself (tables, JSON)."""
-    import contextlib
-    import sys
+    """Import ``mujoco.mjx`` without its "Failed to import warp" notices (nothing else hidden)."""
+    from homing_jax.io.console import import_mjx_quietly as quiet_import
 
-    with contextlib.redirect_stdout(sys.stderr):
-        from mujoco import mjx  # noqa: F401
+    quiet_import()
+
+
+def _prepare() -> None:
+    # What every API entry point needs first: MJX without its notices, the compile cache.
+    from homing_jax.io import console
+
+    console.import_mjx_quietly()
+    console.enable_compilation_cache()
 
 
 # name -> (module, attribute): resolved lazily by __getattr__ so `import homing_jax` stays light.
@@ -54,8 +59,8 @@ _LAZY = {
     "make_trainer": ("homing_jax.training.trainer", "make_trainer"),
     "TrainStatic": ("homing_jax.training.trainer", "TrainStatic"),
     "SweepResults": ("homing_jax.io.results", "SweepResults"),
-    "evaluate": ("homing_jax.training.sweep", "evaluate_sweep"),
 }
+
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
@@ -79,6 +84,7 @@ def make(task: str, scene: str | None = None, **overrides: Any) -> Any:
     """
     from homing_jax.registry import make_task
 
+    _prepare()
     return make_task(task, scene, **overrides)
 
 
@@ -111,6 +117,7 @@ def train(
     """
     from homing_jax.training.sweep import run_sweep
 
+    _prepare()
     name = preset_or_trainer if isinstance(preset_or_trainer, str) else preset_or_trainer.name
     if out is None:
         out = tempfile.mkdtemp(prefix=f"homing_jax_{name}_")
@@ -131,15 +138,29 @@ def sweep(
     resume: bool = False,
     quiet: bool = False,
     max_chunks: int | None = None,
+    yes: bool = False,
 ) -> SweepResults:
     """Run a sweep from a TOML path or a dict of the same structure.
 
-    See :mod:`homing_jax.training.sweep` for the spec format; ``out`` defaults to
-    ``runs/<spec name>``.
+    See :mod:`homing_jax.training.sweep_spec` for the spec format; ``out`` defaults to
+    ``runs/<spec name>``; ``yes`` allows more static groups than the spec's ``max_groups``.
     """
     from homing_jax.training.sweep import run_sweep
 
-    return run_sweep(spec_or_path, out, resume=resume, quiet=quiet, max_chunks=max_chunks)
+    _prepare()
+    return run_sweep(spec_or_path, out, resume=resume, quiet=quiet, max_chunks=max_chunks, yes=yes)
+
+
+def evaluate(run_dir: str | Path, seed: int = 1, overrides: dict | None = None) -> Any:
+    """Greedy tests of a run directory's final learners (``homing-jax eval``).
+
+    ``overrides`` test them in another setting, e.g. ``{"scene": "room10_partitions",
+    "max_steps": 100}``. Returns one row per config (mean, min and max over seeds).
+    """
+    from homing_jax.training.runs import evaluate_sweep
+
+    _prepare()
+    return evaluate_sweep(run_dir, seed=seed, overrides=overrides)
 
 
 __all__ = [

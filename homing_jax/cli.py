@@ -95,21 +95,10 @@ def _finish(res) -> int:
 
 
 def check_out(out: str | Path, resume: bool) -> Path:
-    """Check a run directory before anything is planned, traced or written.
+    """Check a run directory before anything is planned (see ``io.results.check_run_dir``)."""
+    from homing_jax.io.results import check_run_dir
 
-    Raises:
-        UserError: ``out`` is a file; ``resume`` without a run in ``out``; a run already in
-            ``out`` without ``resume``.
-    """
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out} is a file; expected a run directory (new, or to --resume)")
-    has_run = (out / "spec.toml").exists()
-    if resume and not has_run:
-        raise UserError(f"nothing to resume in {out} (no spec.toml); drop --resume to start it")
-    if not resume and has_run:
-        raise UserError(f"{out} already holds a sweep; pass --resume or another --out")
-    return out
+    return check_run_dir(out, resume, flag="--out ")
 
 
 def _confirm_groups(spec, yes: bool):
@@ -174,18 +163,19 @@ def _cmd_show(args) -> int:
 def _cmd_eval(args) -> int:
     from homing_jax.io.console import compiling
     from homing_jax.io.results import SweepResults, format_table
-    from homing_jax.training.sweep import evaluate_sweep
+    from homing_jax.training.runs import evaluate_sweep
 
     run_dir = Path(args.run_dir)
     if not (run_dir / "spec.toml").is_file():
         raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
+    overrides = parse_assignments(args.overrides)
     with compiling(f"the evaluation of {run_dir}", quiet=args.quiet, and_run=True):
-        rows = evaluate_sweep(run_dir, seed=args.seed)
+        rows = evaluate_sweep(run_dir, seed=args.seed, overrides=overrides)
     if rows is None:
         print(SweepResults(args.run_dir).table())
         return 0
-    print(format_table(rows, list(rows[0])))
-    out = Path(args.run_dir) / "eval.json"
+    print(format_table(rows, [k for k in rows[0] if k != "per_seed"]))
+    out = Path(args.out) if args.out else Path(args.run_dir) / "eval.json"
     out.write_text(json.dumps(rows, indent=1))
     print(f"wrote {out}")
     return 0
@@ -347,8 +337,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("eval", help="evaluate a run directory's saved learners (or summarise)")
     s.add_argument("run_dir", help="a directory written by train or sweep")
+    s.add_argument(
+        "overrides", nargs="*", metavar="key=value",
+        help="test in another setting, e.g. scene=room10_partitions max_steps=100",
+    )  # fmt: skip
     s.add_argument("--seed", type=int, default=1, help="PRNG seed of the evaluation episodes")
     s.add_argument("--quiet", action="store_true", help="no compile messages")
+    s.add_argument(
+        "--out", default=None, help="JSON file of the results (default: RUN_DIR/eval.json)"
+    )
     s.set_defaults(fn=_cmd_eval)
 
     s = sub.add_parser("bench", help="run benchmarks/NAME.py (extra args are passed on)")

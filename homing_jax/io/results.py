@@ -36,6 +36,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
+from homing_jax.errors import UserError
 from homing_jax.io import checkpoint
 
 LATE_FRACTION = 0.25  # "level" and "stability" look at the last quarter of the evaluations
@@ -177,6 +178,24 @@ def preload_plotting() -> threading.Thread:
 
 
 # ----------------------------------------------------------------------------- the store
+
+
+def check_run_dir(out: str | Path, resume: bool, flag: str = "") -> Path:
+    """Check a run directory before anything is planned, traced or written.
+
+    Raises:
+        UserError: ``out`` is a file; ``resume`` without a run in ``out``; a run already in
+            ``out`` without ``resume``.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{flag}{out} is a file; expected a run directory (new, or to resume)")
+    has_run = (out / "spec.toml").exists()
+    if resume and not has_run:
+        raise UserError(f"nothing to resume in {out} (no spec.toml); start it without resume")
+    if not resume and has_run:
+        raise UserError(f"{out} already holds a sweep; resume it or choose another directory")
+    return out
 
 
 class RunStore:

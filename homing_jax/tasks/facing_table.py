@@ -21,6 +21,7 @@ from homing_jax.tasks.facing import (
     FacingHyper,
     PerceptionTable,
     cached_table,
+    reward_of,
     table_move,
     table_retina,
 )
@@ -65,6 +66,13 @@ class FacingTableEnv:
     def default_hyper(self) -> FacingHyper:
         """The facing task's traced parameters (turn noise, reward threshold)."""
         return FacingHyper()
+
+    def relabel(self, transition, hyper: FacingHyper):
+        """A recorded transition's reward and termination judged by ``hyper`` (the reward of
+        a move depends only on its action and the retina it reached), so one sample set
+        serves every calibration and a sweep may vary ``task.threshold``."""
+        reward = reward_of(transition.next_obs, transition.action, hyper.threshold)
+        return transition.replace(reward=reward, terminated=reward > 0)
 
     def _fresh(self, key: Array) -> tuple[TableState, Array]:
         yaw = jax.random.uniform(key, (), minval=-jnp.pi, maxval=jnp.pi)

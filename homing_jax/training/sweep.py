@@ -33,6 +33,7 @@ checkpoints are all-gathered and written by process 0 only, so ``--out`` must be
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
 import functools
 import math
 import time
@@ -44,13 +45,17 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from homing_jax.io import checkpoint, results
+from homing_jax.io import results
+from homing_jax.io.console import compiling
 from homing_jax.io.progress import ProgressBar
+from homing_jax.training.batching import stack_inputs
 from homing_jax.training.loop import Trainer, as_arrays
+from homing_jax.training.runs import evaluate_sweep, with_init_from
 from homing_jax.training.sweep_spec import (
     Group,
     SweepSpec,
     _cached,
+    count_groups,
     expand,
     parse_spec,
     plan,
@@ -109,23 +114,6 @@ def _batches(group: Group, seeds: int, max_batch: int | None, n_dev: int):
     return [runs[i : i + size] for i in range(0, len(runs), size)], size
 
 
-@functools.cache
-def _fold_in_many():
-    return jax.jit(jax.vmap(jax.random.fold_in, (None, 0)))
-
-
-def _stack_inputs(group: Group, runs, seed: int) -> tuple[np.ndarray, Any]:
-    # Host-side (keys, hyper) stacked over `runs`; seed i gets fold_in(key(seed), i) in every
-    # config (common random numbers across configs, distinct keys across seeds).
-    pos = {c: i for i, c in enumerate(group.config_ids)}
-    configs = {c for c, _ in runs}
-    per_config = {c: as_arrays(group.hypers[pos[c]], on_host=True) for c in configs}
-    hyper = jax.tree.map(lambda *xs: np.stack(xs), *[per_config[c] for c, _ in runs])
-    seeds = np.asarray([s for _, s in runs], np.uint32)
-    keys = np.asarray(_fold_in_many()(jax.random.PRNGKey(seed), seeds))
-    return keys, hyper
-
-
 def _layout(g: Group, spec: SweepSpec, n_dev: int):
     max_batch = spec.max_batch
     if max_batch == "auto":
@@ -135,7 +123,7 @@ def _layout(g: Group, spec: SweepSpec, n_dev: int):
 
 def _batch_inputs(group: Group, runs, size: int, seed: int, sharding: NamedSharding):
     padded = runs + [runs[-1]] * (size - len(runs))  # pad lanes repeat a real run, then dropped
-    keys, hyper = _stack_inputs(group, padded, seed)
+    keys, hyper = stack_inputs(group, padded, seed)
     return _put(keys, sharding), _put(hyper, sharding)
 
 
@@ -147,6 +135,7 @@ def run_sweep(
     quiet: bool = False,
     max_chunks: int | None = None,
     devices: Sequence[jax.Device] | None = None,
+    yes: bool = False,
 ) -> results.SweepResults:
     """Run (or resume) a sweep into a run directory and return its results.
 
@@ -158,13 +147,21 @@ def run_sweep(
         max_chunks: stop after this many chunk steps (resumable later), e.g. on time-sliced
             clusters; the returned results are then partial (``complete`` is False).
         devices: devices of the mesh (default: all of ``jax.devices()``).
+        yes: run however many static groups (compiles) the spec makes (else more than the
+            spec's ``max_groups`` is an error).
 
     Raises:
         KeyError, ValueError: bad spec or override, before anything is compiled.
     """
     t_start = time.perf_counter()
     spec = parse_spec(spec)
+    run_dir = results.check_run_dir(Path(out) if out else Path("runs") / spec.name, resume)
+    if yes:  # lift the cap on static groups to this spec's count (recorded in spec.toml)
+        spec = dataclasses.replace(spec, max_groups=max(spec.max_groups, count_groups(spec)))
     groups, records = plan(spec)
+    if spec.init_from:  # every learner starts from an earlier run's model (transfer)
+        for g in groups:
+            g.trainer = with_init_from(g.trainer, spec.init_from)
     trainer = groups[0].trainer
     metric = spec.primary_metric or getattr(trainer, "primary_metric", None) or "eval/score"
     devices = list(devices) if devices is not None else jax.devices()
@@ -173,7 +170,7 @@ def run_sweep(
     for g, (_, size) in zip(groups, layouts, strict=True):
         check = functools.partial(_check_metric, g, metric, sharding, size)
         _cached(_CHECKED, (id(g.trainer), metric, sharding, size), check)
-    store = results.RunStore(Path(out) if out else Path("runs") / spec.name)
+    store = results.RunStore(run_dir)
     store.begin(spec.to_dict(), records, spec.seeds, resume=resume)
     results.preload_plotting()  # hidden behind the compile; the summary plots at the end
     store.add_phase("setup_s", time.perf_counter() - t_start)
@@ -196,7 +193,7 @@ def _abstract_inputs(g: Group, size: int, sharding: NamedSharding):
     def sds(x):
         return jax.ShapeDtypeStruct((size, *x.shape[1:]), x.dtype, sharding=sharding)
 
-    keys, hyper = _stack_inputs(g, [(g.config_ids[0], 0)], 0)
+    keys, hyper = stack_inputs(g, [(g.config_ids[0], 0)], 0)
     return jax.tree.map(sds, keys), jax.tree.map(sds, hyper)
 
 
@@ -233,7 +230,8 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
             store.add_phase("inputs_s", time.perf_counter() - t_inputs)
             t_init = time.perf_counter()
             if done[b] == 0:
-                carry, metrics = init(keys, hyper), {}  # compiles on first use
+                with compiling(f"group {g.index} init ({size} runs)", quiet or b > 0):
+                    carry, metrics = init(keys, hyper), {}  # compiles on first use
             else:
                 carry, metrics = _restore(store, g, b, init.eval_shape(keys, hyper), quiet)
                 carry = _put(carry, sharding)
@@ -248,7 +246,10 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                     # worker's host work overlaps the device instead of idling it
                     flight.before_dispatch()
                     t_dispatch = time.perf_counter()
-                    carry, m = chunk(carry, hyper)
+                    first = k == done[b] and b == next(i for i, d in enumerate(done)
+                                                       if d < tr.n_chunks)  # fmt: skip
+                    with compiling(f"group {g.index} chunk ({size} runs)", quiet or not first):
+                        carry, m = chunk(carry, hyper)
                     flight.push(k, m, time.perf_counter() - t_dispatch)
                     budget[0] -= 1
                     if k + 1 == tr.n_chunks or (k + 1) % spec.checkpoint_every == 0:
@@ -410,42 +411,6 @@ def _env_steps_delta(m: dict, previous: dict, n_real: int) -> float:
     now = m["env_steps"][:n_real, -1].astype(np.float64)
     before = previous["env_steps"][:n_real, -1].astype(np.float64) if previous else 0.0
     return float(np.sum(now - before))
-
-
-def evaluate_sweep(run_dir: str | Path, seed: int = 1) -> list[dict[str, Any]] | None:
-    """Re-run ``trainer.evaluate(learner_state, hyper, key)`` on each run's last checkpoint.
-
-    Returns:
-        One row per config (metrics averaged over seeds), or None when the trainer offers no
-        ``evaluate``.
-    """
-    run_dir = Path(run_dir)
-    spec = parse_spec(results.SweepResults(run_dir, complete=False).spec)
-    groups, _ = plan(spec)
-    if not callable(getattr(groups[0].trainer, "evaluate", None)):
-        return None
-    per_config: dict[int, list[dict[str, float]]] = {}
-    for g in groups:
-        tr = g.trainer
-        state_shape = jax.vmap(lambda k, h, tr=tr: tr.learner_state(tr.init(k, h)))
-        latest = {}  # batch -> newest learner checkpoint (names sort by chunk)
-        for path in sorted((run_dir / "learner").glob(f"g{g.index:03d}_b*_c*.msgpack")):
-            latest[path.name.split("_c")[0]] = path
-        for path in latest.values():
-            runs = [tuple(r) for r in checkpoint.load_extra(path)["runs"]]
-            keys, hyper = _stack_inputs(g, runs, spec.seed)
-            state, _ = checkpoint.load_tree(path, jax.eval_shape(state_shape, keys, hyper))
-            base = jax.random.PRNGKey(seed)
-            ekeys = np.stack([np.asarray(jax.random.fold_in(base, c * spec.seeds + s))
-                              for c, s in runs])  # fmt: skip
-            out = jax.device_get(jax.jit(jax.vmap(tr.evaluate))(state, hyper, ekeys))
-            for i, (c, _) in enumerate(runs):
-                row = {k: float(np.mean(v[i])) for k, v in out.items()}
-                per_config.setdefault(c, []).append(row)
-    return [
-        {"config_id": c, **{k: float(np.mean([r[k] for r in rs])) for k in rs[0]}}
-        for c, rs in sorted(per_config.items())
-    ]
 
 
 __all__ = ["Group", "SweepSpec", "evaluate_sweep", "expand", "parse_spec", "plan", "run_sweep"]

@@ -13,6 +13,9 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     primary_metric = "eval/score"  # default: trainer.primary_metric, else "eval/score"
     imports = ["my_rewards.py"]    # user code run first (registers rewards, presets); .py
                                    # paths relative to the spec file, or module names
+    init_from = "../runs/room8"    # start every learner from an earlier run directory's best
+                                   # model or a model file (relative to the spec file); see
+                                   # training/transfer.py
     max_groups = 32                # refuse more static groups (compiles) than this; the
                                    # default guards against a typo compiling for hours
 
@@ -68,7 +71,7 @@ from homing_jax.training.loop import Trainer
 
 _SPEC_KEYS = {
     "name", "preset", "seeds", "seed", "max_batch", "checkpoint_every", "primary_metric",
-    "replay_checkpoint_every",
+    "replay_checkpoint_every", "init_from",
     "overrides", "axes", "imports", "max_groups",
 }  # fmt: skip
 MAX_GROUPS = 32
@@ -110,6 +113,7 @@ class SweepSpec:
     random_count: int = 0
     imports: list[str] = dataclasses.field(default_factory=list)
     max_groups: int = MAX_GROUPS
+    init_from: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved spec in its TOML structure (written as ``spec.toml``)."""
@@ -124,6 +128,8 @@ class SweepSpec:
             d["replay_checkpoint_every"] = self.replay_checkpoint_every
         if self.imports:
             d["imports"] = list(self.imports)
+        if self.init_from:
+            d["init_from"] = self.init_from
         if self.max_batch is not None:
             d["max_batch"] = self.max_batch
         if self.primary_metric:
@@ -242,6 +248,13 @@ def parse_spec(
     for key in ("name", "primary_metric"):
         if d.get(key) is not None and not isinstance(d[key], str):
             raise UserError(f"spec '{key}' must be a string, got {d[key]!r}")
+    init_from = d.get("init_from")
+    if init_from is not None:
+        if not isinstance(init_from, str) or not init_from:
+            raise UserError(f"spec 'init_from' must be a path, got {init_from!r}")
+        init_from = str((base / init_from).resolve()) if base else init_from
+        if not Path(init_from).exists():
+            raise UserError(f"spec 'init_from': {init_from} does not exist")
     overrides = d.get("overrides", {})
     if not isinstance(overrides, Mapping):
         raise UserError(f"spec 'overrides' must be a table of key = value, got {overrides!r}")
@@ -261,6 +274,7 @@ def parse_spec(
         random_count=count,
         imports=imports,
         max_groups=_positive_int(d, "max_groups", MAX_GROUPS),
+        init_from=init_from,
     )
 
 
@@ -390,8 +404,7 @@ def check_static(
             what = "an integer >= 1" if count else "an integer"
             since = f" (default {default})" if default is not None else ""
             raise UserError(
-                f"static key '{key}' of preset '{preset.name}' must be {what}{since}, "
-                f"got {value!r}"
+                f"static key '{key}' of preset '{preset.name}' must be {what}{since}, got {value!r}"
             )
     return out
 

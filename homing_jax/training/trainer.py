@@ -9,7 +9,8 @@ and a learner that follows the learner protocol (``learners/base.py``)::
     scores = trainer.evaluate(learner_state, hyper, key)   # greedy test episodes (the task's)
 
 One *iteration* is one move of all ``n_envs`` robots (``data = "env"``) or one draw from a fixed
-transition set (``data = "dataset"``, the DSOM paper's regime)::
+transition set (``data = "dataset"``, the DSOM paper's regime; a task with ``relabel(transition,
+hyper)`` re-judges each drawn transition's reward by its current hyper-parameters)::
 
     act (epsilon from the exploration schedule, or the learner's own) -> vmapped task.step
     -> replay add / fresh transitions -> frame stacks -> schedule -> learner updates
@@ -396,6 +397,7 @@ class Trainer:
         st = self.static
         key, k_draw, k_learn = jax.random.split(carry.key, 3)
         mask_fn = getattr(self.learner, "action_mask", None)
+        relabel = getattr(self.task, "relabel", None)
         allowed = None if mask_fn is None else mask_fn(carry.learner)
         replay_mode = self.learner.update_mode == "replay"
         per_update = st.batch_size if replay_mode else st.n_envs
@@ -404,6 +406,8 @@ class Trainer:
             k_d, k_u = jax.random.split(k)
             index = 0 if hyper.data is None else jnp.clip(hyper.data.index, 0, self.n_datasets - 1)
             batch = self.dataset.draw(k_d, per_update, None if replay_mode else allowed, index)
+            if callable(relabel):  # the task judges recorded transitions by its current hyper
+                batch = relabel(batch, hyper.task)
             if replay_mode:
                 new, m = self.learner.update(k_u, ls, batch, hyper.learner)
                 return new, {**_scalars(m), "_applied": jnp.float32(1.0), "_r": batch.reward}

@@ -1,0 +1,152 @@
+"""Reading trained runs back: their learners, ``init_from`` transfer, and greedy tests.
+
+* :func:`learner_of_run` -- the final learner of one run of a sweep's run directory;
+* :func:`with_init_from` -- a spec's ``init_from``: a model file (msgpack params, as
+  ``params_to_bytes`` writes) or an earlier run directory. From a run directory the model is
+  the final learner of config ``config`` (default: the best ``level`` of its summary) and seed
+  ``seed`` (default: that config's seed with the highest last primary metric). Every run of the
+  new sweep starts from those params (fresh optimiser and target); the learner needs
+  ``load_params``;
+* :func:`evaluate_sweep` -- ``homing-jax eval``: each run's final learner tested by the task's
+  protocol, optionally with overrides (another scene: a cross-room test).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+from flax import serialization
+
+from homing_jax.errors import UserError
+from homing_jax.io import checkpoint, results
+from homing_jax.training.batching import stack_inputs
+from homing_jax.training.loop import as_arrays
+from homing_jax.training.sweep_spec import parse_spec, plan
+
+
+def final_learners(run_dir: Path, group: int) -> dict[tuple[int, int], Path]:
+    """(config, seed) -> the learner file of its batch's last committed chunk."""
+    out = {}
+    for ckpt in sorted((Path(run_dir) / "ckpt").glob(f"g{group:03d}_b???.msgpack")):
+        extra = checkpoint.load_extra(ckpt)
+        learner = Path(run_dir) / "learner" / f"{ckpt.stem}_c{int(extra['chunk']):04d}.msgpack"
+        for c, s in extra["runs"]:
+            out[(int(c), int(s))] = learner
+    return out
+
+
+def _load_batch_learners(g, path: Path, spec) -> tuple[Any, list[tuple[int, int]], Any]:
+    runs = [tuple(int(x) for x in r) for r in checkpoint.load_extra(path)["runs"]]
+    keys, hyper = stack_inputs(g, runs, spec.seed)
+    tr = g.trainer
+    shape = jax.eval_shape(jax.vmap(lambda k, h: tr.learner_state(tr.init(k, h))), keys, hyper)
+    state, _ = checkpoint.load_tree(path, shape)
+    return state, runs, hyper
+
+
+def learner_of_run(run_dir: str | Path, config: int | None = None, seed: int | None = None):
+    """``(trainer, learner_state, (config, seed))`` of one finished run of ``run_dir``.
+
+    Raises:
+        UserError: not a run directory, or the config/seed is not in it.
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / "spec.toml").is_file():
+        raise UserError(f"init_from: {run_dir} is neither a model file nor a run directory")
+    res = results.SweepResults(run_dir, complete=False)
+    spec = parse_spec(res.spec)
+    if config is None:
+        rows = [r for r in res.summary if not r.get("diverged_seeds")] or res.summary
+        config = int(max(rows, key=lambda r: r["level"])["config_id"])
+    groups, _ = plan(spec)
+    g = next((g for g in groups if config in g.config_ids), None)
+    if g is None:
+        raise UserError(f"init_from: {run_dir} has no config {config}")
+    if seed is None:
+        seed = int(np.argmax(res.metrics[config][res.index["primary_metric"]][:, -1]))
+    files = final_learners(run_dir, g.index)
+    if (config, seed) not in files:
+        raise UserError(f"init_from: {run_dir} has no learner of config {config} seed {seed}")
+    state, runs, _ = _load_batch_learners(g, files[(config, seed)], spec)
+    i = runs.index((config, seed))
+    return g.trainer, jax.tree.map(lambda x: np.asarray(x)[i], state), (config, seed)
+
+
+def params_bytes(source: str | Path) -> bytes:
+    """The params of ``source`` (a model file or a run directory) as msgpack bytes."""
+    source = Path(source)
+    if source.is_file():
+        return source.read_bytes()
+    tr, state, _ = learner_of_run(source)
+    if not hasattr(tr.learner, "params"):
+        raise UserError(f"init_from: the learner of {source} exposes no params")
+    return serialization.to_bytes(tr.learner.params(state))
+
+
+def with_init_from(trainer: Any, source: str | Path) -> Any:
+    """A copy of ``trainer`` whose learners start from the params of ``source``.
+
+    Raises:
+        UserError: the learner cannot load params, or the saved params do not fit it.
+    """
+    if not hasattr(getattr(trainer, "learner", None), "load_params"):
+        raise UserError(f"init_from: {type(trainer).__name__}'s learner cannot load params")
+    new = copy.copy(trainer)
+    new._init_params = params_bytes(source)
+    try:  # fail now, before any compile, if the saved tree does not fit this learner
+        hyper = as_arrays(new.default_hyper())
+        jax.eval_shape(new.init_learner, jax.random.PRNGKey(0), hyper)
+    except ValueError as e:
+        raise UserError(f"init_from {source}: {e}") from None
+    return new
+
+
+def evaluate_sweep(
+    run_dir: str | Path, seed: int = 1, overrides: Mapping[str, Any] | None = None
+) -> list[dict[str, Any]] | None:
+    """Re-run ``trainer.evaluate(learner_state, hyper, key)`` on each run's final learner.
+
+    Args:
+        run_dir: a sweep's run directory.
+        seed: PRNG seed of the test episodes.
+        overrides: spec overrides for the test (e.g. ``{"scene": "room10_partitions",
+            "max_steps": 100}``: the trained models in a room they never saw).
+
+    Returns:
+        One row per config: metrics averaged over seeds, their per-seed values under
+        ``per_seed`` and min/max of each under ``<name>_min`` / ``<name>_max``; None when the
+        trainer offers no ``evaluate``.
+    """
+    run_dir = Path(run_dir)
+    spec = parse_spec(results.SweepResults(run_dir, complete=False).spec)
+    if overrides:
+        spec.overrides = {**spec.overrides, **dict(overrides)}
+    groups, _ = plan(spec)
+    if not callable(getattr(groups[0].trainer, "evaluate", None)):
+        return None
+    per_config: dict[int, list[dict[str, float]]] = {}
+    for g in groups:
+        tr = g.trainer
+        for path in sorted(set(final_learners(run_dir, g.index).values())):
+            state, runs, hyper = _load_batch_learners(g, path, spec)
+            base = jax.random.PRNGKey(seed)
+            ekeys = np.stack([np.asarray(jax.random.fold_in(base, c * spec.seeds + s))
+                              for c, s in runs])  # fmt: skip
+            out = jax.device_get(jax.jit(jax.vmap(tr.evaluate))(state, hyper, ekeys))
+            for i, (c, _) in enumerate(runs):
+                row = {k: float(np.mean(v[i])) for k, v in out.items() if np.ndim(v) == 1}
+                per_config.setdefault(c, []).append(row)
+    rows = []
+    for c, rs in sorted(per_config.items()):
+        row: dict[str, Any] = {"config_id": c}
+        for k in rs[0]:
+            vals = [r[k] for r in rs]
+            row.update({k: float(np.mean(vals)), f"{k}_min": min(vals), f"{k}_max": max(vals)})
+        row["per_seed"] = rs
+        rows.append(row)
+    return rows
