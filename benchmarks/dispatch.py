@@ -114,7 +114,7 @@ def main() -> None:
     p.add_argument("--every", type=int, default=10, help="N of async_get_every_N")
     p.add_argument("overrides", nargs="*", metavar="key=value")
     args = p.parse_args()
-    presets.register_preset("bench_bandit", sweep_bench.BanditTrainer, overwrite=True)
+    presets.register_preset("bench_bandit", sweep_bench.BanditTrainer, replace=True)
     spec = sweep_bench._spec(args, parse_assignments(args.overrides))
     jax.block_until_ready(jnp.zeros(8) + 1.0)
     init, donate, keep, keys, hyper = _setup(spec)

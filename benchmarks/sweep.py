@@ -6,7 +6,8 @@
 Two ways to train the same runs on the same devices and sharding:
 
 * ``launcher``: :func:`homing_jax.training.sweep.run_sweep` (metrics to host every chunk,
-  progress, full-carry checkpoints every ``--checkpoint-every`` chunks, results files);
+  progress, checkpoints every ``--checkpoint-every`` chunks -- default: the library's cadence,
+  the carry without its replay every chunk -- results files);
 * ``direct``: the bare ``jax.jit(vmap(run_chunk), donate)`` loop, waiting on the device only.
 
 ``overhead = launcher steady chunk time / direct steady chunk time - 1`` (compile excluded on
@@ -99,8 +100,11 @@ def _spec(args, overrides: dict) -> dict:
     key = args.axis or next((k for k in leaves if "lr" in k.split(".")[-1]), next(iter(leaves)))
     base = float(np.asarray(leaves[key]).mean()) or 1.0
     values = [float(v) for v in base * np.geomspace(0.5, 2.0, args.configs)]
-    return {"name": "bench", "preset": args.preset, "seeds": args.seeds, "overrides": overrides,
-            "checkpoint_every": args.checkpoint_every, "axes": {"grid": {key: values}}}  # fmt: skip
+    spec = {"name": "bench", "preset": args.preset, "seeds": args.seeds, "overrides": overrides,
+            "axes": {"grid": {key: values}}}  # fmt: skip
+    if args.checkpoint_every is not None:
+        spec["checkpoint_every"] = args.checkpoint_every
+    return spec
 
 
 def _direct(spec: dict, programs: dict) -> tuple[float, list[float]]:
@@ -134,11 +138,12 @@ def main() -> None:
     p.add_argument("--configs", type=int, default=8)
     p.add_argument("--seeds", type=int, default=4)
     p.add_argument("--axis", default=None, help="hyper key to vary (default: first *lr* leaf)")
-    p.add_argument("--checkpoint-every", type=int, default=1000)
+    p.add_argument("--checkpoint-every", type=int, default=None,
+                   help="chunks between checkpoints (default: the library's)")  # fmt: skip
     p.add_argument("--rounds", type=int, default=2, help="launcher/direct turns (>= 1)")
     p.add_argument("overrides", nargs="*", metavar="key=value")
     args = p.parse_args()
-    presets.register_preset("bench_bandit", BanditTrainer, overwrite=True)
+    presets.register_preset("bench_bandit", BanditTrainer, replace=True)
     spec = _spec(args, parse_assignments(args.overrides))
     launcher, host, dispatch, get, direct, programs = [], [], [], [], [], {}
     jax.block_until_ready(jnp.zeros(8) + 1.0)  # backend start-up is paid by neither side
@@ -177,7 +182,7 @@ def main() -> None:
         "benchmark": "sweep", "device": str(jax.devices()[0]), "n_devices": len(jax.devices()),
         "preset": args.preset, "overrides": args.overrides, "configs": args.configs,
         "seeds": args.seeds, "batch": n_runs, "chunks": n_steps,
-        "checkpoint_every": args.checkpoint_every, "rounds": args.rounds,
+        "checkpoint_every": sweep.parse_spec(spec).checkpoint_every, "rounds": args.rounds,
         "compile_plus_first_chunk_s": round(first_direct, 3),
         "launcher_total_s": round(total_s, 3),
         "direct_total_s": round(direct_total_s, 3),
