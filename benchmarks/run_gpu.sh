@@ -8,15 +8,24 @@
 #   bash benchmarks/run_gpu.sh partitions OUT_DIR  # fixed room10_partitions, lidar + pose MLP
 #   bash benchmarks/run_gpu.sh finetune OUT_DIR  # continue OUT_DIR/partitions_pose_nstep3 alone
 #   bash benchmarks/run_gpu.sh batch OUT_DIR     # the report's batch-size table, camera CNN, one GPU
+#   bash benchmarks/run_gpu.sh round3 OUT_DIR    # issues 19/14: DQN breakdown 1024/4096/16384,
+#        checkpoints at dqn_fast room8 1024 robots, DSOM-Q study (800 runs x 20k) through the
+#        launcher, DQN throughput 4096/16384 with learning: ~480 s of timeouts, one 10-min call
+#   bash benchmarks/run_gpu.sh round3-cpu OUT_DIR  # the same steps at tiny sizes (CPU dry run,
+#        ~5 min on 2 cores; uses .venv/bin/python when present, or $PY)
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
 set -u
 part=${1:?part}; out=${2:?out dir}
 mkdir -p "$out"
 export PYTHONUNBUFFERED=1
+PY=${PY:-python3}
+if [ "$part" = round3-cpu ] && [ "$PY" = python3 ] && [ -x .venv/bin/python ]; then
+  PY=.venv/bin/python
+fi
 run() {  # run NAME TIMEOUT_S ARGS...
   local name=$1 t=$2; shift 2
   echo "== $name: $*" >&2
-  timeout "$t" python3 "$@" > "$out/$name.json" 2> "$out/$name.log"
+  timeout "$t" "$PY" "$@" > "$out/$name.json" 2> "$out/$name.log"
   echo "== $name rc=$?" >&2
   tail -c 3000 "$out/$name.json"
 }
@@ -88,6 +97,26 @@ case $part in
     tail -n 12 "$out/batch.log"
     python3 train/plot_batch_size.py "$out/dqn_batch_size_gpu" --out "$out" \
       --device "1x $(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)"
+    ;;
+  round3|round3-cpu)  # 4 steps, 8 files back (json + log each); most wanted first
+    if [ "$part" = round3 ]; then  # one H100: timeouts 200 + 40 + 130 + 120 = 490 s
+      T=(200 40 130 120)
+      BD=(--n-envs 1024 4096 16384 --steps-per-chunk 10 --chunks 3 --repeats 5 --calls 3)
+      ST=(--seeds 100)
+      CK=(--n-envs 1024 --n-chunks 8 --repeats 3 --replay-repeats 1 --rounds 2)
+      TP=(--n-envs 4096 16384 --chunks 3)
+    else  # CPU dry run: every step at tiny sizes (same code paths, report's CNN included)
+      T=(400 120 400 400)
+      BD=(--n-envs 4 --batch-sizes 16 --steps-per-chunk 4 --chunks 1 --repeats 1 --calls 1)
+      ST=(--seeds 2 --n-iterations 200 --eval-every 100)
+      CK=(--n-envs 4 --replay-size 800 --steps-per-chunk 4 --n-chunks 3 --batch-size 16
+        --learning-starts 16 --repeats 1 --rounds 1)
+      TP=(--obs lidar --network mlp --n-envs 4 --batch-sizes 16 --steps-per-chunk 4 --chunks 1)
+    fi
+    run dqn_breakdown "${T[0]}" benchmarks/dqn.py --breakdown "${BD[@]}"
+    run dsom_q_study "${T[1]}" benchmarks/dsom_q.py --study "${ST[@]}"
+    run checkpoint "${T[2]}" benchmarks/checkpoint.py "${CK[@]}"
+    run dqn "${T[3]}" benchmarks/dqn.py "${TP[@]}"
     ;;
   study)
     echo "== study" >&2
