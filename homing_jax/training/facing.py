@@ -16,14 +16,14 @@ perception table (:class:`FacingPaperEval`: 42 start angles, at most 12 moves, t
 and ``eval/success_unique``. The learner is ``"dsom_q"`` (the paper's) or any registered one,
 e.g. ``"dqn"`` with an MLP on the retina.
 
-Scenarios are hyper-parameters (so a sweep vmaps over them): 3 actions is ``n_b = inf``, 5
+Scenarios are hyper-parameters (so a sweep vmaps over them): 3 actions is ``n_b = 1e30`` (never), 5
 actions ``n_b = 0`` (grown at init, ``eps_l_after = eps_l``), developmental ``n_b = N_B`` with
 ``eps_l -> eps_l_after``; see :func:`scenario_hyper`.
 """
 
 from __future__ import annotations
 
-import math
+import inspect
 from typing import Any
 
 import jax
@@ -42,6 +42,7 @@ from homing_jax.training.trainer import Trainer, TrainHyper, TrainStatic, stacke
 
 Array = jax.Array
 REGIMES = ("fixed", "online")
+NEVER = 1e30  # an n_b no run reaches: 3 actions throughout (finite, as every override must be)
 SIMS = ("table", "mjx")
 
 
@@ -95,7 +96,7 @@ def scenario_hyper(
         eps_l_after: learning rate after growth (``"dev"`` only; default ``eps_l``).
         n_b: growth iteration of ``"dev"``.
     """
-    nb = {"3": math.inf, "5": 0.0, "dev": n_b}
+    nb = {"3": NEVER, "5": 0.0, "dev": n_b}
     if scenario not in nb:
         raise KeyError(f"unknown scenario {scenario!r}; known: {', '.join(nb)}")
     after = eps_l if (scenario != "dev" or eps_l_after is None) else eps_l_after
@@ -186,6 +187,8 @@ def build_facing(
         task, agent, static, dataset=dataset, evaluator=evaluator, primary_metric="eval/success"
     )
     trainer.calibration = cal
+    # the static keys a preset built on this function takes (`homing-jax show`, overrides)
+    trainer.static_keys = set(inspect.signature(build_facing).parameters) - {"learner_static"}
     return trainer
 
 

@@ -166,7 +166,9 @@ def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
     keys = {p.name for p in params if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
     var_kw = any(p.kind == p.VAR_KEYWORD for p in params)
     static = getattr(trainer, "config", None) or getattr(trainer, "static", None)
-    if var_kw and dataclasses.is_dataclass(static):
+    if var_kw and getattr(trainer, "static_keys", None):
+        keys |= set(trainer.static_keys)
+    elif var_kw and dataclasses.is_dataclass(static):
         keys |= {f.name for f in dataclasses.fields(static)}
     return keys, var_kw
 

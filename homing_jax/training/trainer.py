@@ -202,7 +202,7 @@ class Trainer:
             exploration=None if self.static.exploration is None else ex.ExplorationHyper(),
             task=self.task.default_hyper(),
             eval=ev() if callable(ev) else None,
-            data=DataHyper() if self.dataset is not None and self.n_datasets > 1 else None,
+            data=DataHyper() if self.dataset is not None else None,
         )
 
     def learner_state(self, carry: TrainCarry) -> Any:
