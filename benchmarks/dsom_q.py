@@ -140,6 +140,9 @@ def bench_study(seeds: int, regime: str, n_iterations: int, eval_every: int) -> 
             runs * eval_every * len(steady) / steady_s, 1
         ) if steady_s > 0 else None,
         "eval_success_level": {k: round(float(v), 4) for k, v in levels.items()},
+        # homing_jax.sweep turns on the persistent compile cache (HOMING_JAX_NO_CACHE=1: off);
+        # a rerun then loads the program instead of compiling it
+        "compile_cache": jax.config.jax_compilation_cache_dir or None,
     }  # fmt: skip
 
 

@@ -99,6 +99,7 @@ case $part in
       --device "1x $(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)"
     ;;
   round3|round3-cpu)  # 4 steps, 8 files back (json + log each); most wanted first
+    export HOMING_JAX_NO_CACHE=1  # cold compiles: the figures of a first run
     if [ "$part" = round3 ]; then  # one H100: timeouts 200 + 40 + 130 + 120 = 490 s
       T=(200 40 130 120)
       BD=(--n-envs 1024 4096 16384 --steps-per-chunk 10 --chunks 3 --repeats 5 --calls 3)
