@@ -265,8 +265,36 @@ class RunStore:
         """Learner state of the batch's real (unpadded) runs after ``chunk`` chunks."""
         if self.writer:
             state = jax.tree.map(lambda x: x[: len(runs)], state)
-            path = self.root / "learner" / f"g{g:03d}_b{b:03d}_c{chunk:04d}.msgpack"
+            path = self._learner_file(g, b, chunk)
             checkpoint.save_tree(path, state, {"chunk": chunk, "runs": [list(r) for r in runs]})
+
+    def _learner_file(self, g: int, b: int, chunk: int) -> Path:
+        return self.root / "learner" / f"g{g:03d}_b{b:03d}_c{chunk:04d}.msgpack"
+
+    def load_learner(self, g: int, b: int, chunk: int, template: Any) -> Any:
+        """The learner states saved after ``chunk``, padded back to the template's lanes (pad
+        lanes repeat the batch's last real run, as its inputs do)."""
+        path = self._learner_file(g, b, chunk)
+        n_real = len(checkpoint.load_extra(path)["runs"])
+        sliced = jax.tree.map(
+            lambda t: jax.ShapeDtypeStruct((n_real, *t.shape[1:]), t.dtype), template
+        )
+        state, _ = checkpoint.load_tree(path, sliced)
+
+        def pad(x, t):
+            x = np.asarray(x)
+            extra = t.shape[0] - x.shape[0]
+            return np.concatenate([x, np.repeat(x[-1:], extra, axis=0)]) if extra else x
+
+        return jax.tree.map(pad, state, template)
+
+    def prune_learners(self, g: int, b: int, keep: int) -> None:
+        """Delete batch ``b``'s learner files other than chunk ``keep``'s."""
+        if not self.writer:
+            return
+        for path in (self.root / "learner").glob(f"g{g:03d}_b{b:03d}_c*.msgpack"):
+            if path != self._learner_file(g, b, keep):
+                path.unlink(missing_ok=True)
 
     def _group_metrics(self, g: int) -> tuple[list[list[int]], dict[str, np.ndarray]]:
         runs, parts = [], []

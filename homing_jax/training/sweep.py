@@ -275,15 +275,27 @@ def split_carry(carry: Any) -> tuple[Any, Any]:
     return carry.replace(replay=None), bulk
 
 
+def _without_learner(core: Any) -> Any | None:
+    # The learner is saved in its own file (what `eval` and `init_from` read): the batch
+    # checkpoint leaves it out rather than writing it twice. Carries without a `learner`
+    # field are saved whole.
+    if getattr(core, "learner", None) is None or not hasattr(core, "replace"):
+        return None
+    return core.replace(learner=None)
+
+
 def _checkpoint(store, g: Group, b: int, chunk: int, carry, metrics, runs, with_bulk: bool):
     """Write one chunk's files as a unit: bulk (if due), learner, then the batch checkpoint,
-    whose ``chunk`` commits them (a kill before it leaves the previous unit in force)."""
+    whose ``chunk`` commits them (a kill before it leaves the previous unit in force); then
+    drop the batch's older learner files, so disk use stays bounded."""
     core, bulk = split_carry(carry)
     if bulk is not None and with_bulk:
         store.save_bulk(g.index, b, _get(bulk), chunk)
     host = _get(core)
     store.save_learner(g.index, b, chunk, g.trainer.learner_state(host), runs)
-    store.save_batch(g.index, b, host, metrics, chunk, runs)
+    rest = _without_learner(host)
+    store.save_batch(g.index, b, host if rest is None else rest, metrics, chunk, runs)
+    store.prune_learners(g.index, b, keep=chunk)
 
 
 def _restore(store, g: Group, b: int, template: Any, quiet: bool) -> tuple[Any, dict]:
@@ -291,10 +303,15 @@ def _restore(store, g: Group, b: int, template: Any, quiet: bool) -> tuple[Any, 
     restored (then the resume is bit-identical); otherwise the replay restarts empty (zeros are
     an empty ring) and is refilled by the next ``learning_starts`` transitions."""
     core_t, bulk_t = split_carry(template)
-    core, metrics = store.load_batch(g.index, b, core_t)
+    rest_t = _without_learner(core_t)
+    chunk = store.chunks_done(g.index, b)
+    if rest_t is None:
+        core, metrics = store.load_batch(g.index, b, core_t)
+    else:
+        rest, metrics = store.load_batch(g.index, b, rest_t)
+        core = rest.replace(learner=store.load_learner(g.index, b, chunk, core_t.learner))
     if bulk_t is None:
         return core, metrics
-    chunk = store.chunks_done(g.index, b)
     bulk = store.load_bulk(g.index, b, bulk_t, chunk)
     if bulk is None:
         bulk = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), bulk_t)
