@@ -127,3 +127,18 @@ case $part in
     tail -n 8 "$out/study.log"
     ;;
 esac
+case $part in
+  specs1)  # the DSOM study and the report's room8 task (camera_lidar CNN, 4 seeds) as sweeps
+    R=/tmp/runs; mkdir -p $R
+    echo "== facing_study" >&2
+    timeout 150 python3 -m homing_jax.cli sweep train/facing_study.toml --out $R/facing_study \
+      > "$out/facing_study.log" 2>&1; echo "facing rc=$?" >&2; tail -n 3 "$out/facing_study.log"
+    echo "== dqn_room8_camera" >&2
+    timeout 380 python3 -m homing_jax.cli sweep train/dqn_room8_camera.toml \
+      --out $R/dqn_room8_camera > "$out/dqn_room8.log" 2>&1; echo "dqn rc=$?" >&2
+    tail -n 8 "$out/dqn_room8.log"
+    python3 -c "from homing_jax.training.runs import params_bytes as p; import sys; \
+open(sys.argv[2], 'wb').write(p(sys.argv[1]))" $R/dqn_room8_camera "$out/room8_camera_best.msgpack"
+    tar czf "$out/runs1.tgz" -C $R --exclude=ckpt --exclude=learner facing_study dqn_room8_camera
+    ;;
+esac
