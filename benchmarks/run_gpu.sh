@@ -3,11 +3,9 @@
 #   bash benchmarks/run_gpu.sh sensors OUT_DIR   # render + DSOM-Q
 #   bash benchmarks/run_gpu.sh dqn OUT_DIR       # DQN throughput + time to 95 % in room8
 #   bash benchmarks/run_gpu.sh all OUT_DIR       # both, trimmed to one call
-#   bash benchmarks/run_gpu.sh study OUT_DIR     # the procedural-room DQN study (train/run_dqn_gpu.py)
 #   bash benchmarks/run_gpu.sh packed OUT_DIR    # render with the previous paths (A/B) + launcher, both studies
-#   bash benchmarks/run_gpu.sh partitions OUT_DIR  # fixed room10_partitions, lidar + pose MLP
-#   bash benchmarks/run_gpu.sh finetune OUT_DIR  # continue OUT_DIR/partitions_pose_nstep3 alone
 #   bash benchmarks/run_gpu.sh batch OUT_DIR     # the report's batch-size table, camera CNN, one GPU
+#   bash benchmarks/run_gpu.sh specs1 OUT_DIR    # the DSOM study + room8 camera DQN sweeps (specs)
 #   bash benchmarks/run_gpu.sh round3 OUT_DIR    # issues 19/14: DQN breakdown 1024/4096/16384,
 #        checkpoints at dqn_fast room8 1024 robots, DSOM-Q study (800 runs x 20k) through the
 #        launcher, DQN throughput 4096/16384 with learning: ~480 s of timeouts, one 10-min call
@@ -61,35 +59,6 @@ case $part in
     run sweep_dqn 170 benchmarks/sweep.py --preset dqn_fast --configs 2 --seeds 2 --rounds 1 \
       n_envs=256 n_chunks=8 obs=lidar network=mlp
     ;;
-  partitions)  # three runs side by side: the recorded settings, 3-step returns, Polyak targets
-    echo "== partitions" >&2
-    P="--stages partitions --obs lidar_pose --n-envs 1024 --updates-per-step 4 --batch-size 1024
-      --budget-s 600 --total-s 500 --reserve-s 90 --eval-every 6 --set dqn.gamma=0.99
-      --set adaptive_lr=false --set replay_size=2000000"
-    export XLA_PYTHON_CLIENT_MEM_FRACTION=0.3
-    timeout 560 python3 train/run_dqn_gpu.py $P --set dqn.lr=3e-4 \
-      --set 'network_kwargs={"hidden_sizes":[256,256]}' \
-      --out "$out/partitions_pose" > "$out/partitions.log" 2>&1 &
-    timeout 560 python3 train/run_dqn_gpu.py $P --set dqn.lr=3e-4 --set n_step=3 \
-      --set 'network_kwargs={"hidden_sizes":[256,256]}' \
-      --out "$out/partitions_pose_nstep3" > "$out/partitions_nstep3.log" 2>&1 &
-    timeout 560 python3 train/run_dqn_gpu.py $P --set dqn.lr=1e-4 --set target_update=polyak \
-      --set dqn.tau=0.005 --set 'network_kwargs={"hidden_sizes":[256,256]}' \
-      --out "$out/partitions_pose_polyak" > "$out/partitions_polyak.log" 2>&1 &
-    wait
-    tail -n 4 "$out/partitions.log" "$out/partitions_nstep3.log" "$out/partitions_polyak.log"
-    ;;
-  finetune)  # the 3-step-return model of 'partitions', trained on alone: lr 1e-4, eps .1 -> .02
-    echo "== finetune" >&2
-    timeout 560 python3 train/run_dqn_gpu.py --stages partitions --obs lidar_pose --n-envs 1024 \
-      --updates-per-step 4 --batch-size 1024 --budget-s 600 --total-s 450 --reserve-s 95 \
-      --eval-every 10 --set dqn.gamma=0.99 --set adaptive_lr=false --set replay_size=2000000 \
-      --set dqn.lr=1e-4 --set n_step=3 --set 'network_kwargs={"hidden_sizes":[256,256]}' \
-      --set init_params_path="$out/partitions_pose_nstep3/partitions_params.msgpack" \
-      --set exploration.eps_start=0.1 --set exploration.eps_end=0.02 \
-      --out "$out/partitions_finetune" > "$out/finetune.log" 2>&1
-    tail -n 5 "$out/finetune.log"
-    ;;
   batch)
     echo "== batch-size sweep" >&2
     timeout -s INT 480 python3 -m homing_jax.cli sweep train/sweeps/dqn_batch_size_gpu.toml \
@@ -118,13 +87,6 @@ case $part in
     run dsom_q_study "${T[1]}" benchmarks/dsom_q.py --study "${ST[@]}"
     run checkpoint "${T[2]}" benchmarks/checkpoint.py "${CK[@]}"
     run dqn "${T[3]}" benchmarks/dqn.py "${TP[@]}"
-    ;;
-  study)
-    echo "== study" >&2
-    timeout 560 python3 train/run_dqn_gpu.py --stages layouts --obs lidar --n-envs 1024 \
-      --updates-per-step 4 --target 1.01 --budget-s 380 --total-s 550 --out "$out/layouts" \
-      > "$out/study.log" 2>&1
-    tail -n 8 "$out/study.log"
     ;;
 esac
 case $part in

@@ -1,4 +1,5 @@
-"""The committed DQN model still homes: the 97/100 room10_partitions model, tested on CPU."""
+"""The committed DQN model still homes: the 97/100 room10_partitions model (privileged: lidar +
+true target bearing + true pose), tested on CPU."""
 
 from pathlib import Path
 
@@ -12,8 +13,8 @@ MODEL = Path(__file__).resolve().parent.parent / "train" / "models"
 
 
 def test_partitions_pose_model_reaches_90_percent():
-    # the final test of train/run_dqn_gpu.py (same key, 100 episodes of 100 moves); the GPU
-    # run that trained it measured 0.97, and the same test on CPU gives 0.97 too
+    # the final test of the GPU run that trained it (same key, 100 episodes of 100 moves): it
+    # measured 0.97 there, and the same test on CPU gives 0.97 too
     overrides = {
         "scene": "room10_partitions", "obs": "lidar_pose", "network": "mlp", "stack": 1,
         "n_envs": 1, "replay_size": 1000, "network_kwargs": {"hidden_sizes": [256, 256]},
