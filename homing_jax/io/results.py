@@ -149,6 +149,8 @@ def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], me
         ax.fill_between(x, mu - sd, mu + sd, color=line.get_color(), alpha=0.2, lw=0)
     ax.set_xlabel("iteration")
     ax.set_ylabel(metric)
+    n_seeds = max((y.shape[0] for _, _, y in curves), default=0)
+    ax.set_title(f"line: mean over {n_seeds} seeds; band: mean +- 1 std over seeds", fontsize=9)
     ax.grid(alpha=0.3)
     if curves:
         ax.legend(fontsize=7, loc="best")
@@ -196,6 +198,14 @@ def check_run_dir(out: str | Path, resume: bool, flag: str = "") -> Path:
     if not resume and has_run:
         raise UserError(f"{out} already holds a sweep; resume it or choose another directory")
     return out
+
+
+TABLE_LEGEND = (
+    "level: mean over seeds of the last 25 % of the primary metric; speed: iterations until the "
+    "seed-mean curve is 90 % of the way to its level; stability_within: mean over seeds of the "
+    "std of those late values; stability_across: std over seeds of the per-seed levels; "
+    "diverged_seeds: seeds left out for NaN/inf."
+)
 
 
 class RunStore:
@@ -460,10 +470,12 @@ class SweepResults:
                 self._summary = rows
         return self._summary
 
-    def table(self) -> str:
-        """The summary as a text table (swept keys and statistics)."""
+    def table(self, legend: bool = True) -> str:
+        """The summary as a text table (swept keys and statistics), with a legend of the
+        columns below it unless ``legend`` is False."""
         stats = ["level", "speed", "stability_within", "stability_across", "diverged_seeds"]
-        return format_table(self.summary, ["config_id", *self.varying_keys, *stats])
+        text = format_table(self.summary, ["config_id", *self.varying_keys, *stats])
+        return text + ("\n" + TABLE_LEGEND if legend else "")
 
     def to_dataframe(self):
         """The summary as a ``pandas.DataFrame`` (needs pandas, an optional dependency)."""

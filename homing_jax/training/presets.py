@@ -185,10 +185,21 @@ def split_overrides(
     static_known, open_ended = static_keys(preset, trainer)
     static, hyper = {}, {}
     for key, value in overrides.items():
+        head, _, rest = key.partition(".")
         if key in hyper_known:
             hyper[key] = value
         elif key in static_known or (open_ended and "." not in key):
             static[key] = value
+        elif rest and key not in hyper_known and (head in static_known or open_ended):
+            # a TOML table value of a static key (network_kwargs = {hidden_sizes = [..]}),
+            # flattened by the spec reader: nest it back
+            node = static.setdefault(head, {})
+            if not isinstance(node, dict):
+                raise KeyError(f"override '{key}': '{head}' is set both as a value and a table")
+            *parents, leaf = rest.split(".")
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = value
         else:
             raise KeyError(
                 f"unknown override key '{key}' for preset '{preset.name}'; "
