@@ -98,7 +98,7 @@ def check_out(out: str | Path, resume: bool) -> Path:
     """Check a run directory before anything is planned (see ``io.results.check_run_dir``)."""
     from homing_jax.io.results import check_run_dir
 
-    return check_run_dir(out, resume, flag="--out ")
+    return check_run_dir(out, resume, cli=True)
 
 
 def _confirm_groups(spec, yes: bool):

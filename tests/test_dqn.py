@@ -164,14 +164,15 @@ def test_vmapped_seeds_differ_and_batched_act():
     assert len({k.tobytes() for k in kernels}) == 4
     state = PROBE.init(jax.random.key(9), _hyper())
     obs = jnp.asarray(np.random.default_rng(1).normal(size=(64, 2)), jnp.float32)
-    act = jax.jit(PROBE.act, static_argnums=4)
+    act = jax.jit(PROBE.act)
     eps = jnp.where(jnp.arange(64) < 32, 0.0, 1.0)  # per-row epsilon
-    a = np.asarray(act(jax.random.key(0), state, obs, _hyper(), True, eps))
-    greedy = np.asarray(act(jax.random.key(0), state, obs, _hyper(), False))
+    a = np.asarray(act(jax.random.key(0), state, obs, _hyper(), eps))
+    greedy = np.asarray(act(jax.random.key(0), state, obs, _hyper(), jnp.zeros(64)))
+    np.testing.assert_array_equal(greedy, np.asarray(PROBE.greedy(state, obs)))
     assert a.shape == (64,) and a.dtype == np.int32
     np.testing.assert_array_equal(a[:32], greedy[:32])
     assert not np.array_equal(a[32:], greedy[32:])
-    other = np.asarray(act(jax.random.key(1), state, obs, _hyper(), True, eps))
+    other = np.asarray(act(jax.random.key(1), state, obs, _hyper(), eps))
     assert not np.array_equal(other[32:], a[32:]), "different keys, different random actions"
 
 

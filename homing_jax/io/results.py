@@ -182,21 +182,27 @@ def preload_plotting() -> threading.Thread:
 # ----------------------------------------------------------------------------- the store
 
 
-def check_run_dir(out: str | Path, resume: bool, flag: str = "") -> Path:
+def check_run_dir(out: str | Path, resume: bool, cli: bool = False) -> Path:
     """Check a run directory before anything is planned, traced or written.
+
+    Args:
+        out: the run directory.
+        resume: the caller asks to continue the run in ``out``.
+        cli: word the messages with the command line's flags (else the API's arguments).
 
     Raises:
         UserError: ``out`` is a file; ``resume`` without a run in ``out``; a run already in
             ``out`` without ``resume``.
     """
     out = Path(out)
+    flag, res, other = ("--out ", "--resume", "--out") if cli else ("", "resume=True", "out")
     if out.exists() and not out.is_dir():
-        raise UserError(f"{flag}{out} is a file; expected a run directory (new, or to resume)")
+        raise UserError(f"{flag}{out} is a file; expected a run directory (new, or to {res})")
     has_run = (out / "spec.toml").exists()
     if resume and not has_run:
-        raise UserError(f"nothing to resume in {out} (no spec.toml); start it without resume")
+        raise UserError(f"nothing to resume in {out} (no spec.toml); drop {res} to start it")
     if not resume and has_run:
-        raise UserError(f"{out} already holds a sweep; resume it or choose another directory")
+        raise UserError(f"{out} already holds a sweep; pass {res} or another {other}")
     return out
 
 

@@ -206,6 +206,7 @@ def report_lidar(n_beams: int = 84) -> LidarStatic:
 # modes that scan the lidar without the camera (HomingTask builds its own lidar for them)
 LIDAR_MODES = ("lidar", "lidar_pose")
 
+
 @dataclasses.dataclass(frozen=True)
 class ObservationMode:
     """A homing observation mode.

@@ -46,6 +46,7 @@ def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
     hyper = {"learner.gamma": 0.975, "exploration.eps_start": 0.5, "exploration.eps_end": 0.05}
     return _build(hyper, n_episodes, n_envs=n_envs, **kw)
 
+
 def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
     """Table 2 retrain (room10_partitions): gamma .99, eps .1->.01, replay 1e5, batch 64."""
     kw = {**_REPORT_CNN, "scene": "room10_partitions", "max_steps": 100,
@@ -54,6 +55,7 @@ def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
           "double_dqn": False, "max_grad_norm": None, **kw}  # fmt: skip
     hyper = {"learner.gamma": 0.99, "exploration.eps_start": 0.1, "exploration.eps_end": 0.01}
     return _build(hyper, n_episodes, n_envs=n_envs, **kw)
+
 
 def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **kw):
     """Section 2.2.2.1 (room8): gamma .99, eps 1->.05, 100 episodes, batch size varied."""
@@ -64,6 +66,7 @@ def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **
     hyper = {"learner.gamma": 0.99, "exploration.eps_start": 1.0, "exploration.eps_end": 0.05}
     return _build(hyper, n_episodes, batch_size=batch_size, n_envs=n_envs, **kw)
 
+
 def fast(scene: str = "room8", n_envs: int = 1024, n_episodes: int = 20_000, **kw):
     """GPU-scale: many robots, double DQN, clipped grads, k updates per step."""
     kw = {**_REPORT_CNN, "max_steps": 60 if scene == "room8" else 100,
@@ -72,6 +75,7 @@ def fast(scene: str = "room8", n_envs: int = 1024, n_episodes: int = 20_000, **k
     hyper = {"learner.gamma": 0.975, "learner.target_period": 500, "exploration.eps_start": 1.0,
              "exploration.eps_end": 0.02}  # fmt: skip
     return _build(hyper, n_episodes, scene=scene, n_envs=n_envs, **kw)
+
 
 def generic(n_episodes: int = 100, **kw):
     """DQN homing from DQNHomingStatic fields (exploration flattened), report hyper."""
