@@ -1,0 +1,116 @@
+"""Static config, traced hyper-parameters and carry of the generic trainer (``trainer.py``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+from flax import struct
+
+from homing_jax.learners import exploration as ex
+
+Array = jax.Array
+
+DATA_SOURCES = ("env", "dataset")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainStatic:
+    """Static config of a training program (changing a field recompiles).
+
+    Attributes:
+        n_envs: robots acting in parallel (``data="env"``), or transitions drawn per iteration
+            (``data="dataset"``).
+        steps_per_chunk: iterations per ``run_chunk``; n_chunks: chunks in the run.
+        stack: 0 feeds the raw observation; k >= 1 the last k frames on a trailing axis.
+        data: ``"env"`` (robots act in the task) or ``"dataset"`` (a fixed transition set).
+        replay_size: transitions kept in total, split over the robots (replay learners).
+        batch_size: transitions per replay update; n_step: steps per replay transition.
+        updates_per_step: learner updates per iteration.
+        learning_starts: transitions stored before replay updates begin.
+        exploration: the report's epsilon strategy and schedule, or None for the learner's
+            own exploration rate.
+        adaptive_lr: set the learner's ``lr`` from the schedule's collision/success counts.
+        stop_at_budget: stop learning once ``exploration.n_episodes`` episodes are counted.
+        layouts: per-robot procedural layouts (a ``tasks.layouts.LayoutStatic``), or None.
+        eval_episodes: test episodes of ``evaluate`` (tasks with a fixed protocol ignore it).
+        eval_in_chunk: end every chunk with one evaluation (``eval/<name>`` metrics).
+        scan_unroll: iterations per step of the chunk's ``lax.scan`` (same updates, same
+            order; larger values fuse tiny kernels on a GPU at the price of compile time).
+        name: run name.
+    """
+
+    n_envs: int = 1
+    steps_per_chunk: int = 100
+    n_chunks: int = 10
+    stack: int = 0
+    data: str = "env"
+    replay_size: int = 10_000
+    batch_size: int = 32
+    n_step: int = 1
+    updates_per_step: int = 1
+    learning_starts: int = 1000
+    exploration: ex.ExplorationStatic | None = None
+    adaptive_lr: bool = False
+    stop_at_budget: bool = False
+    layouts: Any = None
+    eval_episodes: int = 100
+    eval_in_chunk: bool = False
+    scan_unroll: int = 1
+    name: str = "run"
+
+    def __post_init__(self) -> None:
+        ints = ("n_envs", "steps_per_chunk", "n_chunks", "batch_size", "n_step", "scan_unroll")
+        for f in ints:
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{f} must be an integer >= 1, got {v!r}")
+        for f in ("stack", "updates_per_step", "learning_starts", "replay_size"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"{f} must be an integer >= 0, got {v!r}")
+        if self.data not in DATA_SOURCES:
+            raise ValueError(f"data must be one of {DATA_SOURCES}, got {self.data!r}")
+        if self.stop_at_budget and self.exploration is None:
+            raise ValueError("stop_at_budget needs an exploration schedule (its n_episodes)")
+
+
+@struct.dataclass
+class TrainHyper:
+    """Traced hyper-parameters: the learner's, the exploration schedule's, the task's, the
+    evaluator's and the fixed data set's choice (None where a part is absent)."""
+
+    learner: Any = None
+    exploration: Any = None
+    task: Any = None
+    eval: Any = None
+    data: Any = None
+
+
+@struct.dataclass
+class TrainCarry:
+    """Full training state of one run (donated between chunks).
+
+    ``replay`` is the part that checkpoints may leave out (see ``training/sweep.py``).
+    """
+
+    key: Array
+    learner: Any
+    iteration: Array  # int32, iterations done
+    totals: Array  # float32 [4]: env_steps, episodes, successes, updates
+    lr: Array
+    env_state: Any = None  # [n] task states (data="env")
+    obs: Any = None  # [n, ...] what the learner acts on (stacked when stack >= 1)
+    frame: Any = None  # [n, ...] newest raw observation (replay)
+    explore: Any = None  # ex.ExplorationState [n], or None
+    counted: Array | None = None  # int32, episodes counted by the schedule (all robots)
+    layout: Any = None  # per-robot layout fields, or None
+    replay: Any = None  # rp.ReplayState, or None
+
+
+@struct.dataclass
+class DataHyper:
+    """Traced choice of the fixed data set (when the trainer holds several)."""
+
+    index: Any = 0
