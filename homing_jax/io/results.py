@@ -146,7 +146,9 @@ def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], me
             continue
         mu, sd = y.mean(0), y.std(0)
         line = ax.plot(x, mu, lw=1.5, label=label if i < 12 else None)[0]
-        ax.fill_between(x, mu - sd, mu + sd, color=line.get_color(), alpha=0.2, lw=0)
+        # the band never leaves the values seen (a rate's band stays within [0, 1])
+        lo, hi = np.clip(mu - sd, y.min(), y.max()), np.clip(mu + sd, y.min(), y.max())
+        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
     ax.set_xlabel("iteration")
     ax.set_ylabel(metric)
     n_seeds = max((y.shape[0] for _, _, y in curves), default=0)
