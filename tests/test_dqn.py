@@ -6,6 +6,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 from homing_jax.learners.base import NStepTransition, Transition
@@ -143,7 +144,59 @@ def test_traced_lr_no_recompile_and_target_updates():
     s2, _ = update(jax.random.key(0), s1, batch, _hyper(lr=1e-3, target_period=2))
     assert jax.tree.all(jax.tree.map(jnp.array_equal, s2.target_params, s2.params))
     reset = PROBE.reset_optimizer(s2)
-    assert all(float(jnp.abs(x).sum()) == 0 for x in jax.tree.leaves(reset.opt_state))
+    moments = (reset.opt_state.count, reset.opt_state.inner_state)
+    assert all(float(jnp.abs(x).sum()) == 0 for x in jax.tree.leaves(moments))
+
+
+def _reference_adam_run(learner, state, batch, hyper, tx, n):
+    """``n`` DQN steps written out with a plain optax optimiser ``tx`` (the reference)."""
+    from homing_jax.learners.dqn import _loss
+
+    opt = tx.init(state.params)
+    params, target = state.params, state.target_params
+    for i in range(1, n + 1):
+        y = compute_targets(learner.static, params, target, batch, hyper.gamma)
+        grads = jax.grad(lambda p: _loss(learner.static, p, batch, y, hyper)[0])(params)
+        updates, opt = tx.update(grads, opt, params)
+        params = optax.apply_updates(params, updates)
+        if i % int(hyper.target_period) == 0:
+            target = params
+    return params
+
+
+@pytest.mark.parametrize("clip", [None, 0.5])
+def test_injected_lr_matches_plain_optax_adam(clip):
+    # The traced learning rate goes through optax.inject_hyperparams: for a fixed lr the
+    # trajectory is that of optax.adam(lr) (with the same clip before it).
+    learner = DQN(DQNStatic(obs_shape=(2,), num_actions=3, max_grad_norm=clip, **MLP))
+    batch = _batch([S0, S1, S0], [0, 1, 2], [1.0, 0.0, -1.0], [S1, S1, S0], [True, False, False])
+    hyper = _hyper(lr=3e-3, target_period=7, huber_delta=1.0)
+    state = learner.init(jax.random.key(11), hyper)
+    update = jax.jit(learner.update)
+    s = state
+    for _ in range(30):
+        s, _ = update(jax.random.key(0), s, batch, hyper)
+    adam = optax.adam(3e-3)
+    tx = adam if clip is None else optax.chain(optax.clip_by_global_norm(clip), adam)
+    want = _reference_adam_run(learner, state, batch, hyper, tx, 30)
+    for a, b in zip(jax.tree.leaves(s.params), jax.tree.leaves(want), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-6, rtol=0)
+    assert float(s.opt_state.hyperparams["learning_rate"]) == pytest.approx(3e-3)
+
+
+def test_vmapped_lr_sweep_matches_single_runs():
+    batch = _batch([S0, S1], [0, 1], [1.0, 0.0], [S1, S1], [True, False])
+    lrs = jnp.asarray([1e-3, 1e-2], jnp.float32)
+    state = PROBE.init(jax.random.key(12), _hyper())
+
+    def run(lr):
+        return _train(state, batch, _hyper().replace(lr=lr))[0].params
+
+    swept = jax.vmap(run)(lrs)
+    for i, lr in enumerate(lrs):
+        one = run(lr)
+        for a, b in zip(jax.tree.leaves(swept), jax.tree.leaves(one), strict=True):
+            np.testing.assert_allclose(a[i], b, atol=1e-6, rtol=0)
 
 
 def test_polyak_target_update():

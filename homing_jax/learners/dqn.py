@@ -4,8 +4,9 @@ Targets are ``r + gamma * (1 - terminated) * Q_target(s', a*)`` with ``a* = argm
 (or ``argmax Q_online(s')`` for double DQN); truncated transitions bootstrap. An n-step batch
 (``NStepTransition``, from a replay ring with ``n_step > 1``) carries its per-row ``discount``
 (``gamma**m``), which replaces ``gamma``: ``R + discount * (1 - terminated) * Q_target(s_m, a*)``.
-The optimiser is Adam whose step is scaled by the traced ``hyper.lr`` *outside* optax (identical to
-``optax.adam(lr)``), so an adaptive learning rate changes every update without recompiling::
+The optimiser is ``optax.adam`` wrapped in ``optax.inject_hyperparams``: its learning rate lives in
+the optimiser state and ``update`` writes the traced ``hyper.lr`` there before every step, so a
+sweep vmaps over ``lr`` and an adaptive learning rate changes every update without recompiling::
 
     hyper = hyper.replace(lr=adaptive_learning_rate(...))
     state, metrics = learner.update(key, state, batch, hyper)
@@ -123,11 +124,26 @@ def _network(static: DQNStatic) -> nn.Module:
 
 
 def _optimizer(static: DQNStatic) -> optax.GradientTransformation:
-    """Adam without the learning rate (it is applied from the traced hyper in ``update``)."""
-    adam = optax.scale_by_adam(b1=static.adam_b1, b2=static.adam_b2, eps=static.adam_eps)
-    if static.max_grad_norm is None:
-        return adam
-    return optax.chain(optax.clip_by_global_norm(static.max_grad_norm), adam)
+    """Adam (after an optional global-norm clip) with an injected, traced learning rate.
+
+    The ``learning_rate`` given here is only the initial value stored in the state:
+    ``DQN.update`` overwrites it with ``hyper.lr`` before every step (``_with_lr``).
+    """
+
+    def make(learning_rate):
+        adam = optax.adam(learning_rate, b1=static.adam_b1, b2=static.adam_b2, eps=static.adam_eps)
+        if static.max_grad_norm is None:
+            return adam
+        return optax.chain(optax.clip_by_global_norm(static.max_grad_norm), adam)
+
+    return optax.inject_hyperparams(make)(learning_rate=DQNHyper().lr)
+
+
+def _with_lr(opt_state: optax.OptState, lr: Array) -> optax.OptState:
+    """``opt_state`` (an ``InjectHyperparamsState``) with its learning rate set to ``lr``."""
+    old = opt_state.hyperparams["learning_rate"]
+    hyperparams = {**opt_state.hyperparams, "learning_rate": jnp.asarray(lr, old.dtype)}
+    return opt_state._replace(hyperparams=hyperparams)
 
 
 def q_values(static: DQNStatic, params: Params, obs: Array) -> Array:
@@ -232,6 +248,8 @@ class DQN:
         """Initial state: fresh params from ``key``, or ``params`` (e.g. a loaded model).
 
         The target network starts equal to the online one; Adam moments start at zero.
+        ``opt_state`` is optax's ``InjectHyperparamsState`` (``count``, ``hyperparams``,
+        ``inner_state``); checkpoints written before it held the bare Adam state.
         """
         del hyper
         if params is None:
@@ -245,7 +263,8 @@ class DQN:
         )
 
     def reset_optimizer(self, state: DQNState, reset: Array | bool = True) -> DQNState:
-        """Zero the Adam moments where ``reset`` (the report re-creates Adam per episode)."""
+        """Zero the Adam moments and step count where ``reset`` (the report re-creates Adam per
+        episode); the injected learning rate is set again by the next ``update``."""
         fresh = _optimizer(self.static).init(state.params)
         opt_state = jax.tree.map(lambda f, o: jnp.where(reset, f, o), fresh, state.opt_state)
         return state.replace(opt_state=opt_state)
@@ -295,8 +314,9 @@ class DQN:
             lambda p: _loss(self.static, p, batch, target, hyper), has_aux=True
         )
         (loss, (q, td)), grads = grad_fn(state.params)
-        updates, opt_state = _optimizer(self.static).update(grads, state.opt_state, state.params)
-        params = jax.tree.map(lambda p, u: p - hyper.lr * u, state.params, updates)
+        opt_state = _with_lr(state.opt_state, hyper.lr)
+        updates, opt_state = _optimizer(self.static).update(grads, opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
         step = state.step + 1
         new_state = DQNState(
             params=params,
