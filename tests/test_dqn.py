@@ -156,7 +156,7 @@ def _reference_adam_run(learner, state, batch, hyper, tx, n):
     params, target = state.params, state.target_params
     for i in range(1, n + 1):
         y = compute_targets(learner.static, params, target, batch, hyper.gamma)
-        grads = jax.grad(lambda p: _loss(learner.static, p, batch, y, hyper)[0])(params)
+        grads = jax.grad(lambda p, y=y: _loss(learner.static, p, batch, y, hyper)[0])(params)
         updates, opt = tx.update(grads, opt, params)
         params = optax.apply_updates(params, updates)
         if i % int(hyper.target_period) == 0:
