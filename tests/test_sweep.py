@@ -169,7 +169,8 @@ def test_sweep_groups_summary_and_files(tmp_path):
     row = res.summary[0]
     assert {"level", "speed", "stability_within", "stability_across"} <= row.keys()
     assert 0.0 <= row["level"] <= 1.0 and not row["diverged"]
-    assert len(res.learner_checkpoints()) == 2  # the newest of each batch (two groups)
+    # the newest unit's and the previous (fallback) unit's of each batch (two groups)
+    assert len(res.learner_checkpoints()) == 4
     assert sweep.evaluate_sweep(tmp_path / "run")[0]["config_id"] == 0
 
 

@@ -6,49 +6,68 @@ Layout (``g``: static group, ``b``: batch of runs inside it, ``c``: chunk count)
       spec.toml                    the resolved spec (defaults filled in)
       configs.json                 {"configs": [{config_id, group, overrides, static, hyper}],
                                     "runs": [{run_id, config_id, seed}]}
-      ckpt/g000_b000.msgpack       full vmapped carry + metrics so far (resume point)
+      ckpt/g000_b000.msgpack       commit record of the batch's newest checkpoint unit: carry
+                                   without learner and replay, metrics so far, and the name,
+                                   size and CRC-32 of each file of the unit
+      ckpt/g000_b000.prev.msgpack  the record of the unit before it (the fallback)
+      ckpt/g000_b000_replay_c0003.msgpack  replay buffers after chunk 3 (only when saved)
       learner/g000_b000_c0003.msgpack   learner state of the batch's runs after chunk 3
       metrics/index.json           groups -> npz file, run ids, metric shapes, diverged runs
       metrics/group000.npz         metric name -> [runs, T, ...] (rows follow index "runs")
       summary.csv, summary.json    one row per config (see :func:`summarize`)
       curves.png                   primary metric: mean and +-1 std over seeds per config
+      timing.json                  device, seconds per chunk and per launcher phase
+
+Every file is written atomically (:mod:`homing_jax.io.checkpoint`); the checkpoint units and
+their recovery are described in :mod:`homing_jax.io.run_store`.
 
 A run's id is ``c<config>_s<seed>``. The *primary metric* (the "eval metric" of the summary) is
 the spec's ``primary_metric``, else the trainer's ``primary_metric`` attribute, else
 ``eval/score``.
+
+This module holds :class:`SweepResults` (reading a finished run directory) and re-exports the
+names of :mod:`homing_jax.io.summary` and :mod:`homing_jax.io.run_store`, which were once here.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
-import math
-import threading
 import tomllib
 from pathlib import Path
 from typing import Any
 
-import jax
 import numpy as np
 import tomli_w
-from rich.console import Console
-from rich.table import Table
-from rich.text import Text
 
 from homing_jax.errors import UserError
-from homing_jax.io import checkpoint
+from homing_jax.io.summary import (  # noqa: F401  (re-exported)
+    LATE_FRACTION,
+    SPEED_FRACTION,
+    TABLE_LEGEND,
+    _iterations,
+    diverged_runs,
+    format_table,
+    plot_curves,
+    preload_plotting,
+    summarize,
+)
 
-LATE_FRACTION = 0.25  # "level" and "stability" look at the last quarter of the evaluations
-SPEED_FRACTION = 0.9  # "speed": iterations until 90% of the way from the start to the level
+_FROM_RUN_STORE = ("RunStore", "Unit")
+
+
+def __getattr__(name: str) -> Any:
+    # run_store imports SweepResults from here: its names are re-exported lazily, so that
+    # importing either module first works (no import cycle at load time).
+    if name in _FROM_RUN_STORE:
+        from homing_jax.io import run_store
+
+        return getattr(run_store, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def run_id(config_id: int, seed: int) -> str:
     """The id of run (config, seed)."""
     return f"c{config_id:04d}_s{seed:02d}"
-
-
-# ----------------------------------------------------------------------------- TOML output
 
 
 def to_toml(d: dict[str, Any]) -> str:
@@ -61,127 +80,6 @@ def to_toml(d: dict[str, Any]) -> str:
         return tomli_w.dumps(d)
     except TypeError as e:
         raise ValueError(f"cannot write the spec to TOML: {e}") from None
-
-
-# ----------------------------------------------------------------------------- summary
-
-
-def _iterations(m: dict[str, np.ndarray], iterations_per_chunk: int, n_chunks: int) -> np.ndarray:
-    t = next(iter(m.values())).shape[1]
-    if "iteration" in m:
-        return np.asarray(m["iteration"][0], dtype=np.float64).reshape(t, -1)[:, 0]
-    return (np.arange(t) + 1) * iterations_per_chunk * n_chunks / t
-
-
-def diverged_runs(m: dict[str, np.ndarray]) -> np.ndarray:
-    """Boolean ``[runs]``: any metric of the run is NaN or infinite."""
-    bad = [
-        ~np.isfinite(v.reshape(v.shape[0], -1)).all(1) for v in m.values() if v.dtype.kind == "f"
-    ]
-    n = next(iter(m.values())).shape[0]
-    return np.any(bad, axis=0) if bad else np.zeros(n, bool)
-
-
-def summarize(
-    m: dict[str, np.ndarray], metric: str, iterations_per_chunk: int, n_chunks: int
-) -> dict[str, Any]:
-    """Level, speed and stability of one config from its metrics ``name -> [seeds, T, ...]``.
-
-    * ``level``: mean over seeds of the mean of the last 25% of the primary metric;
-    * ``speed``: iterations until the seed-mean curve first gets 90% of the way from its first
-      value to ``level`` (works for rising and falling metrics);
-    * ``stability_within``: mean over seeds of the std of the late evaluations;
-    * ``stability_across``: std over seeds of the per-seed levels.
-
-    Diverged seeds (NaN/inf anywhere) are left out and counted.
-    """
-    if metric not in m:
-        raise KeyError(f"primary metric '{metric}' not in metrics; known: {', '.join(sorted(m))}")
-    div = diverged_runs(m)
-    y = m[metric].reshape(m[metric].shape[0], m[metric].shape[1], -1).mean(-1)[~div]
-    row: dict[str, Any] = {"seeds": int(div.size), "diverged_seeds": int(div.sum())}
-    row["diverged"] = bool(div.all())
-    if y.shape[0] == 0:
-        return {**row, "level": math.nan, "speed": math.nan, "stability_within": math.nan,
-                "stability_across": math.nan}  # fmt: skip
-    late = y[:, -max(1, math.ceil(y.shape[1] * LATE_FRACTION)) :]
-    per_seed = late.mean(1)
-    level = float(per_seed.mean())
-    curve = y.mean(0)
-    target = curve[0] + SPEED_FRACTION * (level - curve[0])
-    reached = curve >= target if level >= curve[0] else curve <= target
-    x = _iterations(m, iterations_per_chunk, n_chunks)
-    speed = float(x[int(np.argmax(reached))]) if reached.any() else math.nan
-    return {**row, "level": level, "speed": speed,
-            "stability_within": float(late.std(1).mean()),
-            "stability_across": float(per_seed.std())}  # fmt: skip
-
-
-def format_table(rows: list[dict[str, Any]], keys: list[str]) -> str:
-    """A plain-text table of ``rows`` restricted to ``keys`` (``rich``; no colour codes, so it
-    reads the same in a terminal, a log file or a test)."""
-    table = Table(box=None, pad_edge=False, header_style=None)
-    for k in keys:
-        table.add_column(Text(k), justify="right", no_wrap=True)
-    for r in rows:  # Text cells: a value like "[a, b]" is not read as rich markup
-        v = [r.get(k, "") for k in keys]
-        table.add_row(*(Text(f"{x:.4g}" if isinstance(x, float) else str(x)) for x in v))
-    out = io.StringIO()
-    Console(file=out, width=10_000, no_color=True, highlight=False).print(table)
-    return "\n".join(line.rstrip() for line in out.getvalue().splitlines())
-
-
-def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], metric: str) -> Path:
-    """PNG of (label, x [T], y [seeds, T]) curves: seed mean and +-1 std band.
-
-    Uses matplotlib's object API (no pyplot): it leaves the caller's backend and figures alone
-    and is safe off the main thread.
-    """
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7, 4.5))
-    ax = fig.add_subplot()
-    for i, (label, x, y) in enumerate(curves):
-        if y.shape[0] == 0:
-            continue
-        mu, sd = y.mean(0), y.std(0)
-        line = ax.plot(x, mu, lw=1.5, label=label if i < 12 else None)[0]
-        # the band never leaves the values seen (a rate's band stays within [0, 1])
-        lo, hi = np.clip(mu - sd, y.min(), y.max()), np.clip(mu + sd, y.min(), y.max())
-        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel(metric)
-    n_seeds = max((y.shape[0] for _, _, y in curves), default=0)
-    ax.set_title(f"line: mean over {n_seeds} seeds; band: mean +- 1 std over seeds", fontsize=9)
-    ax.grid(alpha=0.3)
-    if curves:
-        ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    return path
-
-
-def preload_plotting() -> threading.Thread:
-    """Import matplotlib (and build its font cache on a fresh machine) in a daemon thread.
-
-    A sweep starts this before compiling, which releases the GIL, so the import is hidden
-    behind the compile instead of adding seconds to the end of the sweep.
-    """
-
-    def load():
-        try:
-            import matplotlib.backends.backend_agg  # noqa: F401
-            import matplotlib.figure  # noqa: F401
-            import matplotlib.font_manager  # noqa: F401
-        except Exception:  # plotting reports its own error later, where it is used
-            pass
-
-    thread = threading.Thread(target=load, name="preload-matplotlib", daemon=True)
-    thread.start()
-    return thread
-
-
-# ----------------------------------------------------------------------------- the store
 
 
 def check_run_dir(out: str | Path, resume: bool, cli: bool = False) -> Path:
@@ -206,191 +104,6 @@ def check_run_dir(out: str | Path, resume: bool, cli: bool = False) -> Path:
     if not resume and has_run:
         raise UserError(f"{out} already holds a sweep; pass {res} or another {other}")
     return out
-
-
-TABLE_LEGEND = (
-    "level: mean over seeds of the last 25 % of the primary metric; speed: iterations until the "
-    "seed-mean curve is 90 % of the way to its level; stability_within: mean over seeds of the "
-    "std of those late values; stability_across: std over seeds of the per-seed levels; "
-    "diverged_seeds: seeds left out for NaN/inf."
-)
-
-
-class RunStore:
-    """Reads and writes one sweep's run directory (only process 0 writes on multi-host)."""
-
-    def __init__(self, root: str | Path):
-        self.root = Path(root)
-        self.writer = jax.process_index() == 0
-        self.timings: list[dict[str, Any]] = []  # seconds per chunk step (this process)
-        self.phases: dict[str, float] = {}  # seconds in the launcher's other phases (summed)
-
-    def _ckpt(self, g: int, b: int) -> Path:
-        return self.root / "ckpt" / f"g{g:03d}_b{b:03d}.msgpack"
-
-    def begin(self, spec: dict[str, Any], records: list[dict], seeds: int, resume: bool) -> None:
-        """Create the directory (or check it matches ``spec`` when resuming)."""
-        text = to_toml(spec)
-        spec_path = self.root / "spec.toml"
-        if resume:
-            if not spec_path.exists():
-                raise ValueError(f"nothing to resume in {self.root} (no spec.toml)")
-            if tomllib.loads(spec_path.read_text()) != tomllib.loads(text):
-                raise ValueError(f"spec differs from the one in {spec_path}; use another --out")
-            return
-        if spec_path.exists():
-            raise ValueError(f"{self.root} already holds a sweep; pass --resume or another --out")
-        if not self.writer:
-            return
-        runs = [{"run_id": run_id(r["config_id"], s), "config_id": r["config_id"], "seed": s}
-                for r in records for s in range(seeds)]  # fmt: skip
-        doc = json.dumps({"configs": records, "runs": runs}, indent=1, default=str)
-        checkpoint.atomic_write_bytes(self.root / "configs.json", doc.encode())
-        checkpoint.atomic_write_bytes(spec_path, text.encode())
-
-    def chunks_done(self, g: int, b: int) -> int:
-        """Chunks completed by batch ``b`` of group ``g`` according to its checkpoint."""
-        path = self._ckpt(g, b)
-        return int(checkpoint.load_extra(path)["chunk"]) if path.exists() else 0
-
-    def save_batch(self, g: int, b: int, carry: Any, metrics: dict, chunk: int, runs) -> None:
-        """Checkpoint a batch: full carry and metrics so far in one atomic file."""
-        if self.writer:
-            extra = {"chunk": chunk, "runs": [list(r) for r in runs], "metrics": metrics}
-            checkpoint.save_tree(self._ckpt(g, b), carry, extra)
-
-    def load_batch(self, g: int, b: int, template: Any) -> tuple[Any, dict[str, np.ndarray]]:
-        """The carry and metrics of a batch checkpoint."""
-        carry, extra = checkpoint.load_tree(self._ckpt(g, b), template)
-        return carry, {k: np.asarray(v) for k, v in extra["metrics"].items()}
-
-    def _bulk(self, g: int, b: int) -> Path:
-        return self.root / "ckpt" / f"g{g:03d}_b{b:03d}_replay.msgpack"
-
-    def save_bulk(self, g: int, b: int, bulk: Any, chunk: int) -> None:
-        """The replay buffers of a batch after ``chunk`` chunks (one atomic file)."""
-        if self.writer:
-            checkpoint.save_tree(self._bulk(g, b), bulk, {"chunk": chunk})
-
-    def load_bulk(self, g: int, b: int, template: Any, chunk: int) -> Any | None:
-        """The replay buffers saved at exactly ``chunk``, or None."""
-        path = self._bulk(g, b)
-        if not path.exists() or int(checkpoint.load_extra(path)["chunk"]) != chunk:
-            return None
-        return checkpoint.load_tree(path, template)[0]
-
-    def save_learner(self, g: int, b: int, chunk: int, state: Any, runs) -> None:
-        """Learner state of the batch's real (unpadded) runs after ``chunk`` chunks."""
-        if self.writer:
-            state = jax.tree.map(lambda x: x[: len(runs)], state)
-            path = self._learner_file(g, b, chunk)
-            checkpoint.save_tree(path, state, {"chunk": chunk, "runs": [list(r) for r in runs]})
-
-    def _learner_file(self, g: int, b: int, chunk: int) -> Path:
-        return self.root / "learner" / f"g{g:03d}_b{b:03d}_c{chunk:04d}.msgpack"
-
-    def load_learner(self, g: int, b: int, chunk: int, template: Any) -> Any:
-        """The learner states saved after ``chunk``, padded back to the template's lanes (pad
-        lanes repeat the batch's last real run, as its inputs do)."""
-        path = self._learner_file(g, b, chunk)
-        n_real = len(checkpoint.load_extra(path)["runs"])
-        sliced = jax.tree.map(
-            lambda t: jax.ShapeDtypeStruct((n_real, *t.shape[1:]), t.dtype), template
-        )
-        state, _ = checkpoint.load_tree(path, sliced)
-
-        def pad(x, t):
-            x = np.asarray(x)
-            extra = t.shape[0] - x.shape[0]
-            return np.concatenate([x, np.repeat(x[-1:], extra, axis=0)]) if extra else x
-
-        return jax.tree.map(pad, state, template)
-
-    def prune_learners(self, g: int, b: int, keep: int) -> None:
-        """Delete batch ``b``'s learner files other than chunk ``keep``'s."""
-        if not self.writer:
-            return
-        for path in (self.root / "learner").glob(f"g{g:03d}_b{b:03d}_c*.msgpack"):
-            if path != self._learner_file(g, b, keep):
-                path.unlink(missing_ok=True)
-
-    def _group_metrics(self, g: int) -> tuple[list[list[int]], dict[str, np.ndarray]]:
-        runs, parts = [], []
-        for path in sorted((self.root / "ckpt").glob(f"g{g:03d}_b???.msgpack")):
-            extra = checkpoint.load_extra(path)
-            n = len(extra["runs"])
-            runs += [list(r) for r in extra["runs"]]
-            parts.append({k: np.asarray(v)[:n] for k, v in extra["metrics"].items()})
-        return runs, {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-
-    def add_phase(self, name: str, seconds: float) -> None:
-        """Add ``seconds`` to phase ``name`` of ``timing.json`` (setup, inputs, checkpoint...)."""
-        self.phases[name] = self.phases.get(name, 0.0) + seconds
-
-    def write_timing(self) -> None:
-        """``timing.json``: the device, seconds per chunk step and per launcher phase."""
-        if self.writer and self.timings:
-            doc = {"device": str(jax.devices()[0]), "phases": self.phases, "chunks": self.timings}
-            checkpoint.atomic_write_bytes(
-                self.root / "timing.json", json.dumps(doc, indent=1).encode()
-            )
-
-    def finish(self, groups, metric: str, trainer, complete: bool, quiet: bool = False):
-        """Write metrics, summary and curves of a complete sweep; return its results.
-
-        ``timing.json`` is the caller's to write (:meth:`write_timing`), once its phases are in.
-        """
-        if not complete:
-            if not quiet:
-                print(f"stopped early; continue with --resume (run dir {self.root})")
-            return SweepResults(self.root, complete=False)
-        if self.writer:
-            self._write_metrics(groups, metric)
-            res = SweepResults(self.root)
-            self._write_summary(res, metric, trainer)
-        res = SweepResults(self.root)
-        if not quiet:
-            print(res.table())
-        return res
-
-    def _write_metrics(self, groups, metric: str) -> None:
-        index: dict[str, Any] = {"primary_metric": metric, "groups": []}
-        (self.root / "metrics").mkdir(exist_ok=True)
-        for g in groups:
-            runs, m = self._group_metrics(g.index)
-            name = f"group{g.index:03d}.npz"
-            tmp = self.root / "metrics" / f".{name}.tmp.npz"
-            np.savez(tmp, **m)
-            tmp.replace(self.root / "metrics" / name)
-            div = diverged_runs(m)
-            index["groups"].append({
-                "file": name, "static": g.static, "n_chunks": g.trainer.n_chunks,
-                "iterations_per_chunk": g.trainer.iterations_per_chunk,
-                "runs": [run_id(c, s) for c, s in runs],
-                "diverged": [run_id(c, s) for (c, s), d in zip(runs, div, strict=True) if d],
-                "metrics": {k: list(v.shape) for k, v in m.items()},
-            })  # fmt: skip
-        doc = json.dumps(index, indent=1, default=str).encode()
-        checkpoint.atomic_write_bytes(self.root / "metrics" / "index.json", doc)
-
-    def _write_summary(self, res: SweepResults, metric: str, trainer) -> None:
-        rows = res.summary
-        keys = list(dict.fromkeys(k for r in rows for k in r))
-        with open(self.root / "summary.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=keys)
-            w.writeheader()
-            w.writerows(rows)
-        doc = json.dumps(rows, indent=1, default=str).encode()
-        checkpoint.atomic_write_bytes(self.root / "summary.json", doc)
-        curves = []
-        for r in rows:
-            m = res.metrics[r["config_id"]]
-            if metric in m:
-                y = m[metric].reshape(m[metric].shape[0], m[metric].shape[1], -1).mean(-1)
-                x = _iterations(m, res.group_info(r["group"])["iterations_per_chunk"],
-                                res.group_info(r["group"])["n_chunks"])  # fmt: skip
-                curves.append((res.label(r), x, y[~diverged_runs(m)]))
-        plot_curves(self.root / "curves.png", curves, metric)
 
 
 class SweepResults:

@@ -9,10 +9,12 @@ size, a multiple of the device count, so every batch reuses the compile), sharde
 
 Every ``checkpoint_every`` chunks (default 1) and after the last, the vmapped carry *without
 its replay buffer* (learner, robots, exploration schedule) and the metrics so far are written
-as one unit: the learner file, then the batch checkpoint whose ``chunk`` commits the unit
-(msgpack, atomic writes), so a sweep killed at any point resumes from its last complete chunk
-and repeats no recorded one: ``run_sweep(..., resume=True)`` (``homing-jax sweep spec.toml
---resume``). The replay buffer, GBs per run at GPU scale, is written only every
+as one unit: the learner file, then the batch checkpoint, which records the unit's files
+(names, sizes, checksums) and whose ``chunk`` commits the unit (msgpack, atomic writes; see
+:mod:`homing_jax.io.run_store`), so a sweep killed at any point resumes from its last complete
+chunk and repeats no recorded one, and a damaged newest unit falls back to the one before:
+``run_sweep(..., resume=True)`` (``homing-jax sweep spec.toml --resume``). The replay buffer,
+GBs per run at GPU scale, is written only every
 ``replay_checkpoint_every`` chunks (default 0: never). A resume at a chunk whose replay was
 saved is bit-identical to the uninterrupted run; otherwise the replay restarts empty, learning
 pauses until ``learning_starts`` transitions are stored again, and the run continues from the
@@ -286,22 +288,26 @@ def _without_learner(core: Any) -> Any | None:
 
 def _checkpoint(store, g: Group, b: int, chunk: int, carry, metrics, runs, with_bulk: bool):
     """Write one chunk's files as a unit: bulk (if due), learner, then the batch checkpoint,
-    whose ``chunk`` commits them (a kill before it leaves the previous unit in force); then
-    drop the batch's older learner files, so disk use stays bounded."""
+    which records their names, sizes and checksums and so commits them (a kill before it
+    leaves the previous unit in force); then drop the files neither this unit nor the
+    previous one needs, so disk use stays bounded (see :mod:`homing_jax.io.run_store`)."""
     core, bulk = split_carry(carry)
+    files = []
     if bulk is not None and with_bulk:
-        store.save_bulk(g.index, b, _get(bulk), chunk)
+        files.append(store.save_bulk(g.index, b, _get(bulk), chunk))
     host = _get(core)
-    store.save_learner(g.index, b, chunk, g.trainer.learner_state(host), runs)
+    files.append(store.save_learner(g.index, b, chunk, g.trainer.learner_state(host), runs))
     rest = _without_learner(host)
-    store.save_batch(g.index, b, host if rest is None else rest, metrics, chunk, runs)
-    store.prune_learners(g.index, b, keep=chunk)
+    store.save_batch(g.index, b, host if rest is None else rest, metrics, chunk, runs, files)
+    store.prune(g.index, b)
 
 
 def _restore(store, g: Group, b: int, template: Any, quiet: bool) -> tuple[Any, dict]:
-    """Carry and metrics of batch ``b``'s checkpoint. A replay saved at the same chunk is
-    restored (then the resume is bit-identical); otherwise the replay restarts empty (zeros are
-    an empty ring) and is refilled by the next ``learning_starts`` transitions."""
+    """Carry and metrics of batch ``b``'s newest whole checkpoint unit (the store verified it
+    and fell back to the previous unit where the newest is damaged). A replay saved at the
+    same chunk is restored (then the resume is bit-identical); otherwise the replay restarts
+    empty (zeros are an empty ring) and is refilled by the next ``learning_starts``
+    transitions."""
     core_t, bulk_t = split_carry(template)
     rest_t = _without_learner(core_t)
     chunk = store.chunks_done(g.index, b)

@@ -1,0 +1,147 @@
+"""A sweep's statistics, text tables and curves: level, speed, stability per config.
+
+The *primary metric* of these statistics is the spec's ``primary_metric``, else the trainer's
+``primary_metric`` attribute, else ``eval/score``; metrics are ``name -> [seeds, T, ...]``.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from homing_jax.io import checkpoint
+
+LATE_FRACTION = 0.25  # "level" and "stability" look at the last quarter of the evaluations
+SPEED_FRACTION = 0.9  # "speed": iterations until 90% of the way from the start to the level
+
+
+def _iterations(m: dict[str, np.ndarray], iterations_per_chunk: int, n_chunks: int) -> np.ndarray:
+    t = next(iter(m.values())).shape[1]
+    if "iteration" in m:
+        return np.asarray(m["iteration"][0], dtype=np.float64).reshape(t, -1)[:, 0]
+    return (np.arange(t) + 1) * iterations_per_chunk * n_chunks / t
+
+
+def diverged_runs(m: dict[str, np.ndarray]) -> np.ndarray:
+    """Boolean ``[runs]``: any metric of the run is NaN or infinite."""
+    bad = [
+        ~np.isfinite(v.reshape(v.shape[0], -1)).all(1) for v in m.values() if v.dtype.kind == "f"
+    ]
+    n = next(iter(m.values())).shape[0]
+    return np.any(bad, axis=0) if bad else np.zeros(n, bool)
+
+
+def summarize(
+    m: dict[str, np.ndarray], metric: str, iterations_per_chunk: int, n_chunks: int
+) -> dict[str, Any]:
+    """Level, speed and stability of one config from its metrics ``name -> [seeds, T, ...]``.
+
+    * ``level``: mean over seeds of the mean of the last 25% of the primary metric;
+    * ``speed``: iterations until the seed-mean curve first gets 90% of the way from its first
+      value to ``level`` (works for rising and falling metrics);
+    * ``stability_within``: mean over seeds of the std of the late evaluations;
+    * ``stability_across``: std over seeds of the per-seed levels.
+
+    Diverged seeds (NaN/inf anywhere) are left out and counted.
+    """
+    if metric not in m:
+        raise KeyError(f"primary metric '{metric}' not in metrics; known: {', '.join(sorted(m))}")
+    div = diverged_runs(m)
+    y = m[metric].reshape(m[metric].shape[0], m[metric].shape[1], -1).mean(-1)[~div]
+    row: dict[str, Any] = {"seeds": int(div.size), "diverged_seeds": int(div.sum())}
+    row["diverged"] = bool(div.all())
+    if y.shape[0] == 0:
+        return {**row, "level": math.nan, "speed": math.nan, "stability_within": math.nan,
+                "stability_across": math.nan}  # fmt: skip
+    late = y[:, -max(1, math.ceil(y.shape[1] * LATE_FRACTION)) :]
+    per_seed = late.mean(1)
+    level = float(per_seed.mean())
+    curve = y.mean(0)
+    target = curve[0] + SPEED_FRACTION * (level - curve[0])
+    reached = curve >= target if level >= curve[0] else curve <= target
+    x = _iterations(m, iterations_per_chunk, n_chunks)
+    speed = float(x[int(np.argmax(reached))]) if reached.any() else math.nan
+    return {**row, "level": level, "speed": speed,
+            "stability_within": float(late.std(1).mean()),
+            "stability_across": float(per_seed.std())}  # fmt: skip
+
+
+def format_table(rows: list[dict[str, Any]], keys: list[str]) -> str:
+    """A plain-text table of ``rows`` restricted to ``keys`` (``rich``; no colour codes, so it
+    reads the same in a terminal, a log file or a test)."""
+    table = Table(box=None, pad_edge=False, header_style=None)
+    for k in keys:
+        table.add_column(Text(k), justify="right", no_wrap=True)
+    for r in rows:  # Text cells: a value like "[a, b]" is not read as rich markup
+        v = [r.get(k, "") for k in keys]
+        table.add_row(*(Text(f"{x:.4g}" if isinstance(x, float) else str(x)) for x in v))
+    out = io.StringIO()
+    Console(file=out, width=10_000, no_color=True, highlight=False).print(table)
+    return "\n".join(line.rstrip() for line in out.getvalue().splitlines())
+
+
+def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], metric: str) -> Path:
+    """PNG of (label, x [T], y [seeds, T]) curves: seed mean and +-1 std band.
+
+    Uses matplotlib's object API (no pyplot): it leaves the caller's backend and figures alone
+    and is safe off the main thread.
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.add_subplot()
+    for i, (label, x, y) in enumerate(curves):
+        if y.shape[0] == 0:
+            continue
+        mu, sd = y.mean(0), y.std(0)
+        line = ax.plot(x, mu, lw=1.5, label=label if i < 12 else None)[0]
+        # the band never leaves the values seen (a rate's band stays within [0, 1])
+        lo, hi = np.clip(mu - sd, y.min(), y.max()), np.clip(mu + sd, y.min(), y.max())
+        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(metric)
+    n_seeds = max((y.shape[0] for _, _, y in curves), default=0)
+    ax.set_title(f"line: mean over {n_seeds} seeds; band: mean +- 1 std over seeds", fontsize=9)
+    ax.grid(alpha=0.3)
+    if curves:
+        ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    buf = io.BytesIO()  # rendered in memory, then written atomically like every result file
+    fig.savefig(buf, format="png", dpi=120)
+    return checkpoint.atomic_write_bytes(path, buf.getvalue())
+
+
+def preload_plotting() -> threading.Thread:
+    """Import matplotlib (and build its font cache on a fresh machine) in a daemon thread.
+
+    A sweep starts this before compiling, which releases the GIL, so the import is hidden
+    behind the compile instead of adding seconds to the end of the sweep.
+    """
+
+    def load():
+        try:
+            import matplotlib.backends.backend_agg  # noqa: F401
+            import matplotlib.figure  # noqa: F401
+            import matplotlib.font_manager  # noqa: F401
+        except Exception:  # plotting reports its own error later, where it is used
+            pass
+
+    thread = threading.Thread(target=load, name="preload-matplotlib", daemon=True)
+    thread.start()
+    return thread
+
+
+TABLE_LEGEND = (
+    "level: mean over seeds of the last 25 % of the primary metric; speed: iterations until the "
+    "seed-mean curve is 90 % of the way to its level; stability_within: mean over seeds of the "
+    "std of those late values; stability_across: std over seeds of the per-seed levels; "
+    "diverged_seeds: seeds left out for NaN/inf."
+)
