@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from homing_jax.sensors.grid import cast_grid, cast_grid_coded, cast_grid_lit
+from homing_jax.sensors._grid import cast_grid
+from homing_jax.sensors._grid_shading import cast_grid_coded, cast_grid_lit
 from homing_jax.sensors.raycast import (
     NO_HIT,
     UnsupportedGeomError,

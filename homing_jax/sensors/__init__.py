@@ -1,8 +1,11 @@
 """homing_jax.sensors: ray-cast camera, lidar, retina and the DQN observation.
 
-``raycast`` intersects rays with the scene's primitives (``mj_ray`` semantics); ``camera``,
-``lidar`` and ``retina`` build the robot's sensors on it; ``observation`` packs the DQN
-report's uint8 frames.
+One API per sensor: ``make_camera`` / ``render``, ``make_lidar`` / ``scan``, ``retina``, and
+the DQN report's uint8 frames (``observation``); ``raycast`` is the exact caster with
+``mujoco.mj_ray`` semantics that they are tested against; ``views`` renders what one robot sees
+as host arrays for pictures. How a level sensor is cast (the 2.5-D grid backend in ``_grid`` /
+``_grid_shading``, its column reduction, the shading caster per platform) is chosen inside the
+sensors and is not part of this API.
 """
 
 from homing_jax.sensors.camera import (
@@ -14,10 +17,16 @@ from homing_jax.sensors.camera import (
     make_camera,
     render,
     render_grey_u8,
-    shading_caster,
 )
-from homing_jax.sensors.grid import cast_grid, cast_grid_coded, cast_grid_lit, cast_grid_payload
-from homing_jax.sensors.lidar import Lidar, LidarHyper, LidarStatic, beam_angles, make_lidar, scan
+from homing_jax.sensors.lidar import (
+    Lidar,
+    LidarHyper,
+    LidarStatic,
+    beam_angles,
+    cast_lidar,
+    make_lidar,
+    scan,
+)
 from homing_jax.sensors.observation import (
     DqnObserver,
     DqnObsStatic,
@@ -38,6 +47,7 @@ from homing_jax.sensors.raycast import (
     make_caster_spec,
 )
 from homing_jax.sensors.retina import RetinaStatic, hue_mask, retina, rgb_to_hsv
+from homing_jax.sensors.views import RobotView, robot_view
 
 __all__ = [
     "NO_HIT",
@@ -52,13 +62,11 @@ __all__ = [
     "LidarHyper",
     "LidarStatic",
     "RetinaStatic",
+    "RobotView",
     "UnsupportedGeomError",
     "beam_angles",
     "cast_camera",
-    "cast_grid",
-    "cast_grid_coded",
-    "cast_grid_lit",
-    "cast_grid_payload",
+    "cast_lidar",
     "cast_rays",
     "decode_frame",
     "encode_frame",
@@ -72,9 +80,9 @@ __all__ = [
     "observe_parts",
     "render",
     "render_grey_u8",
-    "shading_caster",
     "retina",
     "rgb_to_hsv",
+    "robot_view",
     "scan",
     "stack_push",
     "stack_reset",

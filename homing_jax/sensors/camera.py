@@ -18,7 +18,7 @@ Pixel ``(r, c)`` (row 0 at the top, column 0 at the left) looks along
 ``level=True`` (default) models the camera as level: its frame is the site position and the
 heading of the site's x axis, ignoring the small roll and pitch a flat robot picks up in the
 physics. That makes every column a vertical plane, which the fast 2.5-D caster
-(:func:`~homing_jax.sensors.grid.cast_grid`) exploits; ``fast=False`` casts every pixel
+(:mod:`~homing_jax.sensors._grid`, internal) exploits; ``fast=False`` casts every pixel
 exactly instead (same image up to float rounding), and ``level=False`` uses the full site
 orientation (always per pixel). The robot's own geoms are never seen.
 """
@@ -35,7 +35,8 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from homing_jax.sensors.grid import cast_grid, cast_grid_coded, cast_grid_lit, cast_grid_payload
+from homing_jax.sensors._grid import cast_grid
+from homing_jax.sensors._grid_shading import cast_grid_coded, cast_grid_lit, cast_grid_payload
 from homing_jax.sensors.raycast import CasterSpec, Hits, cast_rays, make_caster_spec
 from homing_jax.sim.scene import Scene
 
@@ -253,11 +254,11 @@ def render(cam: Camera, model: mjx.Model, data: mjx.Data) -> CameraImage:
 
 
 def shading_caster():
-    """The fast level camera's shading caster for the default backend.
+    """The fast level camera's shading caster for the default backend (internal choice).
 
-    :func:`~homing_jax.sensors.grid.cast_grid_coded` (one integer minimum, then one table
-    lookup per pixel) on accelerators; :func:`~homing_jax.sensors.grid.cast_grid_lit` (a
-    running minimum carrying three values, no lookup) on XLA:CPU, whose generic gather makes
+    ``cast_grid_coded`` of :mod:`~homing_jax.sensors._grid_shading` (one integer minimum, then
+    one table lookup per pixel) on accelerators; its ``cast_grid_lit`` (a running minimum
+    carrying three values, no lookup) on XLA:CPU, whose generic gather makes
     the coded read-back several times slower there (``benchmarks/render.py --ab``). Both give
     the same images (tested).
     """
@@ -322,9 +323,9 @@ def render_grey_u8(
     The bytes of :func:`encode_grey` of :func:`render`'s grey image. With the fast
     level camera the grey byte and the target flag of every candidate hit are resolved per
     image column and per geom, then packed under its distance and reduced by one integer
-    minimum (:func:`~homing_jax.sensors.grid.cast_grid_payload`): one fused pass per pixel
-    and no per-pixel colour lookup. Equal to encoding :func:`render`'s image except where two
-    surfaces lie within a relative 6e-5 of each other in depth (tested).
+    minimum (``cast_grid_payload`` of :mod:`~homing_jax.sensors._grid_shading`): one fused pass
+    per pixel and no per-pixel colour lookup. Equal to encoding :func:`render`'s image except
+    where two surfaces lie within a relative 6e-5 of each other in depth (tested).
     """
     st = cam.static
     scale = 254.0 if mark_target else 255.0

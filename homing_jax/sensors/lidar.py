@@ -26,8 +26,9 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from homing_jax.sensors._grid import cast_grid
+from homing_jax.sensors._grid_shading import cast_grid_payload
 from homing_jax.sensors.camera import sensor_frame
-from homing_jax.sensors.grid import cast_grid, cast_grid_payload
 from homing_jax.sensors.raycast import CasterSpec, Hits, cast_rays, make_caster_spec
 from homing_jax.sim.scene import Scene
 
