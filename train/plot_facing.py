@@ -84,19 +84,20 @@ def _markdown(rows: list[dict], threshold: float) -> str:
 def _plot(path: Path, rows: list[dict], title: str) -> None:
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8, 4.8))
+    fig = Figure(figsize=(11, 4.8))
     ax = fig.subplots()
     for r in rows:
         x, m, s = (np.asarray(r[k]) for k in ("iterations", "curve_mean", "curve_std"))
         ax.plot(x, m, label=r["case"])
         ax.fill_between(x, m - s, m + s, alpha=0.12)
+    x_end = max(r["iterations"][-1] for r in rows)
     for label, v in HAND_MADE.items():
         ax.axhline(v, ls="--", lw=0.8, color="grey")
-        ax.text(0, v, f" hand-made {label}: {v}", fontsize=7, va="bottom")
+        ax.text(x_end, v, f"hand-made {label}: {v} ", fontsize=7, va="bottom", ha="right")
     ax.set_xlabel("iterations (DSOM-Q updates)")
     ax.set_ylabel("greedy success (42 starts, paper protocol)")
     ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
