@@ -174,7 +174,12 @@ class RunStore:
                 checkpoint.remove_file(newest)
                 done += f"; {self._rel(newest)} removed"
             _say(f"{why}; {done}")
-        self._units[(g, b)] = unit
+            fallback = None  # the previous unit is in use: nothing older is kept
+        else:
+            fallback = self._verify(g, b, prev)[0] if unit is not None else None
+        self._units[(g, b)], self._fallbacks[(g, b)] = unit, fallback
+        if unit is not None:  # files of a unit cut short, or of a prune cut short, go now
+            self.prune(g, b)
         return unit
 
     def chunks_done(self, g: int, b: int) -> int:
@@ -240,6 +245,8 @@ class RunStore:
         keep = {u.learner for u in (newest, prev) if u is not None}
         if newest is not None and newest.replay is not None:
             keep.add(self.root / newest.replay["file"])
+        if newest is not None and not newest.files:  # a record from before units: its replay
+            keep.add(self.root / "ckpt" / f"g{g:03d}_b{b:03d}_replay.msgpack")
         stem = f"g{g:03d}_b{b:03d}"
         old = [*(self.root / "learner").glob(f"{stem}_c*.msgpack"),
                *(self.root / "ckpt").glob(f"{stem}_replay*.msgpack")]  # fmt: skip

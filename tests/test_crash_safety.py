@@ -1,0 +1,272 @@
+"""Crash safety of the run directory: a kill at every write point of a chunk, damaged files.
+
+The fault-injection test runs a tiny sweep in child processes that ``os._exit`` at one named
+write point each (a real hard kill: no ``finally``, no flush), the next child resuming where
+the previous one died, and checks that the resumed sweep equals an uninterrupted one bit for
+bit, with the complete file set. The trainer is the toy bandit of ``test_sweep`` with a replay
+ring in its carry (checkpointed every chunk), so the replay's restore is part of the check.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import struct
+
+from homing_jax.io import checkpoint
+from homing_jax.training import presets, sweep
+
+sys.path.insert(0, str(Path(__file__).parent))
+import test_sweep  # noqa: E402  (registers the toy preset)
+
+
+@struct.dataclass
+class ReplayCarry:
+    learner: dict
+    replay: dict
+    key: jax.Array
+    t: jax.Array
+
+
+class ReplayToy(test_sweep.ToyTrainer):
+    """The toy bandit learning from the mean reward in a replay ring (so the replay counts)."""
+
+    name = "toy_replay"
+
+    def init(self, key, hyper):
+        n = self.static.n_arms
+        ring = {"arm": jnp.zeros(self.static.buffer_size, jnp.int32),
+                "r": jnp.zeros(self.static.buffer_size)}  # fmt: skip
+        return ReplayCarry({"q": jnp.zeros(n)}, ring, key, jnp.int32(0))
+
+    def _step(self, c, hyper):
+        key, k1, k2 = jax.random.split(c.key, 3)
+        arm = jax.random.randint(k1, (), 0, self.static.n_arms)
+        r = self.means[arm] + 0.3 * jax.random.normal(k2)
+        i = c.t % self.static.buffer_size
+        ring = {"arm": c.replay["arm"].at[i].set(arm), "r": c.replay["r"].at[i].set(r)}
+        hit = ring["arm"] == arm
+        mean = jnp.where(hit, ring["r"], 0.0).sum() / jnp.maximum(hit.sum(), 1)
+        q = c.learner["q"].at[arm].add(hyper.lr * (mean - c.learner["q"][arm]))
+        return ReplayCarry({"q": q}, ring, key, c.t + 1)
+
+    def run_chunk(self, carry, hyper):
+        inner = self.static.iterations_per_chunk // self.static.evals_per_chunk
+
+        def eval_point(c, _):
+            c = jax.lax.fori_loop(0, inner, lambda _, c: self._step(c, hyper), c)
+            return c, {"eval/score": c.learner["q"].max(), "iteration": c.t}
+
+        return jax.lax.scan(eval_point, carry, None, length=self.static.evals_per_chunk)
+
+    def learner_state(self, carry):
+        return carry.learner
+
+
+def replay_toy_preset(n_chunks: int = 3, buffer_size: int = 8):
+    """Toy bandit with a replay ring, for crash-safety tests."""
+    static = test_sweep.ToyStatic(n_chunks=n_chunks, buffer_size=buffer_size)
+    return ReplayToy(static), {}
+
+
+presets.register_preset("toy_replay", replay_toy_preset, replace=True)
+
+SPEC = {"preset": "toy_replay", "seeds": 2, "replay_checkpoint_every": 1,
+        "axes": {"grid": {"lr": [0.1, 0.4]}}}  # fmt: skip
+
+# The child: wraps the run directory's three file operations; FAULT_LOG lists every write
+# point reached, FAULT_AT names the one to die at. A point is "<context>:<op>:<file>:<mode>":
+# the context is the chunk whose unit is being written (from the learner/replay file names)
+# or "finish"; mode "before" dies before the operation, "torn" leaves a half-written temporary
+# file of an atomic write behind (what a kill inside it leaves).
+CHILD = """
+import os, re, sys
+sys.path.insert(0, {tests!r})
+import test_crash_safety
+from homing_jax.io import checkpoint
+from homing_jax.training.sweep import run_sweep
+
+ctx, at, log = ["begin"], os.environ.get("FAULT_AT"), os.environ.get("FAULT_LOG")
+FINISH = ("metrics", "summary.csv", "summary.json", "curves.png", "timing.json")
+
+def point(op, path, mode):
+    path = os.fspath(path)
+    m = re.search(r"_c(\\d{{4}})\\.msgpack$", path)
+    if op == "write" and m:
+        ctx[0] = "c" + str(int(m.group(1)))
+    elif op == "write" and any(f in path for f in FINISH):
+        ctx[0] = "finish"
+    # a prune's removals depend on what earlier kills left: its point is its first removal
+    key = ":".join([ctx[0], op, "*" if op == "remove" else os.path.basename(path), mode])
+    if log:
+        with open(log, "a") as f:
+            f.write(key + "\\n")
+    return key == at
+
+def wrap(name):
+    real = getattr(checkpoint, name)
+    op = {{"atomic_write_bytes": "write", "replace_file": "replace", "remove_file": "remove"}}[name]
+    def fn(path, *args):
+        if point(op, path, "before"):
+            os._exit(9)
+        if op == "write" and point(op, path, "torn"):
+            p = os.fspath(path)
+            name = "." + os.path.basename(p) + f".tmp{{os.getpid()}}"
+            tmp = os.path.join(os.path.dirname(p), name)
+            os.makedirs(os.path.dirname(p), exist_ok=True)
+            with open(tmp, "wb") as f:
+                f.write(args[0][: len(args[0]) // 2])
+            os._exit(9)
+        return real(path, *args)
+    setattr(checkpoint, name, fn)
+
+for name in ("atomic_write_bytes", "replace_file", "remove_file"):
+    wrap(name)
+run_sweep({spec!r}, {out!r}, quiet=True, resume=os.path.exists(os.path.join({out!r}, "spec.toml")))
+"""
+
+
+def _child(out: Path, tmp: Path, **env) -> subprocess.CompletedProcess:
+    code = CHILD.format(tests=str(Path(__file__).parent), spec=SPEC, out=str(out))
+    cache = {"JAX_COMPILATION_CACHE_DIR": str(tmp / "jax_cache"),
+             "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+             "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"}  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-c", code], env={**os.environ, **cache, **env},
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+
+
+TORN_AT_FINISH = ("group000.npz", "curves.png")
+
+
+def _points(log: Path) -> list[str]:
+    """The write points to kill at, in order: every operation of chunk 2 (a chunk with a unit
+    before it) in both modes; every one of chunk 3 (the last) and of the finish before it
+    runs, torn where the finish writes binary files; chunk 1's commit (no unit before it).
+    A torn write elsewhere takes the same code path as one of these."""
+    points = []
+    for key in dict.fromkeys(log.read_text().split()):
+        ctx, op, name, mode = key.split(":")
+        if ctx in ("c2", "c3", "finish") and mode == "before":
+            points.append(key)
+        elif ctx == "c2" or (ctx == "finish" and name in TORN_AT_FINISH):
+            points.append(key)
+        elif ctx == "c1" and name == "g000_b000.msgpack":
+            points.append(key)
+    return points
+
+
+def _files(run: Path) -> dict[str, bytes]:
+    skip = ("timing.json",)  # seconds differ between runs
+    return {p.relative_to(run).as_posix(): p.read_bytes() for p in sorted(run.rglob("*"))
+            if p.is_file() and p.name not in skip}  # fmt: skip
+
+
+def test_kill_at_every_write_point_resumes_identically(tmp_path):
+    full = tmp_path / "full"
+    log = tmp_path / "points.log"
+    r = _child(full, tmp_path, FAULT_LOG=str(log))
+    assert r.returncode == 0, r.stderr
+    points = _points(log)
+    kinds = {k.split(":")[1] for k in points}
+    assert kinds == {"write", "replace", "remove"} and len(points) >= 20, points
+    for c in (2, 3):
+        for op in (f"write:g000_b000_replay_c000{c}.msgpack", f"write:g000_b000_c000{c}.msgpack",
+                   "replace:g000_b000.msgpack", "write:g000_b000.msgpack", "remove:*"):  # fmt: skip
+            assert f"c{c}:{op}:before" in points, op
+    run = tmp_path / "killed"
+    for key in points:  # each child resumes where the previous died, then dies at `key`
+        r = _child(run, tmp_path, FAULT_AT=key)
+        assert r.returncode == 9, f"{key} not reached: {r.stderr[-2000:]}"
+    r = _child(run, tmp_path)  # the last resume
+    assert r.returncode == 0, r.stderr
+    assert not list(run.rglob(".*.tmp*")), "stale temporary files left"
+    for name in ("summary.csv", "summary.json", "curves.png", "timing.json"):
+        assert (run / name).is_file(), name
+    assert (run / "learner" / "g000_b000_c0003.msgpack").is_file()
+    got, want = _files(run), _files(full)
+    assert sorted(got) == sorted(want)
+    for name in want:  # metrics, learners, replay and records: bit for bit
+        if name != "curves.png":  # PNG metadata may carry the matplotlib build
+            assert got[name] == want[name], name
+
+
+TOY = {"preset": "toy", "seeds": 2, "overrides": {"n_chunks": 3},
+       "axes": {"grid": {"lr": [0.1, 0.4]}}}  # fmt: skip
+
+
+def _truncate(path: Path) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _resume_after(tmp_path, capsys, name: str, damage) -> str:
+    full = sweep.run_sweep(TOY, tmp_path / name / "full", quiet=True)
+    run = tmp_path / name / "run"
+    sweep.run_sweep(TOY, run, quiet=True)
+    damage(run)
+    capsys.readouterr()
+    res = sweep.run_sweep(TOY, run, quiet=True, resume=True)
+    err = capsys.readouterr().err
+    test_sweep._assert_same(test_sweep._npz(full), test_sweep._npz(res))
+    assert res.summary == full.summary
+    assert (run / "learner" / "g000_b000_c0003.msgpack").is_file()
+    assert (run / "timing.json").is_file()
+    return err
+
+
+def test_truncated_record_falls_back_to_previous_unit(tmp_path, capsys):
+    err = _resume_after(tmp_path, capsys, "rec", lambda r: _truncate(r / "ckpt/g000_b000.msgpack"))
+    assert err.count("\n") == 1, err
+    assert "ckpt/g000_b000.msgpack: truncated or corrupt" in err
+    assert "resumes from ckpt/g000_b000.prev.msgpack (chunk 2)" in err
+
+
+def test_truncated_learner_falls_back_to_previous_unit(tmp_path, capsys):
+    damage = lambda r: _truncate(r / "learner/g000_b000_c0003.msgpack")  # noqa: E731
+    err = _resume_after(tmp_path, capsys, "lrn", damage)
+    assert "learner/g000_b000_c0003.msgpack (of ckpt/g000_b000.msgpack): truncated" in err
+    assert "resumes from ckpt/g000_b000.prev.msgpack (chunk 2)" in err
+
+
+def test_both_units_damaged_restarts_the_batch(tmp_path, capsys):
+    def damage(r):
+        _truncate(r / "ckpt/g000_b000.msgpack")
+        (r / "ckpt/g000_b000.prev.msgpack").write_bytes(b"\x00garbage")
+
+    err = _resume_after(tmp_path, capsys, "both", damage)
+    assert "ckpt/g000_b000.msgpack: truncated or corrupt" in err
+    assert "restarts from scratch" in err and "g000_b000.prev.msgpack" in err
+
+
+def test_nothing_left_to_run_writes_timing_and_removes_dead_tmp(tmp_path):
+    run = tmp_path / "run"
+    sweep.run_sweep(TOY, run, quiet=True)
+    (run / "timing.json").unlink()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()  # fmt: skip
+    stale = run / "ckpt" / f".g000_b000.msgpack.tmp{dead}"
+    stale.write_bytes(b"torn")
+    live = run / "ckpt" / f".g000_b000.msgpack.tmp{os.getppid()}"  # a live writer's: kept
+    live.write_bytes(b"x")
+    sweep.run_sweep(TOY, run, quiet=True, resume=True)
+    assert (run / "timing.json").is_file() and not stale.exists() and live.exists()
+
+
+def test_damaged_checkpoint_error_names_the_file(tmp_path):
+    path = tmp_path / "x.msgpack"
+    checkpoint.save_tree(path, {"a": np.zeros(3)}, {"chunk": 1})
+    _truncate(path)
+    for load in (lambda: checkpoint.load_extra(path),
+                 lambda: checkpoint.load_tree(path, {"a": np.zeros(3)})):  # fmt: skip
+        with pytest.raises(checkpoint.CheckpointError, match="truncated or corrupt") as e:
+            load()
+        assert str(path) in str(e.value) and e.value.path == path
