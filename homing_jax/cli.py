@@ -11,6 +11,7 @@ ends with one line, ``homing-jax: error: ...``, and exit code 2.
     homing-jax sweep train/sweeps/quickstart.toml [key=value ...] [--resume] [--out DIR]
     homing-jax eval runs/a                            evaluate saved learners, or print summary
     homing-jax bench sweep [ARGS...]                  run benchmarks/NAME.py
+    homing-jax rollout | render ...                   tools (homing_jax.cli_tools)
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+from homing_jax import cli_tools
 from homing_jax.errors import UserError
 
 _MAX_GROUPS = 32  # homing_jax.training.sweep_spec.MAX_GROUPS, without importing it for --help
@@ -181,89 +183,6 @@ def _cmd_eval(args) -> int:
     return 0
 
 
-def _cmd_bench(args) -> int:
-    import runpy
-
-    root = Path(args.dir)
-    path = root / f"{args.name}.py"
-    if not path.exists():
-        known = ", ".join(sorted(p.stem for p in root.glob("*.py"))) or "(none)"
-        hint = "" if root.is_dir() else "; benchmarks need a source checkout: cd there or --dir"
-        raise KeyError(f"unknown benchmark '{args.name}' in {root}; known: {known}{hint}")
-    sys.argv = [str(path), *args.args]
-    runpy.run_path(str(path), run_name="__main__")
-    return 0
-
-
-def _cmd_rollout(args) -> int:
-    import jax
-    import numpy as np
-
-    from homing_jax.io.console import compiling
-    from homing_jax.io.plots import plot_trajectories
-    from homing_jax.tasks.homing import make_homing
-    from homing_jax.training.rollout import make_rollout
-
-    if Path(args.out).exists() and not Path(args.out).is_dir():
-        raise UserError(f"--out {args.out} is a file; expected a folder for the rollout's files")
-    env = make_homing(args.scene, reward=args.reward, max_steps=args.max_steps)
-    hyper, model = env.default_hyper(), env.scene.mjx_model
-    fn = make_rollout(env, args.n_envs, args.steps)
-    t0 = time.perf_counter()
-    with compiling(f"the rollout ({args.n_envs} envs x {args.steps} steps)", quiet=args.quiet):
-        out = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed), hyper, model))
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    tss, poses = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed + 1), hyper, model))
-    run_s = time.perf_counter() - t0
-    del out
-    agent_steps = args.n_envs * args.steps
-    m = {k: np.asarray(v) for k, v in tss.metrics.items()}
-    episodes = float(m["episode_done"].sum())
-    real = ~(np.asarray(tss.first) & ~np.asarray(tss.done))
-    summary = {
-        "scene": args.scene,
-        "device": str(jax.devices()[0]),
-        "n_envs": args.n_envs,
-        "steps": args.steps,
-        "compile_s": round(compile_s, 2),
-        "agent_steps_per_s": round(agent_steps / run_s, 1),
-        "physics_steps_per_s": round(agent_steps * env.static.drive.substeps / run_s, 1),
-        "episodes": int(episodes),
-        "success_rate": float(m["success"].sum() / max(episodes, 1)),
-        "collision_rate": float(m["collision"].sum() / max(episodes, 1)),
-        # a next_step autoreset call (first & ~done) is no transition: its reward is no sample
-        "mean_reward": float(np.asarray(tss.reward)[real].mean()) if real.any() else 0.0,
-    }
-    print(json.dumps(summary, indent=1))
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "rollout_summary.json").write_text(json.dumps(summary, indent=1))
-    png = plot_trajectories(
-        out_dir / "rollout.png",
-        env.scene,
-        np.asarray(poses),
-        np.asarray(tss.done),
-        title=f"random policy in {args.scene}",
-        first=np.asarray(tss.first),
-    )
-    print(f"wrote {png}")
-    return 0
-
-
-def _cmd_render(args) -> int:
-    from homing_jax.io.images import render_scene_png
-
-    pose = None
-    if args.pose is not None:
-        import math
-
-        pose = (args.pose[0], args.pose[1], math.radians(args.pose[2]))
-    path = render_scene_png(args.scene, args.out, width=args.width, height=args.height, pose=pose)
-    print(f"wrote {path}")
-    return 0
-
-
 def _run_options(s: argparse.ArgumentParser, out_default: str) -> None:
     s.add_argument("--out", default=None, help=f"run directory (default {out_default})")
     s.add_argument("--resume", action="store_true", help="continue the sweep in --out")
@@ -348,38 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.set_defaults(fn=_cmd_eval)
 
-    s = sub.add_parser("bench", help="run benchmarks/NAME.py (extra args are passed on)")
-    s.add_argument("name")
-    s.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the benchmark")
-    s.add_argument("--dir", default="benchmarks", help="benchmark folder")
-    s.set_defaults(fn=_cmd_bench)
-
-    s = sub.add_parser("rollout", help="batched random-policy rollout: throughput + picture")
-    s.add_argument("--scene", default="room8", help="scene name (default room8)")
-    s.add_argument("--n-envs", type=int, default=64, help="robots stepped in parallel")
-    s.add_argument("--steps", type=int, default=60, help="moves of every robot")
-    s.add_argument("--max-steps", type=int, default=60, help="episode step limit")
-    s.add_argument("--reward", default="simple", help="reward system (default simple)")
-    s.add_argument("--seed", type=int, default=0, help="PRNG seed")
-    s.add_argument(
-        "--out", default="out", help="folder of rollout_summary.json and rollout.png (default out)"
-    )
-    s.add_argument("--quiet", action="store_true", help="no compile messages")
-    s.set_defaults(fn=_cmd_rollout)
-
-    s = sub.add_parser("render", help="PNG of the robot's camera, depth, segmentation and map")
-    s.add_argument("scene", help="scene name (see: homing-jax list)")
-    s.add_argument("--out", default="view.png", help="PNG file to write (default view.png)")
-    s.add_argument("--width", type=int, default=84, help="camera image width in pixels")
-    s.add_argument("--height", type=int, default=84, help="camera image height in pixels")
-    s.add_argument(
-        "--pose",
-        type=float,
-        nargs=3,
-        metavar=("X_M", "Y_M", "YAW_DEG"),
-        help="robot pose (default: first spawn site, facing the target)",
-    )
-    s.set_defaults(fn=_cmd_render)
+    cli_tools.add_parsers(sub)
     return p
 
 
@@ -422,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         _init_distributed()
     try:
         if args.imports:
-            from homing_jax.training.sweep_spec import import_user_code
+            from homing_jax.training.overrides import import_user_code
 
             import_user_code(args.imports, "--import")
         return int(args.fn(args) or 0)

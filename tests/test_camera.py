@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from sensor_helpers import posed_data, quick_jit
 
+from homing_jax.sensors._grid_shading import cast_grid_coded, cast_grid_lit
 from homing_jax.sensors.camera import (
     CameraStatic,
     _render,
@@ -15,7 +16,6 @@ from homing_jax.sensors.camera import (
     render,
     render_grey_u8,
 )
-from homing_jax.sensors.grid import cast_grid_coded, cast_grid_lit
 from homing_jax.sensors.lidar import LidarStatic
 from homing_jax.sensors.observation import (
     DqnObsStatic,
@@ -241,8 +241,15 @@ def test_dqn_observation_in_scene():
         DqnObsStatic(camera=CameraStatic(width=16, height=16))
 
 
-def test_render_scene_png(tmp_path):
-    from homing_jax.io.images import render_scene_png
+def test_robot_view_png(tmp_path):
+    # the sensors render the arrays, io (which imports no sensor) draws them
+    from homing_jax.io.images import write_view_png
+    from homing_jax.sensors.views import robot_view
 
-    out = render_scene_png("room8", tmp_path / "pics" / "view.png", width=16, height=12, dpi=40)
+    view = robot_view("room8", width=16, height=12, n_beams=8)
+    assert view.rgb.shape == (12, 16, 3) and view.depth.shape == (12, 16)
+    assert view.ranges.shape == view.in_range.shape == view.beam_angles.shape == (8,)
+    assert (view.seg >= 0).any() and view.seg.max() < view.scene.mj_model.ngeom
+    assert (view.ranges[~view.in_range] == 3.5).all() and (view.ranges <= 3.5).all()
+    out = write_view_png(view, tmp_path / "pics" / "view.png", dpi=40)
     assert out.is_file() and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -341,3 +341,12 @@ def test_help_texts(capsys):
     from pathlib import Path
 
     assert (Path(__file__).parents[1] / "train/sweeps/quickstart.toml").exists()
+
+
+def test_render_writes_the_png(tmp_path, capsys):
+    # the sensors render the view (sensors.views), io draws it (io.images knows no sensor)
+    out = tmp_path / "pics" / "view.png"
+    args = ["render", "room8", "--out", str(out), "--width", "16", "--height", "12"]
+    assert main([*args, "--pose", "0", "0", "90"]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert f"wrote {out}" in capsys.readouterr().out

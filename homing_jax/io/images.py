@@ -1,27 +1,42 @@
-"""Pictures of the sensors: one PNG with colour, depth, segmentation and a top-down map.
+"""Pictures of what a robot sees: one PNG with colour, depth, segmentation and a top-down map.
 
-Host-side code (numpy + matplotlib's object API, no pyplot state); the images themselves come
-from the JAX sensors, so the picture shows exactly what a robot sees.
+Host-side drawing only (numpy + matplotlib's object API, no pyplot state). The arrays come from
+the sensors (:func:`homing_jax.sensors.views.robot_view` renders them); this module knows no
+sensor: it draws the fields of :class:`ViewArrays`.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
-import jax
 import mujoco
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
-from mujoco import mjx
 from scipy.spatial import ConvexHull, QhullError
 
-from homing_jax.sensors.camera import CameraStatic, make_camera, render
-from homing_jax.sensors.lidar import LidarStatic, beam_angles, cast_lidar, make_lidar
-from homing_jax.sim.scene import Scene, load_scene
+if TYPE_CHECKING:
+    from homing_jax.sim.scene import Scene
 
 _T = mujoco.mjtGeom
+
+
+class ViewArrays(Protocol):
+    """What :func:`write_view_png` draws (:class:`homing_jax.sensors.views.RobotView` fits)."""
+
+    scene: Scene
+    data: mujoco.MjData
+    rgb: np.ndarray
+    depth: np.ndarray
+    seg: np.ndarray
+    target: np.ndarray
+    lidar_origin: np.ndarray
+    ranges: np.ndarray
+    in_range: np.ndarray
+    beam_angles: np.ndarray
+    hfov_deg: float
 
 
 def _hull(pts: np.ndarray) -> np.ndarray:
@@ -62,22 +77,6 @@ def footprint(m: mujoco.MjModel, d: mujoco.MjData, g: int) -> np.ndarray | None:
     return _hull(world[:, :2])
 
 
-def _place_robot(sc: Scene, pose) -> mujoco.MjData:
-    m, info = sc.mj_model, sc.info
-    d = mujoco.MjData(m)
-    mujoco.mj_forward(m, d)
-    if pose is None:
-        x, y = (float(v) for v in info.spawn_xy[0])
-        tx, ty = d.xpos[info.target_body][:2]
-        yaw = float(np.arctan2(ty - y, tx - x))  # face the target
-    else:
-        x, y, yaw = (float(v) for v in pose)
-    a = info.qpos_adr
-    d.qpos[a : a + 7] = [x, y, 0.0, np.cos(0.5 * yaw), 0.0, 0.0, np.sin(0.5 * yaw)]
-    mujoco.mj_forward(m, d)
-    return d
-
-
 def _geom_rgb(m: mujoco.MjModel, g: int) -> np.ndarray:
     mat = m.geom_matid[g]
     return (m.mat_rgba[mat] if mat >= 0 else m.geom_rgba[g])[:3]
@@ -93,7 +92,8 @@ def _seg_image(m: mujoco.MjModel, seg: np.ndarray) -> np.ndarray:
     return out
 
 
-def _draw_map(ax, sc: Scene, d: mujoco.MjData, origin, ranges, hit, angles, cam_st):
+def _draw_map(ax, view: ViewArrays) -> None:
+    sc, d = view.scene, view.data
     m, info = sc.mj_model, sc.info
     for g in (*info.obstacle_geoms, *info.target_geoms):
         poly = footprint(m, d, g)
@@ -105,71 +105,48 @@ def _draw_map(ax, sc: Scene, d: mujoco.MjData, origin, ranges, hit, angles, cam_
     chassis = footprint(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "chassis"))
     ax.add_patch(Polygon(chassis, closed=True, fc="0.2", ec="k"))
     yaw = np.arctan2(d.site_xmat[info.camera_site][3], d.site_xmat[info.camera_site][0])
-    for a, r, h in zip(angles, ranges, hit, strict=True):
+    origin = view.lidar_origin
+    for a, r, h in zip(view.beam_angles, view.ranges, view.in_range, strict=True):
         end = origin[:2] + r * np.array([np.cos(yaw + a), np.sin(yaw + a)])
         ax.plot(*np.c_[origin[:2], end], color="tab:red" if h else "0.6", lw=0.6, alpha=0.8)
     cam = d.site_xpos[info.camera_site][:2]
     for s in (-0.5, 0.5):  # the camera's field of view
-        a = yaw + s * np.deg2rad(cam_st.hfov_deg)
+        a = yaw + s * np.deg2rad(view.hfov_deg)
         ax.plot(*np.c_[cam, cam + 1.5 * np.array([np.cos(a), np.sin(a)])], "b--", lw=1)
     ax.set_aspect("equal")
     ax.autoscale_view()
     ax.set_title("map: lidar (red: hit, grey: out of range), camera fov (blue)")
 
 
-def render_scene_png(
-    scene_name: str | os.PathLike,
-    out_path: str | os.PathLike,
-    width: int = 84,
-    height: int = 84,
-    pose: tuple[float, float, float] | None = None,
-    hfov_deg: float = 62.2,
-    n_beams: int = 84,
-    max_range_m: float = 3.5,
-    dpi: int = 110,
-) -> Path:
-    """Render what the robot sees in a scene and write one PNG.
+def write_view_png(view: ViewArrays, out_path: str | os.PathLike, dpi: int = 110) -> Path:
+    """Draw what a robot sees and write one PNG (folders are created).
 
     Args:
-        scene_name: scene name (``envs_mjcf``) or MJCF path.
-        out_path: the PNG to write (folders are created).
-        width / height / hfov_deg: the camera.
-        pose: robot ``(x_m, y_m, yaw_rad)``; default: the first spawn site, facing the target.
-        n_beams / max_range_m: the lidar drawn on the map.
+        view: the arrays (:class:`ViewArrays`), e.g. a
+            :class:`~homing_jax.sensors.views.RobotView`.
+        out_path: the PNG to write.
         dpi: resolution of the figure.
 
     Returns:
         The written path.
     """
-    sc = load_scene(scene_name)
-    d = _place_robot(sc, pose)
-    dx = mjx.put_data(sc.mj_model, d)
-    cam_st = CameraStatic(width=width, height=height, hfov_deg=hfov_deg)
-    cam = make_camera(sc, cam_st)
-    lid_st = LidarStatic(n_beams=n_beams, max_range_m=max_range_m)
-    lidar = make_lidar(sc, lid_st)
-    img, (origin, hits) = jax.tree.map(
-        np.asarray,
-        jax.jit(lambda x: (render(cam, sc.mjx_model, x), cast_lidar(lidar, sc.mjx_model, x)))(dx),
-    )
-    in_range = (hits.geom >= 0) & (hits.dist <= max_range_m)
-    ranges = np.where(in_range, hits.dist, max_range_m)
-
+    sc, d = view.scene, view.data
+    h, w = view.depth.shape
     fig = Figure(figsize=(11, 9), dpi=dpi)
     axs = fig.subplots(2, 2)
-    axs[0, 0].imshow(img.rgb, interpolation="nearest")
-    axs[0, 0].set_title(f"colour {width}x{height}, hfov {hfov_deg:g} deg")
-    im = axs[0, 1].imshow(img.depth, cmap="viridis_r", interpolation="nearest")
+    axs[0, 0].imshow(view.rgb, interpolation="nearest")
+    axs[0, 0].set_title(f"colour {w}x{h}, hfov {view.hfov_deg:g} deg")
+    im = axs[0, 1].imshow(view.depth, cmap="viridis_r", interpolation="nearest")
     fig.colorbar(im, ax=axs[0, 1], label="z-depth (m)")
     axs[0, 1].set_title("depth")
-    axs[1, 0].imshow(_seg_image(sc.mj_model, img.seg), interpolation="nearest")
-    if img.target.any():
-        axs[1, 0].contour(img.target, levels=[0.5], colors="w", linewidths=1.5)
+    axs[1, 0].imshow(_seg_image(sc.mj_model, view.seg), interpolation="nearest")
+    if view.target.any():
+        axs[1, 0].contour(view.target, levels=[0.5], colors="w", linewidths=1.5)
     axs[1, 0].set_title("segmentation (black: sky, white outline: target)")
     for ax in (axs[0, 0], axs[0, 1], axs[1, 0]):
         ax.set_xticks([])
         ax.set_yticks([])
-    _draw_map(axs[1, 1], sc, d, origin, ranges, in_range, beam_angles(lid_st), cam_st)
+    _draw_map(axs[1, 1], view)
     x, y = d.qpos[sc.info.qpos_adr : sc.info.qpos_adr + 2]
     fig.suptitle(f"{sc.info.name}: robot at ({x:.2f}, {y:.2f})")
     out = Path(out_path)

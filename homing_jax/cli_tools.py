@@ -1,0 +1,142 @@
+"""The tool sub-commands of ``homing-jax``: ``bench``, ``rollout`` and ``render``.
+
+Their parsers (:func:`add_parsers`, called by :func:`homing_jax.cli.build_parser`) and their
+implementations; every heavy import is inside a command, so ``--help`` stays fast.
+
+    homing-jax bench sweep [ARGS...]                  run benchmarks/NAME.py
+    homing-jax rollout --scene room8 --n-envs 64      random-policy throughput + trajectories
+    homing-jax render room8 --out view.png            what the robot sees, as one PNG
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from homing_jax.errors import UserError
+
+
+def add_parsers(sub) -> None:
+    """Register ``bench``, ``rollout`` and ``render`` on the CLI's sub-parsers ``sub``."""
+    s = sub.add_parser("bench", help="run benchmarks/NAME.py (extra args are passed on)")
+    s.add_argument("name")
+    s.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the benchmark")
+    s.add_argument("--dir", default="benchmarks", help="benchmark folder")
+    s.set_defaults(fn=cmd_bench)
+
+    s = sub.add_parser("rollout", help="batched random-policy rollout: throughput + picture")
+    s.add_argument("--scene", default="room8", help="scene name (default room8)")
+    s.add_argument("--n-envs", type=int, default=64, help="robots stepped in parallel")
+    s.add_argument("--steps", type=int, default=60, help="moves of every robot")
+    s.add_argument("--max-steps", type=int, default=60, help="episode step limit")
+    s.add_argument("--reward", default="simple", help="reward system (default simple)")
+    s.add_argument("--seed", type=int, default=0, help="PRNG seed")
+    s.add_argument(
+        "--out", default="out", help="folder of rollout_summary.json and rollout.png (default out)"
+    )
+    s.add_argument("--quiet", action="store_true", help="no compile messages")
+    s.set_defaults(fn=cmd_rollout)
+
+    s = sub.add_parser("render", help="PNG of the robot's camera, depth, segmentation and map")
+    s.add_argument("scene", help="scene name (see: homing-jax list)")
+    s.add_argument("--out", default="view.png", help="PNG file to write (default view.png)")
+    s.add_argument("--width", type=int, default=84, help="camera image width in pixels")
+    s.add_argument("--height", type=int, default=84, help="camera image height in pixels")
+    s.add_argument(
+        "--pose",
+        type=float,
+        nargs=3,
+        metavar=("X_M", "Y_M", "YAW_DEG"),
+        help="robot pose (default: first spawn site, facing the target)",
+    )
+    s.set_defaults(fn=cmd_render)
+
+
+def cmd_bench(args) -> int:
+    """``homing-jax bench NAME``: run ``benchmarks/NAME.py`` with the remaining arguments."""
+    import runpy
+
+    root = Path(args.dir)
+    path = root / f"{args.name}.py"
+    if not path.exists():
+        known = ", ".join(sorted(p.stem for p in root.glob("*.py"))) or "(none)"
+        hint = "" if root.is_dir() else "; benchmarks need a source checkout: cd there or --dir"
+        raise KeyError(f"unknown benchmark '{args.name}' in {root}; known: {known}{hint}")
+    sys.argv = [str(path), *args.args]
+    runpy.run_path(str(path), run_name="__main__")
+    return 0
+
+
+def cmd_rollout(args) -> int:
+    """``homing-jax rollout``: a batched random-policy rollout, its throughput and picture."""
+    import jax
+    import numpy as np
+
+    from homing_jax.io.console import compiling
+    from homing_jax.io.plots import plot_trajectories
+    from homing_jax.tasks.homing import make_homing
+    from homing_jax.training.rollout import make_rollout
+
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise UserError(f"--out {args.out} is a file; expected a folder for the rollout's files")
+    env = make_homing(args.scene, reward=args.reward, max_steps=args.max_steps)
+    hyper, model = env.default_hyper(), env.scene.mjx_model
+    fn = make_rollout(env, args.n_envs, args.steps)
+    t0 = time.perf_counter()
+    with compiling(f"the rollout ({args.n_envs} envs x {args.steps} steps)", quiet=args.quiet):
+        out = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed), hyper, model))
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    tss, poses = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed + 1), hyper, model))
+    run_s = time.perf_counter() - t0
+    del out
+    agent_steps = args.n_envs * args.steps
+    m = {k: np.asarray(v) for k, v in tss.metrics.items()}
+    episodes = float(m["episode_done"].sum())
+    real = ~(np.asarray(tss.first) & ~np.asarray(tss.done))
+    summary = {
+        "scene": args.scene,
+        "device": str(jax.devices()[0]),
+        "n_envs": args.n_envs,
+        "steps": args.steps,
+        "compile_s": round(compile_s, 2),
+        "agent_steps_per_s": round(agent_steps / run_s, 1),
+        "physics_steps_per_s": round(agent_steps * env.static.drive.substeps / run_s, 1),
+        "episodes": int(episodes),
+        "success_rate": float(m["success"].sum() / max(episodes, 1)),
+        "collision_rate": float(m["collision"].sum() / max(episodes, 1)),
+        # a next_step autoreset call (first & ~done) is no transition: its reward is no sample
+        "mean_reward": float(np.asarray(tss.reward)[real].mean()) if real.any() else 0.0,
+    }
+    print(json.dumps(summary, indent=1))
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "rollout_summary.json").write_text(json.dumps(summary, indent=1))
+    png = plot_trajectories(
+        out_dir / "rollout.png",
+        env.scene,
+        np.asarray(poses),
+        np.asarray(tss.done),
+        title=f"random policy in {args.scene}",
+        first=np.asarray(tss.first),
+    )
+    print(f"wrote {png}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    """``homing-jax render``: the sensors render what the robot sees, io draws the PNG."""
+    import math
+
+    from homing_jax.io.images import write_view_png
+    from homing_jax.sensors.views import robot_view
+
+    pose = None
+    if args.pose is not None:
+        pose = (args.pose[0], args.pose[1], math.radians(args.pose[2]))
+    view = robot_view(args.scene, width=args.width, height=args.height, pose=pose)
+    print(f"wrote {write_view_png(view, args.out)}")
+    return 0
