@@ -40,8 +40,9 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     "exploration.eps_end" = { uniform = [0.01, 0.1] }
     "dqn.tau" = { log_uniform = [1e-3, 1e-1] }
 
-Every key is classified against the preset's trainer (see :mod:`homing_jax.training.presets`):
-hyper leaves are traced, static keys split configs into *groups* (:func:`plan`), each of which
+Every key is classified against the preset's trainer (see :mod:`homing_jax.training.presets`;
+the value checks are in :mod:`homing_jax.training.overrides`): hyper leaves are traced, static
+keys split configs into *groups* (:func:`plan`), each of which
 :mod:`homing_jax.training.sweep` compiles once. Nothing here compiles: a bad spec or override
 fails before any device work, with a :class:`~homing_jax.errors.UserError` (a ``ValueError``)
 or a ``KeyError`` naming the file, key and what is expected. Static counts (``n_*``,
@@ -52,11 +53,9 @@ key must keep its default's type (an int stays an int).
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import itertools
 import json
 import math
-import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -65,9 +64,16 @@ from typing import Any
 import numpy as np
 
 from homing_jax import resources
-from homing_jax.errors import UserError, user_code
+from homing_jax.errors import UserError
 from homing_jax.training import presets
 from homing_jax.training.loop import Trainer
+from homing_jax.training.overrides import (
+    check_static,
+    check_trainer,
+    classify,
+    import_user_code,
+    resolve_preset,
+)
 
 _SPEC_KEYS = {
     "name", "preset", "seeds", "seed", "max_batch", "checkpoint_every", "primary_metric",
@@ -76,8 +82,6 @@ _SPEC_KEYS = {
 }  # fmt: skip
 MAX_GROUPS = 32
 """Default cap on a sweep's static groups: each is a compile of seconds to minutes."""
-# Static keys that count something: an integer >= 1 (0 or less would make an empty run).
-_COUNT_KEY = re.compile(r"(^|\.)n_|_every$|_size$|_per_chunk$|^max_steps$")
 _DISTS = ("uniform", "log_uniform")
 # In-process cache, so that repeated sweeps (notebooks, resume, tests) do not rebuild
 # trainers: (preset fn, static overrides) -> built trainer. Small and FIFO: trainers can hold
@@ -329,120 +333,12 @@ class Group:
     preset_hyper: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
-def _resolve_preset(p: str | presets.Preset | Trainer) -> presets.Preset:
-    if isinstance(p, str):
-        return presets.get_preset(p)
-    if isinstance(p, presets.Preset):
-        return p
-    # A trainer object (Python API): wrap it; it has no static keys to vary.
-    return presets.Preset(getattr(p, "name", "trainer"), lambda: p)
-
-
-def import_user_code(entries: list[str] | tuple[str, ...], origin: str = "import") -> None:
-    """:func:`presets.import_user_code`, with a missing module or file, or one that raises, as a
-    :class:`UserError` naming the entry (``origin`` says where it was asked for).
-
-    Raises:
-        UserError: ``"{origin} 'x.py' failed: x.py:3: ZeroDivisionError: ..."``.
-    """
-    for entry in entries:
-        path = entry if entry.endswith(".py") else None
-        if path is not None and not Path(path).is_file():
-            raise UserError(f"{origin} '{entry}': no such file (expected a .py file)")
-        try:
-            with user_code(f"{origin} '{entry}'", path):
-                presets.import_user_code([entry])
-        except UserError as e:
-            missing = e.__cause__
-            if isinstance(missing, ModuleNotFoundError) and missing.name == entry.split(".")[0]:
-                raise UserError(
-                    f"{origin} '{entry}': no module named '{missing.name}' (expected an "
-                    "importable module name or a .py file)"
-                ) from None
-            raise
-
-
-def _default_of(key: str, preset: presets.Preset, trainer: Trainer) -> Any:
-    # The value a static key has when not overridden: the preset's keyword default, else the
-    # field of the trainer's static dataclass (presets taking **kwargs); None when unknown.
-    param = inspect.signature(preset.fn).parameters.get(key)
-    if param is not None and param.default is not inspect.Parameter.empty:
-        return param.default
-    static = getattr(trainer, "static", None)
-    if dataclasses.is_dataclass(static) and key in {f.name for f in dataclasses.fields(static)}:
-        return getattr(static, key)
-    return None
-
-
-def check_static(
-    static: dict[str, Any], preset: presets.Preset, trainer: Trainer
-) -> dict[str, Any]:
-    """Check static overrides against their defaults before the preset sees them.
-
-    A key whose default is an int must be an integer (an integral float such as TOML's ``2e4``
-    becomes the int); count keys (``n_*``, ``*_every``, ``*_size``, ``*_per_chunk``,
-    ``max_steps``) must be >= 1; rate-like keys >= 0 (:func:`presets.check_static_value`).
-
-    Returns:
-        ``static`` with integral floats of int keys made ints.
-
-    Raises:
-        UserError: the message names the key, its default and the value given.
-    """
-    out = dict(static)
-    for key, value in static.items():
-        presets.check_static_value(key, value)
-        default = _default_of(key, preset, trainer)
-        int_default = isinstance(default, int) and not isinstance(default, bool)
-        count = bool(_COUNT_KEY.search(key))
-        # an unknown default (a key a **kwargs preset passes on) is judged by its name
-        wants_int = int_default or (default is None and count and isinstance(value, str | float))
-        if wants_int and isinstance(value, float) and value.is_integer():
-            value = out[key] = int(value)
-        is_int = isinstance(value, int) and not isinstance(value, bool)
-        if (wants_int and not is_int) or (count and is_int and value < 1):
-            what = "an integer >= 1" if count else "an integer"
-            since = f" (default {default})" if default is not None else ""
-            raise UserError(
-                f"static key '{key}' of preset '{preset.name}' must be {what}{since}, got {value!r}"
-            )
-    return out
-
-
-def _check_trainer(trainer: Trainer, preset: presets.Preset, static: dict[str, Any]) -> None:
-    # Whatever keys a preset derives them from, a run needs a chunk of at least one iteration.
-    for attr in ("n_chunks", "iterations_per_chunk"):
-        n = getattr(trainer, attr, 1)
-        if not isinstance(n, int) or n < 1:
-            raise UserError(
-                f"preset '{preset.name}' with static overrides {static} gives {attr} = {n!r}; "
-                "a run needs at least one chunk of at least one iteration"
-            )
-
-
 def count_groups(spec: SweepSpec) -> int:
     """The number of static groups (compiles) of ``spec``, without building any trainer."""
     import_user_code(spec.imports, "spec imports")
-    preset = _resolve_preset(spec.preset)
+    preset = resolve_preset(spec.preset)
     base_trainer, _ = _cached(_TRAINERS, (preset.fn, json.dumps({})), preset.build)
-    return len(_classify(spec, preset, base_trainer)[1])
-
-
-def _classify(spec: SweepSpec, preset: presets.Preset, base_trainer: Trainer):
-    # Cheap pass (no trainer built): every config's (static, hyper) overrides and group key.
-    items, keys = [], {}
-    for cid, overrides in enumerate(expand(spec)):
-        try:
-            applied = {k: v for k, v in overrides.items() if k != "case"}  # a case's label
-            static, hyper_ov = presets.split_overrides(applied, preset, base_trainer)
-            static = check_static(static, preset, base_trainer)
-        except (KeyError, ValueError) as e:
-            msg = e.args[0] if e.args else str(e)
-            raise type(e)(f"config {cid} {overrides}: {msg}") from e
-        gkey = json.dumps(static, sort_keys=True, default=str)
-        keys.setdefault(gkey, static)
-        items.append((cid, overrides, static, hyper_ov, gkey))
-    return items, keys
+    return len(classify(expand(spec), preset, base_trainer)[1])
 
 
 def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
@@ -456,9 +352,9 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
             groups than ``spec.max_groups`` (checked before any group's trainer is built).
     """
     import_user_code(spec.imports, "spec imports")  # user rewards/presets register themselves
-    preset = _resolve_preset(spec.preset)
+    preset = resolve_preset(spec.preset)
     base_trainer, _ = _cached(_TRAINERS, (preset.fn, json.dumps({})), preset.build)
-    items, keys = _classify(spec, preset, base_trainer)
+    items, keys = classify(expand(spec), preset, base_trainer)
     if len(keys) > spec.max_groups:
         raise UserError(
             f"the spec makes {len(keys)} static groups, one compile each (often minutes), more "
@@ -473,7 +369,7 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
                 trainer, preset_hyper = _cached(
                     _TRAINERS, (preset.fn, gkey), lambda static=static: preset.build(**static)
                 )
-                _check_trainer(trainer, preset, static)
+                check_trainer(trainer, preset, static)
                 groups[gkey] = Group(len(groups), static, trainer, [], [], preset_hyper)
             g = groups[gkey]
             hyper = presets.apply_hyper(g.trainer.default_hyper(), g.preset_hyper)
