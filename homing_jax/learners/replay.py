@@ -23,7 +23,8 @@ Contract for the training loop (``tasks/core.py`` describes the two autoreset mo
         frame = newest(ts.obs)
         stack = framestack_push(stack, frame, ts.first)
 
-``framestack_push`` pads exactly as sampling does, so the replayed ``obs`` of a step equals the
+``framestack_push`` (:mod:`homing_jax.learners.framestack`, re-exported here) pads exactly as
+sampling does, so the replayed ``obs`` of a step equals the
 stack the learner acted on. ``start`` flags are derived: a slot starts an episode when the
 previous slot of its stream was an autoreset, or was done and this slot is no autoreset (the
 very first slot always does); pass ``is_start`` only to force extra starts (e.g. after
@@ -69,6 +70,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from homing_jax.learners.framestack import framestack_init, framestack_push  # noqa: F401
 from homing_jax.types import NStepTransition, Transition
 
 Array = jax.Array
@@ -398,22 +400,3 @@ def replay_sample(
     weights = jnp.where(steps[None, :] < m[:, None], powers[None, :n], 0.0)
     out["reward"] = jnp.sum(weights * rewards, axis=-1)
     return NStepTransition(**out, discount=powers[m])
-
-
-def framestack_init(frame: Array, stack: int) -> Array:
-    """``[..., *frame_shape] -> [..., *frame_shape, k]`` filled with ``frame`` (episode start)."""
-    return jnp.repeat(frame[..., None], stack, axis=-1)
-
-
-def framestack_push(stack: Array, frame: Array, is_start: Array) -> Array:
-    """Append ``frame`` to an acting stack, refilling it where ``is_start`` (matches sampling).
-
-    Args:
-        stack: ``[n, *frame_shape, k]`` current stacks (oldest first).
-        frame: ``[n, *frame_shape]`` newest frames.
-        is_start: ``[n]`` bool, ``frame`` begins a new episode.
-    """
-    pushed = jnp.concatenate([stack[..., 1:], frame[..., None]], axis=-1)
-    fresh = framestack_init(frame, stack.shape[-1])
-    mask = jnp.reshape(is_start, is_start.shape + (1,) * (stack.ndim - is_start.ndim))
-    return jnp.where(mask, fresh, pushed)
