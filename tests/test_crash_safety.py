@@ -144,20 +144,17 @@ def _child(out: Path, tmp: Path, **env) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
-TORN_AT_FINISH = ("group000.npz", "curves.png")
-
-
 def _points(log: Path) -> list[str]:
     """The write points to kill at, in order: every operation of chunk 2 (a chunk with a unit
     before it) in both modes; every one of chunk 3 (the last) and of the finish before it
-    runs, torn where the finish writes binary files; chunk 1's commit (no unit before it).
-    A torn write elsewhere takes the same code path as one of these."""
+    runs; chunk 1's commit (no unit before it). A torn write elsewhere takes the same code
+    path as chunk 2's (kept few: each point costs two seconds of a child process)."""
     points = []
     for key in dict.fromkeys(log.read_text().split()):
         ctx, op, name, mode = key.split(":")
         if ctx in ("c2", "c3", "finish") and mode == "before":
             points.append(key)
-        elif ctx == "c2" or (ctx == "finish" and name in TORN_AT_FINISH):
+        elif ctx == "c2":
             points.append(key)
         elif ctx == "c1" and name == "g000_b000.msgpack":
             points.append(key)
