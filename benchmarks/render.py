@@ -127,8 +127,8 @@ def _workloads(scene, args):
         "lidar": lambda d: jax.vmap(lambda x: scan(lidar, mx, x))(d),
     }
     if args.ab:  # the previous DQN frame: render()'s float image (cast_grid_lit), then encode
-        from homing_jax.sensors.camera import _render, shading_caster
         from homing_jax.sensors._grid_shading import cast_grid_coded, cast_grid_lit
+        from homing_jax.sensors.camera import _render, shading_caster
         from homing_jax.sensors.observation import encode_frame
 
         def depth_rgb_with(caster):  # depth + RGB by one named shading caster
