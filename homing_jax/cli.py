@@ -163,6 +163,7 @@ def _cmd_show(args) -> int:
 
 
 def _cmd_eval(args) -> int:
+    from homing_jax.io.checkpoint import atomic_write_bytes
     from homing_jax.io.console import compiling
     from homing_jax.io.results import SweepResults, format_table
     from homing_jax.training.runs import evaluate_sweep
@@ -178,7 +179,7 @@ def _cmd_eval(args) -> int:
         return 0
     print(format_table(rows, [k for k in rows[0] if k != "per_seed"]))
     out = Path(args.out) if args.out else Path(args.run_dir) / "eval.json"
-    out.write_text(json.dumps(rows, indent=1))
+    atomic_write_bytes(out, json.dumps(rows, indent=1).encode())
     print(f"wrote {out}")
     return 0
 

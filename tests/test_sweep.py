@@ -320,8 +320,12 @@ def test_chunk_traced_once_and_host_time_recorded(tmp_path, monkeypatch):
     assert len(timing) == 3 and all(0 <= t["host_s"] <= t["seconds"] for t in timing)
     # the launcher's phases are recorded and add up to no more than the whole sweep
     assert set(phases) == {"setup_s", "inputs_s", "init_s", "checkpoint_s", "finish_s", "total_s"}
-    parts = sum(v for k, v in phases.items() if k != "total_s") + sum(t["seconds"] for t in timing)
+    # a chunk's period (time since the previous hand-over) already spans the checkpoint
+    # written after it, so checkpoint_s is not added again
+    parts = sum(v for k, v in phases.items() if k not in ("total_s", "checkpoint_s"))
+    parts += sum(t["seconds"] for t in timing)
     assert all(v >= 0 for v in phases.values()) and parts <= phases["total_s"] * 1.01
+    assert phases["checkpoint_s"] <= phases["total_s"]
     # the metrics worker records every chunk once, in order, and stops with the batch
     assert [t["chunk"] for t in timing] == [0, 1, 2]
     assert not [t for t in threading.enumerate() if t.name.startswith("sweep-metrics")]
