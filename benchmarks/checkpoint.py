@@ -42,7 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from homing_jax.io import results
+from homing_jax.io.run_store import RunStore
 from homing_jax.training import sweep
 
 
@@ -93,7 +93,7 @@ def per_checkpoint(spec: dict, repeats: int, replay_repeats: int) -> dict:
         times, written = [], []
         for i in range(n):
             with tempfile.TemporaryDirectory() as tmp:
-                store = results.RunStore(Path(tmp) / "run")
+                store = RunStore(Path(tmp) / "run")
                 store.begin(sweep.parse_spec(spec).to_dict(), records, spec["seeds"], False)
                 base = _dir_bytes(store.root)
                 t0 = time.perf_counter()

@@ -23,11 +23,7 @@ OVER_LIMIT_ALLOWED = {
 }
 # Import edges that close a cycle today, each a lazy import in a file being split by other work;
 # the cycle test ignores exactly these edges (remove an entry once its cycle is gone).
-KNOWN_CYCLE_EDGES = {
-    # io.results re-exports RunStore/Unit lazily (module __getattr__) from io.run_store, which
-    # imports SweepResults from io.results: a lazy cycle
-    ("homing_jax.io.results", "homing_jax.io.run_store"),
-}
+KNOWN_CYCLE_EDGES: set[tuple[str, str]] = set()
 # layer -> layers it must not import (``homing_jax.<layer>`` and everything under it)
 FORBIDDEN = {
     "sim": ("sensors", "tasks", "training"),

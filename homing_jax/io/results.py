@@ -52,18 +52,6 @@ from homing_jax.io.summary import (  # noqa: F401  (re-exported)
     summarize,
 )
 
-_FROM_RUN_STORE = ("RunStore", "Unit")
-
-
-def __getattr__(name: str) -> Any:
-    # run_store imports SweepResults from here: its names are re-exported lazily, so that
-    # importing either module first works (no import cycle at load time).
-    if name in _FROM_RUN_STORE:
-        from homing_jax.io import run_store
-
-        return getattr(run_store, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
 
 def run_id(config_id: int, seed: int) -> str:
     """The id of run (config, seed)."""

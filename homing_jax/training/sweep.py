@@ -50,6 +50,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from homing_jax.io import results
 from homing_jax.io.console import compiling
 from homing_jax.io.progress import ProgressBar
+from homing_jax.io.run_store import RunStore
 from homing_jax.training.batching import stack_inputs
 from homing_jax.training.loop import Trainer, as_arrays
 from homing_jax.training.runs import evaluate_sweep, with_init_from
@@ -172,7 +173,7 @@ def run_sweep(
     for g, (_, size) in zip(groups, layouts, strict=True):
         check = functools.partial(_check_metric, g, metric, sharding, size)
         _cached(_CHECKED, (id(g.trainer), metric, sharding, size), check)
-    store = results.RunStore(run_dir)
+    store = RunStore(run_dir)
     store.begin(spec.to_dict(), records, spec.seeds, resume=resume)
     results.preload_plotting()  # hidden behind the compile; the summary plots at the end
     store.add_phase("setup_s", time.perf_counter() - t_start)
