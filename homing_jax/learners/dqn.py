@@ -296,6 +296,11 @@ class DQN:
         random = (bits[1] % jnp.uint32(self.num_actions)).astype(jnp.int32)
         return jnp.where(coin < eps, random, greedy)
 
+    def q_values(self, state: DQNState, obs: Array, hyper: DQNHyper | None = None) -> Array:
+        """Q-values ``[..., num_actions]`` of ``obs`` with any leading axes (hyper unused)."""
+        del hyper
+        return q_values(self.static, state.params, obs)
+
     def greedy(self, state: DQNState, obs: Array) -> Array:
         """Greedy int32 actions for ``obs`` with any leading axes (no key needed)."""
         return jnp.argmax(q_values(self.static, state.params, obs), axis=-1).astype(jnp.int32)

@@ -1,0 +1,144 @@
+"""Animated GIFs of recorded episodes: the map with the path, what the robot sees, its Q-values.
+
+Each frame has three panels: the top-down scene (obstacles, targets, the path so far and the
+robot's heading), the robot's view (its camera frame, or the observation drawn as stripes /
+an image when there is no camera) and the Q-values per action with the chosen one marked. The
+episodes come from :func:`homing_jax.training.episode.record_episodes` (anything with the same
+fields: ``pose``, ``obs``, ``view``, ``q``, ``action``, ``reward``, ``terminated``, ``ret``).
+GIFs are written with Pillow (the ``[video]`` extra; matplotlib already depends on it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from homing_jax.io.plots import _plt, scene_patches
+
+
+@dataclasses.dataclass
+class EpisodeScene:
+    """What the map panel needs: the MuJoCo model and scene info, and labels.
+
+    Attributes:
+        mj_model: the scene's ``mujoco.MjModel``.
+        info: its ``SceneInfo`` (``extent_xy``, obstacle and target geoms).
+        action_names: a label per action (default ``a0, a1, ...``).
+        title: shown above the panels.
+    """
+
+    mj_model: Any
+    info: Any
+    action_names: Sequence[str] | None = None
+    title: str = ""
+
+
+def _view_image(ep: Any, t: int) -> np.ndarray:
+    """``[H, W, 3]`` in [0, 1] of frame ``t``: the camera, else the observation as a picture."""
+    if ep.view is not None:
+        return np.clip(np.asarray(ep.view[t], np.float32), 0.0, 1.0)
+    obs = np.asarray(ep.obs[t], np.float32)
+    if obs.ndim == 1:  # a vector (retina stripes, state, lidar): one grey stripe per entry
+        lo, hi = float(np.min(ep.obs)), float(np.max(ep.obs))
+        g = (obs - lo) / max(hi - lo, 1e-9)
+        return np.repeat(np.repeat(g[None, :, None], 8, 0), 3, 2)
+    if obs.ndim == 3 and obs.shape[-1] not in (1, 3):
+        obs = obs[..., -1:]  # a frame stack: the newest frame
+    img = obs / 255.0 if obs.max() > 1.0 else obs
+    return np.repeat(img, 3, -1) if img.shape[-1] == 1 else img
+
+
+class _Figure:
+    """One matplotlib figure whose artists are updated per frame (not redrawn from scratch)."""
+
+    def __init__(self, scene: EpisodeScene, num_actions: int):
+        plt = _plt()
+        self.plt = plt
+        self.fig, (self.ax_map, self.ax_view, self.ax_q) = plt.subplots(
+            1, 3, figsize=(9.6, 3.4), gridspec_kw={"width_ratios": [1.1, 1.0, 0.9]}
+        )
+        scene_patches(self.ax_map, scene.mj_model, scene.info)
+        x0, x1, y0, y1 = scene.info.extent_xy
+        self.ax_map.set(xlim=(x0, x1), ylim=(y0, y1), aspect="equal", xticks=[], yticks=[])
+        (self.path,) = self.ax_map.plot([], [], "-", color="tab:red", lw=1.2)
+        (self.start,) = self.ax_map.plot([], [], "o", color="tab:red", ms=4)
+        self.arrow = None
+        self.ax_view.set(xticks=[], yticks=[], title="what the robot sees")
+        self.image = None
+        names = list(scene.action_names or [f"a{i}" for i in range(num_actions)])
+        self.bars = self.ax_q.bar(range(num_actions), np.zeros(num_actions), color="tab:blue")
+        self.ax_q.set_xticks(range(num_actions), names, fontsize=7, rotation=45 * (num_actions > 5))
+        self.ax_q.set_title("Q-values (chosen: orange)", fontsize=9)
+        self.suptitle = self.fig.suptitle(scene.title, fontsize=9)
+        self.title = scene.title
+        self.fig.tight_layout()
+
+    def draw(self, ep: Any, e: int, t: int, q_lim: tuple[float, float]) -> np.ndarray:
+        pose = np.asarray(ep.pose)
+        self.path.set_data(pose[: t + 1, 0], pose[: t + 1, 1])
+        self.start.set_data(pose[:1, 0], pose[:1, 1])
+        if self.arrow is not None:
+            self.arrow.remove()
+        x, y, yaw = (float(v) for v in pose[t])
+        span = float(np.ptp(np.asarray(self.ax_map.get_xlim())))
+        L = 0.06 * span
+        self.arrow = self.ax_map.arrow(x, y, L * np.cos(yaw), L * np.sin(yaw),
+                                       width=0.012 * span, color="k")  # fmt: skip
+        img = _view_image(ep, t)
+        if self.image is None or self.image.get_array().shape != img.shape:
+            if self.image is not None:
+                self.image.remove()
+            self.image = self.ax_view.imshow(img, interpolation="nearest", aspect="auto")
+        else:
+            self.image.set_data(img)
+        q = np.asarray(ep.q[t], np.float64)
+        chosen = int(ep.action[t])
+        for i, b in enumerate(self.bars):
+            b.set_height(q[i])
+            b.set_color("tab:orange" if i == chosen else "tab:blue")
+        self.ax_q.set_ylim(*q_lim)
+        moves = len(ep.action) - 1
+        end = "" if t < moves else (" terminated" if ep.terminated else " truncated")
+        ret = float(np.sum(ep.reward[: t + 1]))
+        self.suptitle.set_text(
+            f"{self.title}\nepisode {e + 1}, move {t}/{moves}, return {ret:.2f}{end}"
+        )
+        self.fig.canvas.draw()
+        return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
+
+    def close(self) -> None:
+        self.plt.close(self.fig)
+
+
+def render_frames(scene: EpisodeScene, episodes: Sequence[Any]) -> list[np.ndarray]:
+    """RGB uint8 frames ``[H, W, 3]`` of every episode, one after the other."""
+    num_actions = int(np.asarray(episodes[0].q).shape[-1])
+    qs = np.concatenate([np.asarray(ep.q, np.float64).ravel() for ep in episodes])
+    lo, hi = float(np.min(qs)), float(np.max(qs))
+    pad = 0.1 * max(hi - lo, 1e-6)
+    q_lim = (min(lo - pad, 0.0), max(hi + pad, 0.0))
+    fig = _Figure(scene, num_actions)
+    try:
+        return [fig.draw(ep, e, t, q_lim) for e, ep in enumerate(episodes)
+                for t in range(len(ep.action))]  # fmt: skip
+    finally:
+        fig.close()
+
+
+def write_gif(
+    path: str | Path, scene: EpisodeScene, episodes: Sequence[Any], fps: float = 4.0
+) -> Path:
+    """Write the episodes as one looping animated GIF (``moves + 1`` frames per episode)."""
+    from PIL import Image
+
+    frames = [Image.fromarray(f) for f in render_frames(scene, episodes)]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # every frame differs (its caption counts the moves), so none is merged into the previous
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps),
+                   loop=0, optimize=False, disposal=1)  # fmt: skip
+    return path
