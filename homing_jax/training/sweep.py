@@ -27,9 +27,14 @@ A run whose metrics turn NaN/inf is flagged ``diverged``; its lane keeps computi
 
 Multi-host: start the same command on every host after ``jax.distributed.initialize()``
 (``homing-jax --distributed sweep ...`` calls it; set ``JAX_COORDINATOR_ADDRESS=host0:port``,
-``JAX_NUM_PROCESSES`` and ``JAX_PROCESS_ID``, or rely on SLURM/TPU auto-detection). The mesh then
-spans ``jax.devices()`` of all hosts; inputs are built identically on every host, metrics and
-checkpoints are all-gathered and written by process 0 only, so ``--out`` must be shared storage.
+``JAX_NUM_PROCESSES`` and ``JAX_PROCESS_ID``, or rely on SLURM/TPU auto-detection; see
+docs/multihost.md). The mesh then spans ``jax.devices()`` of all hosts; inputs are built
+identically on every host, metrics and checkpoints are all-gathered (one program per tree, on
+the main thread, one chunk behind the dispatch, in the same order on every host) and written by
+process 0 only, so ``--out`` must be storage every host sees (checked at the start, as is the
+resume point of every batch). A failed collective (a process died) raises
+:class:`ProcessLostError`; JAX's heartbeat (``heartbeat_timeout_seconds``) ends a process
+whose peer hangs.
 """
 
 from __future__ import annotations
@@ -74,7 +79,7 @@ _CHECKED: dict[tuple[int, str, Any, int], Trainer] = {}
 def _auto_batch(trainer: Trainer, hyper: Any, n_devices: int) -> int | None:
     # Size batches from the carry's bytes and the device's memory limit (GPUs report one; CPU
     # does not, hence no limit). Factor 4: carry, donated copy, metrics and temporaries.
-    stats = jax.devices()[0].memory_stats() or {}
+    stats = jax.local_devices()[0].memory_stats() or {}
     limit = stats.get("bytes_limit")
     if not limit:
         return None
@@ -86,17 +91,82 @@ def _auto_batch(trainer: Trainer, hyper: Any, n_devices: int) -> int | None:
 def _put(tree: Any, sharding: NamedSharding) -> Any:
     if jax.process_count() == 1:
         return jax.device_put(tree, sharding)
-    return jax.tree.map(
-        lambda x: jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx]), tree
-    )
+
+    # Every process holds the whole (identically built) batch and gives its devices their rows.
+    def put(x):
+        x = np.asarray(x)
+        return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
+
+    return jax.tree.map(put, tree)
+
+
+class ProcessLostError(RuntimeError):
+    """A collective across the processes of a multi-host sweep failed (a process died)."""
 
 
 def _get(tree: Any) -> Any:
     if jax.process_count() == 1:
         return jax.device_get(tree)
+    try:
+        return _allgather(tree)
+    except jax.errors.JaxRuntimeError as e:
+        raise _lost(e) from e
+
+
+def _allgather(tree: Any) -> Any:
+    # The whole tree in one program (multihost_utils.process_allgather compiles one per leaf:
+    # dozens of compiles on the first chunk and checkpoint), then each leaf from a local copy.
+    leaves, treedef = jax.tree.flatten(tree)
+    shardings = {x.sharding for x in leaves if isinstance(x, jax.Array)}
+    if len(shardings) != 1 or not isinstance(next(iter(shardings)), NamedSharding):
+        from jax.experimental import multihost_utils
+
+        return multihost_utils.process_allgather(tree, tiled=True)
+    mesh = next(iter(shardings)).mesh
+    out = _gather_program(NamedSharding(mesh, PartitionSpec()))(leaves)
+    return treedef.unflatten([np.asarray(x.addressable_data(0)) for x in out])
+
+
+@functools.cache
+def _gather_program(replicated: NamedSharding):
+    return jax.jit(lambda xs: xs, out_shardings=replicated)
+
+
+def _lost(e: Exception) -> ProcessLostError:
+    first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    return ProcessLostError(
+        f"process {jax.process_index()} of {jax.process_count()}: a collective with the other "
+        f"processes failed ({first}); another process has probably died. Every committed "
+        "chunk is saved: start the same command with --resume on every host"
+    )
+
+
+def _sync(name: str) -> None:
+    """Barrier across the processes of a multi-host sweep (nothing on one process)."""
+    if jax.process_count() == 1:
+        return
     from jax.experimental import multihost_utils
 
-    return multihost_utils.process_allgather(tree, tiled=True)
+    try:
+        multihost_utils.sync_global_devices(f"homing_jax.sweep.{name}")
+    except jax.errors.JaxRuntimeError as e:
+        raise _lost(e) from e
+
+
+def _same_everywhere(what: str, values: Sequence[int], hint: str) -> None:
+    """Raise unless every process of a multi-host sweep holds the same ``values``."""
+    if jax.process_count() == 1:
+        return
+    from jax.experimental import multihost_utils
+
+    try:
+        rows = np.asarray(multihost_utils.process_allgather(np.asarray(values, np.int64)))
+    except jax.errors.JaxRuntimeError as e:
+        raise _lost(e) from e
+    rows = rows.reshape(jax.process_count(), -1)
+    if (rows != rows[0]).any():
+        per = "; ".join(f"process {i}: {r.tolist()}" for i, r in enumerate(rows))
+        raise RuntimeError(f"{what} differ between processes ({per}); {hint}")
 
 
 def _programs(trainer: Trainer, sharding: NamedSharding):
@@ -157,6 +227,7 @@ def run_sweep(
         KeyError, ValueError: bad spec or override, before anything is compiled.
     """
     t_start = time.perf_counter()
+    quiet = quiet or jax.process_index() != 0  # multi-host: process 0 reports for all
     spec = parse_spec(spec)
     run_dir = results.check_run_dir(Path(out) if out else Path("runs") / spec.name, resume)
     if yes:  # lift the cap on static groups to this spec's count (recorded in spec.toml)
@@ -174,7 +245,7 @@ def run_sweep(
         check = functools.partial(_check_metric, g, metric, sharding, size)
         _cached(_CHECKED, (id(g.trainer), metric, sharding, size), check)
     store = RunStore(run_dir)
-    store.begin(spec.to_dict(), records, spec.seeds, resume=resume)
+    _begin(store, spec, records, resume)
     results.preload_plotting()  # hidden behind the compile; the summary plots at the end
     store.add_phase("setup_s", time.perf_counter() - t_start)
     budget = [max_chunks if max_chunks is not None else math.inf]
@@ -184,11 +255,33 @@ def run_sweep(
         if not complete:
             break
     t_finish = time.perf_counter()
-    res = store.finish(groups, metric, trainer, complete, quiet=quiet)
+    if store.writer:
+        res = store.finish(groups, metric, trainer, complete, quiet=quiet)
+    _sync("finish")  # the others read the run directory once process 0 has written it
+    if not store.writer:
+        res = store.finish(groups, metric, trainer, complete, quiet=True)
     store.add_phase("finish_s", time.perf_counter() - t_finish)
     store.add_phase("total_s", time.perf_counter() - t_start)
     store.write_timing()
     return res
+
+
+def _begin(store, spec: SweepSpec, records, resume: bool) -> None:
+    # Multi-host: the other processes check the run directory (new, or the same spec) before
+    # process 0 writes into it, and see its spec.toml and configs.json before going on.
+    args = (spec.to_dict(), records, spec.seeds)
+    if not store.writer:
+        store.begin(*args, resume=resume)  # writes nothing
+    _sync("begin")
+    if store.writer:
+        store.begin(*args, resume=resume)
+    _sync("begun")
+    if jax.process_count() > 1:
+        seen = int((store.root / "spec.toml").is_file())
+        _same_everywhere(
+            "views of the run directory (1: spec.toml seen)", [seen],
+            f"--out {store.root} must be storage that every host sees (process 0 writes it)",
+        )  # fmt: skip
 
 
 def _abstract_inputs(g: Group, size: int, sharding: NamedSharding):
@@ -219,6 +312,10 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
     tr = g.trainer
     batches, size = layout
     done = [store.chunks_done(g.index, b) for b in range(len(batches))]
+    _same_everywhere(
+        f"group {g.index}: chunks done per batch", done,
+        "every host must see the same run directory (shared storage) and resume together",
+    )  # fmt: skip
     bar = ProgressBar(
         len(batches) * tr.n_chunks, f"group {g.index} ({len(batches)}x{size} runs)",
         tr.iterations_per_chunk, quiet=quiet, initial=sum(done),
@@ -437,4 +534,13 @@ def _env_steps_delta(m: dict, previous: dict, n_real: int) -> float:
     return float(np.sum(now - before))
 
 
-__all__ = ["Group", "SweepSpec", "evaluate_sweep", "expand", "parse_spec", "plan", "run_sweep"]
+__all__ = [
+    "Group",
+    "ProcessLostError",
+    "SweepSpec",
+    "evaluate_sweep",
+    "expand",
+    "parse_spec",
+    "plan",
+    "run_sweep",
+]
