@@ -15,7 +15,8 @@ does not bootstrap truncated steps), ours bootstraps them.
 Prints one JSON object (device, versions, per learner: seconds, compile seconds, curve) and
 writes ``docs/figures/cartpole_curves.json`` and ``docs/figures/cartpole_dqn.png`` with ``--plot``.
 
-    python benchmarks/cartpole.py --learners ours rejax --steps 100000 --seeds 2 --plot
+    python benchmarks/cartpole.py --learners ours --steps 100000 --seeds 3 --plot
+    python benchmarks/cartpole.py --learners rejax --steps 100000 --seeds 3 --plot  # merges
 """
 
 from __future__ import annotations
@@ -188,6 +189,11 @@ def main() -> None:
     print(json.dumps(out))
     if a.plot:
         FIG.mkdir(parents=True, exist_ok=True)
+        old = FIG / "cartpole_curves.json"
+        if old.is_file():  # learners run separately: keep the other's curve
+            prev = json.loads(old.read_text())["results"]
+            out["results"] = {**{k: v for k, v in prev.items() if k not in out["results"]},
+                              **out["results"]}  # fmt: skip
         (FIG / "cartpole_curves.json").write_text(json.dumps(out, indent=1) + "\n")
         plot(out, FIG / "cartpole_dqn.png")
 
