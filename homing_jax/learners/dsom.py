@@ -23,6 +23,12 @@ nothing moves.
 ``g(p_i, p_s)`` is the distance between unit positions, normalised so that the map's largest
 distance (the diagonal of a grid, the diameter of a graph) is 1; see the topologies below.
 
+Input mask (``DSOMState.active``, perceptual growth inside a compiled program, where shapes are
+fixed): a [dim] 0/1 vector; every squared distance (``D``, hence ``M``, ``d``, the winner, the
+neighbourhood width and the activity) sums over the active dims only, and inactive weights do not
+move (``dsom_q.maybe_grow_perception`` opens dims, cloning their weights). ``None`` (the
+default) is the plain rule above, with not one operation added.
+
 Topologies (``DSOMStatic.topology``), built once in numpy and embedded as constants:
 
 * ``"grid1d"``: a chain, ``p_i = i / (n - 1)``.
@@ -118,10 +124,12 @@ class DSOMState:
         weights: [n_units, dim] unit weights.
         dist_max: scalar, running maximum ``M`` of the squared input distances seen so far (0
             before the first input); it normalises the input distances of every step.
+        active: [dim] 0/1 input mask (float), or ``None`` for all dims (see module docstring).
     """
 
     weights: Array
     dist_max: Array
+    active: Array | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -254,9 +262,22 @@ def _safe_sqrt(sq: Array) -> Array:
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
 
 
+def _masked(state: DSOMState, diff: Array) -> Array:
+    """``diff`` [..., dim] with the inactive dims zeroed (as is when the mask is ``None``).
+
+    The difference is masked, not its square: with every dim active the sums then compile to
+    the plain rule's bit for bit (masking ``diff * diff`` lets XLA fuse the sum differently)."""
+    return diff if state.active is None else diff * state.active
+
+
+def _sq_dist(state: DSOMState, diff: Array) -> Array:
+    """Squared distances over the active dims of ``diff`` [..., dim]."""
+    return jnp.sum(_masked(state, diff) ** 2, axis=-1)
+
+
 def dsom_winner(state: DSOMState, x: Array) -> Array:
-    """Index (int32) of the unit closest to ``x``."""
-    return jnp.argmin(jnp.sum((state.weights - x) ** 2, axis=-1)).astype(jnp.int32)
+    """Index (int32) of the unit closest to ``x`` (over the active dims)."""
+    return jnp.argmin(_sq_dist(state, state.weights - x)).astype(jnp.int32)
 
 
 def dsom_update(
@@ -276,7 +297,7 @@ def dsom_update(
     """
     w = state.weights
     x = x.astype(w.dtype)
-    diff = x - w  # [n, dim]
+    diff = _masked(state, x - w)  # [n, dim]; inactive dims 0, so they never move
     sq = jnp.sum(diff * diff, axis=-1)  # D [n]
     winner = jnp.argmin(sq).astype(jnp.int32)
     dist_max = jnp.maximum(state.dist_max.astype(w.dtype), jnp.max(sq))
@@ -322,20 +343,20 @@ def dsom_activity(static: DSOMStatic, state: DSOMState, x: Array, hyper: DSOMHyp
     """
     del static
     w = state.weights
-    d2 = jnp.sum((x.astype(w.dtype) - w) ** 2, axis=-1)
+    d2 = _sq_dist(state, x.astype(w.dtype) - w)
     two_s2 = jnp.maximum(2.0 * hyper.sigma**2, jnp.finfo(w.dtype).tiny)
     return jax.nn.softmax(-d2 / two_s2)
 
 
 def quantization_error(state: DSOMState, xs: Array) -> Array:
     """Mean Euclidean distance from each input of ``xs`` [N, dim] to its winner's weights."""
-    d2 = jnp.sum((xs[:, None, :] - state.weights[None]) ** 2, axis=-1)
+    d2 = _sq_dist(state, xs[:, None, :] - state.weights[None])
     return jnp.mean(_safe_sqrt(jnp.min(d2, axis=-1)))
 
 
 def distortion(state: DSOMState, xs: Array) -> Array:
     """Mean squared distance from each input of ``xs`` [N, dim] to its winner's weights."""
-    d2 = jnp.sum((xs[:, None, :] - state.weights[None]) ** 2, axis=-1)
+    d2 = _sq_dist(state, xs[:, None, :] - state.weights[None])
     return jnp.mean(jnp.min(d2, axis=-1))
 
 
@@ -345,7 +366,7 @@ def topographic_error(static: DSOMStatic, state: DSOMState, xs: Array) -> Array:
     Neighbours are lattice neighbours (grids: chain / 4-neighbourhood) or graph edges (small
     world). 0 means the map folds without tearing on this data.
     """
-    d2 = jnp.sum((xs[:, None, :] - state.weights[None]) ** 2, axis=-1)
+    d2 = _sq_dist(state, xs[:, None, :] - state.weights[None])
     _, best2 = jax.lax.top_k(-d2, 2)  # [N, 2]
     adj = jnp.asarray(topology(static).adjacency)
     return jnp.mean(1.0 - adj[best2[:, 0], best2[:, 1]].astype(jnp.float32))
