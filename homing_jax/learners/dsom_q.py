@@ -18,9 +18,15 @@ turn-right-slowly <- turn-right), and the Q learning rate switches from ``eps_l`
 scenario) while ``n_b <= 0`` grows at ``init`` (the direct scenario). Counters are int32 compared
 as float32, exact up to 2**24 updates.
 
-Perceptual growth (more retina stripes) changes the input shape, so it is a host-side step
-between compiled chunks: ``grow_perception`` clones old input dimensions into new ones, leaving
-every unit's old coordinates unchanged (``dsom.clone_input_dims``).
+Perceptual growth (more retina stripes), two ways. Inside the compiled program (shapes are
+static): the learner reads the full perception from the start, ``dim_growth`` names the
+``(new, source)`` input dims (the trailing ones) that stay masked out of every DSOM distance
+(``DSOMState.active``) until the update counter reaches the traced ``hyper.n_p``; then, exactly
+once, each new dim's weights are cloned from its source and it becomes active
+(:func:`maybe_grow_perception`). The map starts as the smaller map with the new dims already
+cloned, so a run whose ``n_p`` is never reached computes what the smaller learner computes.
+Without ``dim_growth`` there is no mask and nothing changes. Host side, between chunks:
+``grow_perception`` appends cloned dims (``dsom.clone_input_dims``; the shape changes).
 
 The default action order follows the paper's listing: 0 turn-right, 1 turn-left, 2 stop,
 3 turn-right-slowly, 4 turn-left-slowly; a task with another order must pass its own mapping.
@@ -75,16 +81,26 @@ class DSOMQStatic:
         num_actions: size of the full action set (Q outputs exist for all from the start).
         initial_actions: actions allowed before growth.
         growth: ``(new, source)`` pairs enabled at ``n_b``; a dict is accepted and normalised.
+        dim_growth: ``(new, source)`` input dims opened at ``n_p`` (perceptual growth; the new
+            dims must be the last ones); empty (default): all dims active, no mask.
     """
 
     dsom: DSOMStatic = _PAPER_DSOM
     num_actions: int = 5
     initial_actions: tuple[int, ...] = (0, 1, 2)
     growth: GrowthMap | Mapping[int, int] = ((3, 0), (4, 1))
+    dim_growth: GrowthMap | Mapping[int, int] = ()
 
     def __post_init__(self) -> None:
         growth = normalise_growth(self.growth)
         object.__setattr__(self, "growth", growth)
+        dims = tuple(sorted((int(n), int(s)) for n, s in dict(self.dim_growth).items()))
+        object.__setattr__(self, "dim_growth", dims)
+        base = self.dsom.dim - len(dims)
+        if [n for n, _ in dims] != list(range(base, self.dsom.dim)) or (
+            dims and not 0 <= min(s for _, s in dims) <= max(s for _, s in dims) < base
+        ):
+            raise ValueError(f"dim_growth {dims}: new dims must be the last, sources earlier")
         object.__setattr__(self, "initial_actions", tuple(int(a) for a in self.initial_actions))
         initial = set(self.initial_actions)
         new = {n for n, _ in growth}
@@ -117,6 +133,8 @@ class DSOMQHyper:
         gamma: discount.
         eps_pi: epsilon of the epsilon-greedy behaviour policy.
         n_b: update index at which the action set grows (float; inf = never).
+        n_p: update index at which the perception grows (``DSOMQStatic.dim_growth``; unused
+            without it).
     """
 
     eps_d: Array | float = 0.5
@@ -127,6 +145,7 @@ class DSOMQHyper:
     gamma: Array | float = 0.9
     eps_pi: Array | float = 0.25
     n_b: Array | float = 5000.0
+    n_p: Array | float = 5000.0
 
     def dsom(self) -> DSOMHyper:
         """The map's part of the hyper-parameters."""
@@ -169,6 +188,40 @@ def maybe_grow(
     return state.replace(q=q, mask=mask, grown=jnp.logical_or(state.grown, grow_now)), grow_now
 
 
+def maybe_grow_perception(
+    static: DSOMQStatic, state: DSOMQState, hyper: DSOMQHyper
+) -> tuple[DSOMQState, Array]:
+    """Open the ``dim_growth`` input dims if ``step >= n_p`` and they are still masked.
+
+    Each new dim's weights are set to its source's (the clone keeps every distance computed so
+    far, since the new dim then repeats a stripe the map already knows) and its mask entry to 1;
+    the running maximum and the Q layer are kept. ``jnp.where`` on the flag: shapes never change.
+
+    Returns:
+        ``(state, grew_now)``; ``grew_now`` is True for exactly one call per run.
+    """
+    dsom = state.dsom
+    new, src = (np.asarray(c, np.int32) for c in zip(*static.dim_growth, strict=True))
+    grow_now = (dsom.active[new[0]] <= 0) & (state.step.astype(jnp.float32) >= hyper.n_p)
+    w = dsom.weights
+    weights = jnp.where(grow_now, w.at[:, new].set(w[:, src]), w)
+    active = jnp.where(grow_now, dsom.active.at[new].set(1.0), dsom.active)
+    return state.replace(dsom=dsom.replace(weights=weights, active=active)), grow_now
+
+
+def _init_map(key: Array, static: DSOMQStatic) -> DSOMState:
+    """The map: uniform weights, or with ``dim_growth`` the smaller map's uniform weights plus
+    the new dims as clones, masked out (so it equals the smaller map's init bit for bit)."""
+    if not static.dim_growth:
+        return dsom_init(key, static.dsom)
+    base = static.dsom.dim - len(static.dim_growth)
+    small = dsom_init(key, dataclasses.replace(static.dsom, dim=base))
+    src = np.asarray([s for _, s in static.dim_growth], np.int32)
+    active = jnp.asarray(np.arange(static.dsom.dim) < base, small.weights.dtype)
+    weights = jnp.concatenate([small.weights, small.weights[:, src]], axis=1)
+    return small.replace(weights=weights, active=active)
+
+
 @dataclasses.dataclass(frozen=True)
 class DSOMQ:
     """The DSOM-Q learner bound to its static config (fits ``base.Learner``; hashable)."""
@@ -183,12 +236,14 @@ class DSOMQ:
         """Random map in [0, 1]^dim, zero Q layer, initial action mask (grown if ``n_b <= 0``)."""
         static = self.static
         state = DSOMQState(
-            dsom=dsom_init(key, static.dsom),
+            dsom=_init_map(key, static),
             q=linear_q_init(static.dsom.n_units, static.num_actions),
             step=jnp.zeros((), jnp.int32),
             mask=jnp.asarray(static.mask(False)),
             grown=jnp.zeros((), bool),
         )
+        if static.dim_growth:  # n_p <= 0: the full perception from the start
+            state = maybe_grow_perception(static, state, hyper)[0]
         return maybe_grow(static, state, hyper)[0]
 
     def features(self, state: DSOMQState, obs: Array, hyper: DSOMQHyper) -> Array:
@@ -256,6 +311,8 @@ class DSOMQ:
         del key
         static = self.static
         state, grew = maybe_grow(static, state, hyper)
+        if static.dim_growth:
+            state, grew_p = maybe_grow_perception(static, state, hyper)
         dsom_state, winner = dsom_update(static.dsom, state.dsom, transition.obs, hyper.dsom())
         state = state.replace(dsom=dsom_state)
         phi = self.features(state, transition.obs, hyper)
@@ -280,6 +337,9 @@ class DSOMQ:
             "num_allowed": jnp.sum(state.mask).astype(jnp.int32),
             "winner": winner,
         }
+        if static.dim_growth:
+            metrics["grew_perception"] = grew_p
+            metrics["num_active_dims"] = jnp.sum(state.dsom.active).astype(jnp.int32)
         return state.replace(q=q, step=state.step + 1), metrics
 
     def grow_perception(
@@ -307,7 +367,8 @@ def build_dsom_q(obs_spec: Any, num_actions: int, **static: Any) -> DSOMQ:
         obs_spec: a 1-D float observation (the retina: one value per stripe).
         num_actions: size of the task's full action set.
         **static: ``n_units``, ``topology``, ``nb_link``, ``graph_seed`` (the map; paper
-            defaults), ``initial_actions`` and ``growth`` (the developmental schedule).
+            defaults), ``initial_actions`` and ``growth`` (the developmental schedule),
+            ``dim_growth`` (perceptual growth at ``n_p``).
 
     Raises:
         ValueError: the observation is not 1-D.
