@@ -11,6 +11,9 @@ MJX servos achieve the nominal angle (see :func:`measure_turns`). The turn is no
 Perception: the retina (``sensors.retina``) of the camera image, three stripes 2 deg wide at
 +16, 0, -16 deg (B1 left, B2 centre, B3 right), each the ratio of blue pixels. Reward +1 when
 the robot *stops* while ``0.7 B1 + B2 + 0.7 B3 > 1.4`` (terminated), else 0; 12 moves truncate.
+The 5-stripe retina (:data:`RETINA5`, for perceptual growth) appends two outer stripes at
++28 / -28 deg (B0 far left, B4 far right; inside the camera's +-31.1 deg half-fov) as dims 3
+and 4; the reward still reads dims 0-2, so every score and calibration is unchanged.
 Each episode starts at the spawn site with a uniform random yaw (optional position jitter).
 
 Perception table. Because the robot turns in place, its retina is a function of its yaw only;
@@ -50,6 +53,16 @@ ACTION_ANGLES_DEG = (-34.0, 34.0, 0.0, -20.0, 20.0)
 # The paper's evaluation start angles; "and their symmetric" -> see start_angles_deg.
 PAPER_ANGLES_DEG = (0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 25, 30, 35, 40, 45, 50, 90, 180)
 STRIPE_WEIGHTS = (0.7, 1.0, 0.7)
+# The paper's stripes and the 5-stripe retina of perceptual growth: the outer two come *after*
+# the paper's three so that dims 0-2 (what the reward and a 3-stripe learner read) never move.
+# +-28 deg, not wider: the camera's half-fov is 31.1 deg and a stripe is 2 deg wide.
+RETINA3 = RetinaStatic(positions=(16.0, 0.0, -16.0), width=2.0, units="deg", hfov_deg=62.2)
+RETINA5 = RetinaStatic(
+    positions=(16.0, 0.0, -16.0, 28.0, -28.0), width=2.0, units="deg", hfov_deg=62.2
+)
+# Perceptual growth: (new dim, source dim) -- each outer stripe starts as a clone of its
+# neighbour (+28 <- +16, -28 <- -16), the paper's "cloning a few of these values".
+OUTER_CLONES = ((3, 0), (4, 2))
 # Free-joint height of the robot at rest on the floor: spawning there (not at 0) makes the first
 # move of an episode turn as far as the later ones (at 0 the robot drops 1.4 mm and slips).
 REST_Z_M = -0.00136
@@ -110,8 +123,9 @@ def start_angles_deg(unique: bool = False) -> np.ndarray:
 
 
 def facing_score(obs: Array) -> Array:
-    """The paper's ``0.7 B1 + B2 + 0.7 B3`` of a retina ``[..., 3]``."""
-    return obs @ jnp.asarray(STRIPE_WEIGHTS, obs.dtype)
+    """The paper's ``0.7 B1 + B2 + 0.7 B3`` of a retina ``[..., 3]`` or ``[..., 5]`` (the
+    outer stripes of a 5-stripe retina are not judged)."""
+    return obs[..., :3] @ jnp.asarray(STRIPE_WEIGHTS, obs.dtype)
 
 
 def reward_of(obs: Array, action: Array, threshold: Array | float) -> Array:
@@ -131,7 +145,8 @@ class FacingStatic(RobotTaskStatic):
         turn_gain: command scale so that MJX achieves the nominal angles (measured: 34 deg
             commanded over 1 s gives 32.97 deg at rest, 20 gives 19.42).
         camera: camera config (square 128 px, 62.2 deg; a grey sky so it is never blue).
-        retina: stripes at +16/0/-16 deg (paper's B1, B2, B3), 2 deg wide, blue hue.
+        retina: stripes at +16/0/-16 deg (paper's B1, B2, B3), 2 deg wide, blue hue;
+            :data:`RETINA5` adds the outer +-28 deg stripes.
         autoreset: ``"same_step"``: the facing trainers pair consecutive Timesteps into
             transitions, which a ``next_step`` reset call would corrupt; the price is a second
             render per call, the retina of the fresh spawn (see ``tasks/core.py``).
@@ -144,9 +159,7 @@ class FacingStatic(RobotTaskStatic):
     settle_substeps: int = 10
     turn_gain: float = 1.031
     camera: CameraStatic = CameraStatic(width=128, height=128, sky_rgb=(0.5, 0.5, 0.5))
-    retina: RetinaStatic = RetinaStatic(
-        positions=(16.0, 0.0, -16.0), width=2.0, units="deg", hfov_deg=62.2
-    )
+    retina: RetinaStatic = RETINA3
 
 
 @struct.dataclass
@@ -181,6 +194,7 @@ class FacingTask(RobotTask):
 
     def __init__(self, scene: Scene, static: FacingStatic = FacingStatic()):
         super().__init__(scene, static)
+        self.obs_spec = ObsSpec(shape=(len(static.retina.positions),), dtype=jnp.float32)
         self.camera = make_camera(scene, static.camera)
         self.move_s = static.drive.substeps * float(scene.mj_model.opt.timestep)
         self.spawn_xy = np.asarray(scene.info.spawn_xy[0], np.float32)
@@ -203,7 +217,7 @@ class FacingTask(RobotTask):
         return data, FacingState(start_yaw_rad=yaw)
 
     def sense(self, key, model, data, task_state, hyper) -> Sensed:
-        """Retina [3] of the camera image (deterministic: the key is unused)."""
+        """Retina [stripes] of the camera image (deterministic: the key is unused)."""
         return Sensed(retina(render(self.camera, model, data).rgb, self.static.retina))
 
     def judge_obs(self, obs: Array, task: FacingState, action: Array, hyper: FacingHyper):
@@ -254,7 +268,8 @@ class PerceptionTable:
     Attributes:
         yaw0_rad: yaw of row 0 (-pi).
         step_rad: grid step.
-        retina: [n, 3] retina at ``yaw0_rad + i * step_rad``.
+        retina: [n, stripes] retina at ``yaw0_rad + i * step_rad`` (3, or 5 with the outer
+            stripes of :data:`RETINA5`).
         turn_rad: [num_actions] mean yaw change of each action (calibrated).
     """
 
@@ -298,7 +313,7 @@ def wrap(a: Array) -> Array:
 
 
 def table_retina(table: PerceptionTable, yaw_rad: Array) -> Array:
-    """Retina [3] at ``yaw_rad`` by periodic linear interpolation of the table."""
+    """Retina [stripes] at ``yaw_rad`` by periodic linear interpolation of the table."""
     n = table.retina.shape[0]
     x = jnp.mod(yaw_rad - table.yaw0_rad, 2.0 * jnp.pi) / table.step_rad
     i0 = jnp.floor(x).astype(jnp.int32) % n
@@ -349,12 +364,30 @@ def load_table(path: str) -> PerceptionTable:
 CACHE_DIR = resources.data_dir("facing_cache")  # packaged, read only: see resources.cache_file
 
 
-def cached_table(step_deg: float = 0.25, cache_dir: Path = CACHE_DIR) -> PerceptionTable:
-    """The perception table of the default facing task, rendered once and cached."""
-    path = resources.cache_file(f"table_{step_deg:g}deg.npz", cache_dir)
+def cached_table(
+    step_deg: float = 0.25, cache_dir: Path = CACHE_DIR, stripes: int = 3
+) -> PerceptionTable:
+    """The perception table of the default facing task, rendered once and cached.
+
+    Args:
+        step_deg: yaw step of the grid.
+        cache_dir: where to read or write it (see ``resources.cache_file``).
+        stripes: 3 (the paper's retina, ``table_<step>deg.npz``) or 5 (:data:`RETINA5`,
+            ``table5_<step>deg.npz``). The 5-stripe table's dims 0-2 *are* the 3-stripe
+            table's (only the outer stripes are rendered anew), so every score is unchanged.
+    """
+    if stripes not in (3, 5):
+        raise ValueError(f"stripes must be 3 or 5, got {stripes}")
+    stem = "table" if stripes == 3 else "table5"
+    path = resources.cache_file(f"{stem}_{step_deg:g}deg.npz", cache_dir)
     if path.is_file():
         return load_table(str(path))
-    table = perception_table(make_facing(), step_deg)
+    if stripes == 3:
+        table = perception_table(make_facing(), step_deg)
+    else:
+        five = perception_table(make_facing(retina=RETINA5), step_deg)
+        three = cached_table(step_deg, cache_dir, 3).retina
+        table = five.replace(retina=jnp.concatenate([three, five.retina[:, 3:]], axis=1))
     path.parent.mkdir(parents=True, exist_ok=True)
     save_table(str(path), table)
     return table

@@ -19,6 +19,7 @@ import numpy as np
 from homing_jax import resources
 from homing_jax.tasks.facing import (
     CACHE_DIR,
+    RETINA5,
     FacingHyper,
     FacingTask,
     PerceptionTable,
@@ -83,21 +84,32 @@ def collect_samples_mjx(
 
 
 def cached_samples(
-    source: str = "mjx", n: int = 2000, seed: int = 0, cache_dir: Path = CACHE_DIR
-) -> Transition:
-    """The fixed sample set (``source`` ``"mjx"`` or ``"table"``), collected once and cached."""
+    source: str = "mjx", n: int = 2000, seed: int = 0, cache_dir: Path = CACHE_DIR,
+    stripes: int = 3,
+) -> Transition:  # fmt: skip
+    """The fixed sample set (``source`` ``"mjx"`` or ``"table"``), collected once and cached.
+
+    ``stripes=5`` records the 5-stripe retina (``tasks.facing.RETINA5``; files
+    ``samples5_...``) with the same seed, hence the same random actions: its dims 0-2 are the
+    3-stripe set's observations (bit for bit on the table; in MJX as far as the renders agree).
+    """
     if source not in ("mjx", "table"):
         raise ValueError(f"source must be 'mjx' or 'table', got {source!r}")
-    path = resources.cache_file(f"samples_{source}_{n}_seed{seed}.npz", cache_dir)
+    if stripes not in (3, 5):
+        raise ValueError(f"stripes must be 3 or 5, got {stripes}")
+    stem = "samples" if stripes == 3 else "samples5"
+    path = resources.cache_file(f"{stem}_{source}_{n}_seed{seed}.npz", cache_dir)
     if path.is_file():
         with np.load(path) as z:
             return Transition(**{k: z[k] for k in z.files})
     key = jax.random.PRNGKey(seed)
     hyper = FacingHyper()
     if source == "mjx":
-        out = collect_samples_mjx(key, make_facing(), hyper, n)
+        task = make_facing() if stripes == 3 else make_facing(retina=RETINA5)
+        out = collect_samples_mjx(key, task, hyper, n)
     else:
-        out = collect_samples_table(key, cached_table(cache_dir=cache_dir), hyper, n)
+        table = cached_table(cache_dir=cache_dir, stripes=stripes)
+        out = collect_samples_table(key, table, hyper, n)
     out = jax.tree.map(np.asarray, out)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez(path, **{f.name: getattr(out, f.name) for f in dataclasses.fields(Transition)})

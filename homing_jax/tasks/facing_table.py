@@ -62,6 +62,8 @@ class FacingTableEnv:
     def __init__(self, table: PerceptionTable, static: FacingTableStatic = FacingTableStatic()):
         self.table = table
         self.static = static
+        # the table's stripes: 3, or 5 for perceptual growth (tasks/facing.py::RETINA5)
+        self.obs_spec = ObsSpec(shape=(int(table.retina.shape[-1]),), dtype=jnp.float32)
 
     def default_hyper(self) -> FacingHyper:
         """The facing task's traced parameters (turn noise, reward threshold)."""
@@ -122,11 +124,12 @@ class FacingTableEnv:
 
 def make_facing_table(
     scene: str = "facing_arena", *, table: PerceptionTable | None = None, step_deg: float = 0.25,
-    max_steps: int = 12,
+    max_steps: int = 12, stripes: int = 3,
 ) -> FacingTableEnv:  # fmt: skip
-    """The facing table env of ``scene`` (its cached perception table unless ``table``)."""
+    """The facing table env of ``scene`` (its cached perception table of ``stripes`` stripes,
+    3 or 5, unless ``table``)."""
     if table is None:
         if scene != "facing_arena":
             raise ValueError("only the facing_arena table is cached; pass table= for others")
-        table = cached_table(step_deg)
+        table = cached_table(step_deg, stripes=stripes)
     return FacingTableEnv(table, FacingTableStatic(max_steps=max_steps))
