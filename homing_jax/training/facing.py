@@ -19,6 +19,12 @@ e.g. ``"dqn"`` with an MLP on the retina.
 Scenarios are hyper-parameters (so a sweep vmaps over them): 3 actions is ``n_b = 1e30`` (never), 5
 actions ``n_b = 0`` (grown at init, ``eps_l_after = eps_l``), developmental ``n_b = N_B`` with
 ``eps_l -> eps_l_after``; see :func:`scenario_hyper`.
+
+Perceptual growth: ``perception="grow"`` renders the 5-stripe retina (``tasks.facing.RETINA5``:
+the paper's 3 stripes plus +-28 deg) everywhere -- table, sample sets, evaluation -- and gives
+DSOM-Q the outer dims masked until ``learner.n_p`` (3 stripes: ``n_p = 1e30``; 5 from the
+start: ``n_p = 0``), so growth, like the motor one, is a traced hyper-parameter of one compile.
+``stripes=5`` alone gives the learner all 5 stripes from the start (any learner).
 """
 
 from __future__ import annotations
@@ -124,6 +130,8 @@ def build_facing(
     batch_size: int = 32,
     learning_starts: int = 200,
     n_episodes: int = 0,
+    stripes: int = 3,
+    perception: str = "fixed",
     name: str = "facing",
     **learner_static: Any,
 ) -> Trainer:
@@ -149,6 +157,10 @@ def build_facing(
         stack, replay_size, batch_size, learning_starts: for replay learners (DQN).
         n_episodes: > 0 sets the report's episodic epsilon schedule over that many episodes
             (online replay learners); 0 leaves exploration to the learner.
+        stripes: retina stripes, 3 (the paper's) or 5 (plus the +-28 deg outer ones); the
+            reward reads the centre 3 either way.
+        perception: ``"fixed"`` or ``"grow"`` (5 stripes, the outer two opened at the traced
+            ``learner.n_p``; ``dsom_q`` only).
         name: run name.
         **learner_static: static fields of the learner (DSOM-Q: ``n_units``, ``topology``,
             ...; DQN: ``network``, ``network_kwargs``, ...).
@@ -166,10 +178,19 @@ def build_facing(
             f"n_iterations ({n_iterations}) must be a positive multiple of eval_every "
             f"({eval_every} >= 1)"
         )
+    if perception not in ("fixed", "grow"):
+        raise ValueError(f"perception must be 'fixed' or 'grow', got {perception!r}")
+    if perception == "grow":
+        if learner != "dsom_q":
+            raise ValueError(f"perceptual growth needs the dsom_q learner, got {learner!r}")
+        stripes = 5
+        learner_static = {"dim_growth": fc.OUTER_CLONES, **learner_static}
     cal = fc.calibration(calibration)
-    table = fc.cached_table(table_step_deg)
+    table = fc.cached_table(table_step_deg, stripes=stripes)
     env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves))
-    task = env if (regime == "fixed" or sim == "table") else fc.make_facing(max_steps=max_moves)
+    retina = fc.RETINA3 if stripes == 3 else fc.RETINA5
+    online_mjx = regime == "online" and sim == "mjx"
+    task = fc.make_facing(max_steps=max_moves, retina=retina) if online_mjx else env
     agent = make_learner(learner, stacked_obs_spec(task, stack), task.num_actions, **learner_static)
     explore = ex.ExplorationStatic("episodic", n_episodes, False) if n_episodes > 0 else None
     static = TrainStatic(
@@ -181,7 +202,7 @@ def build_facing(
     dataset = None
     if regime == "fixed":
         seeds = range(sample_seed, sample_seed + max(n_sample_sets, 1))
-        dataset = [cached_samples(samples, n_samples, s) for s in seeds]
+        dataset = [cached_samples(samples, n_samples, s, stripes=stripes) for s in seeds]
     evaluator = FacingPaperEval(table, eval_repeats, max_moves, cal.eval_noise_w)
     trainer = Trainer(
         task, agent, static, dataset=dataset, evaluator=evaluator, primary_metric="eval/success"

@@ -52,6 +52,12 @@ def dqn_facing(
     return _calibrated(trainer, {"exploration.eps_end": 0.05})
 
 
+def facing_perceptual_growth(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
+    """DSOM-Q facing, perceptual growth: 3 -> 5 stripes at n_p 5000, 5 actions throughout."""
+    trainer = build_facing(**{"perception": "grow", **kw})
+    return _calibrated(trainer, {**scenario_overrides("5a_eps0.1"), "learner.n_p": 5000.0})
+
+
 def _setting_preset(setting: str):
     def preset(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
         return _calibrated(build_facing(**kw), scenario_overrides(setting))

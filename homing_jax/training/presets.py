@@ -52,6 +52,7 @@ _BUILTINS = {
     "dqn_fast": "homing_jax.training.dqn_presets:fast",
     "facing": "homing_jax.training.facing_presets:facing",
     "dqn_facing": "homing_jax.training.facing_presets:dqn_facing",
+    "facing_perceptual_growth": "homing_jax.training.facing_presets:facing_perceptual_growth",
     **{f"facing_{s}": "homing_jax.training.facing_presets:facing_" + s.replace(".", "_")
        for s in _SETTINGS},
 }  # fmt: skip
