@@ -149,6 +149,8 @@ def _cmd_sweep(args) -> int:
             "replaced by them (edit the axes instead)"
         )
     spec = dataclasses.replace(spec, overrides={**spec.overrides, **overrides})
+    if args.tensorboard:
+        spec = dataclasses.replace(spec, tensorboard=True)
     out = check_out(args.out or Path("runs") / spec.name, args.resume)
     return _run(_confirm_groups(spec, args.yes), out, args)
 
@@ -252,6 +254,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--yes", action="store_true",
         help=f"run a spec of more than {_MAX_GROUPS} static groups (one compile each)",
+    )  # fmt: skip
+    s.add_argument(
+        "--tensorboard", action="store_true",
+        help="live TensorBoard event files in RUN_DIR/tensorboard (extra [tensorboard])",
     )  # fmt: skip
     s.set_defaults(fn=_cmd_sweep)
 

@@ -20,7 +20,18 @@ from homing_jax.errors import UserError
 
 
 def add_parsers(sub) -> None:
-    """Register ``bench``, ``rollout`` and ``render`` on the CLI's sub-parsers ``sub``."""
+    """Register ``video``, ``bench``, ``rollout`` and ``render`` on the CLI's sub-parsers."""
+    s = sub.add_parser("video", help="animated GIF of a trained run's greedy episodes")
+    s.add_argument("run_dir", help="a sweep's run directory")
+    s.add_argument("--out", default=None, help="GIF to write (default RUN_DIR/episode.gif)")
+    s.add_argument("--episodes", type=int, default=2, help="episodes in the GIF")
+    s.add_argument("--config", type=int, default=None, help="config id (default: the best)")
+    s.add_argument("--seed", type=int, default=None, help="run seed (default: the config's best)")
+    s.add_argument("--episode-seed", type=int, default=0, help="PRNG seed of the spawns")
+    s.add_argument("--max-moves", type=int, default=None, help="moves per episode at most")
+    s.add_argument("--fps", type=float, default=4.0, help="frames per second")
+    s.set_defaults(fn=cmd_video)
+
     s = sub.add_parser("bench", help="run benchmarks/NAME.py (extra args are passed on)")
     s.add_argument("name")
     s.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the benchmark")
@@ -139,4 +150,19 @@ def cmd_render(args) -> int:
         pose = (args.pose[0], args.pose[1], math.radians(args.pose[2]))
     view = robot_view(args.scene, width=args.width, height=args.height, pose=pose)
     print(f"wrote {write_view_png(view, args.out)}")
+    return 0
+
+
+def cmd_video(args) -> int:
+    """``homing-jax video RUN_DIR``: GIF of greedy episodes (map + path, view, Q-values)."""
+    from homing_jax.training.episode import write_episode_gif
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "spec.toml").is_file():
+        raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
+    out = write_episode_gif(
+        run_dir, args.out or run_dir / "episode.gif", args.episodes, config=args.config,
+        seed=args.seed, episode_seed=args.episode_seed, max_moves=args.max_moves, fps=args.fps,
+    )  # fmt: skip
+    print(f"wrote {out}")
     return 0

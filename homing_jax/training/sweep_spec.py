@@ -77,7 +77,7 @@ from homing_jax.training.overrides import (
 
 _SPEC_KEYS = {
     "name", "preset", "seeds", "seed", "max_batch", "checkpoint_every", "primary_metric",
-    "replay_checkpoint_every", "init_from",
+    "replay_checkpoint_every", "init_from", "tensorboard",
     "overrides", "axes", "imports", "max_groups",
 }  # fmt: skip
 MAX_GROUPS = 32
@@ -118,6 +118,7 @@ class SweepSpec:
     imports: list[str] = dataclasses.field(default_factory=list)
     max_groups: int = MAX_GROUPS
     init_from: str | None = None
+    tensorboard: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved spec in its TOML structure (written as ``spec.toml``)."""
@@ -134,6 +135,8 @@ class SweepSpec:
             d["imports"] = list(self.imports)
         if self.init_from:
             d["init_from"] = self.init_from
+        if self.tensorboard:
+            d["tensorboard"] = True
         if self.max_batch is not None:
             d["max_batch"] = self.max_batch
         if self.primary_metric:
@@ -279,6 +282,7 @@ def parse_spec(
         imports=imports,
         max_groups=_positive_int(d, "max_groups", MAX_GROUPS),
         init_from=init_from,
+        tensorboard=bool(d.get("tensorboard", False)),
     )
 
 
