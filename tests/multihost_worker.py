@@ -4,8 +4,9 @@ Usage: ``python multihost_worker.py SPEC_TOML OUT [--resume] [--die-after-chunk 
 [--heartbeat-s S]``. The coordinator, process count and id come from
 ``JAX_COORDINATOR_ADDRESS``, ``JAX_NUM_PROCESSES`` and ``JAX_PROCESS_ID`` (as on a cluster);
 ``XLA_FLAGS`` gives each process its fake CPU devices. The sweep goes through the CLI's
-``--distributed`` path. ``--die-after-chunk K`` makes this process kill itself (SIGKILL: no
-clean-up, as a crashed host) right after the checkpoint of chunk ``K``.
+``--distributed`` path. ``--die-after-chunk K`` makes this process send itself ``--signal``
+right after the checkpoint of chunk ``K``: SIGKILL (no clean-up, as a crashed host) or SIGSTOP
+(alive but silent, as a hung or unreachable host).
 """
 
 from __future__ import annotations
@@ -52,7 +53,9 @@ def main() -> int:
     p.add_argument("out")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--die-after-chunk", type=int, default=None)
+    p.add_argument("--signal", default="SIGKILL", help="SIGKILL: a crash; SIGSTOP: a hang")
     p.add_argument("--heartbeat-s", type=int, default=None)
+    p.add_argument("--gather-bytes", type=int, default=None, help="launcher's gather piece")
     p.add_argument("--audit", default=None, help="JSON file: this process's writes into OUT")
     a = p.parse_args()
     if a.audit:
@@ -67,14 +70,16 @@ def main() -> int:
     from homing_jax import cli
     from homing_jax.training import sweep
 
+    if a.gather_bytes is not None:  # many small gather programs instead of one
+        sweep._GATHER_BYTES = a.gather_bytes
     if a.die_after_chunk is not None:
         save = sweep._checkpoint
 
         def checkpoint_then_die(store, g, b, chunk, *args, **kw):
             save(store, g, b, chunk, *args, **kw)
             if chunk == a.die_after_chunk:
-                print(f"process {jax.process_index()}: killed after chunk {chunk}", flush=True)
-                os.kill(os.getpid(), signal.SIGKILL)
+                print(f"process {jax.process_index()}: {a.signal} after chunk {chunk}", flush=True)
+                os.kill(os.getpid(), getattr(signal, a.signal))
 
         sweep._checkpoint = checkpoint_then_die
     argv = ["--distributed", "--platform", "cpu", "sweep", a.spec, "--out", a.out, "--quiet"]

@@ -10,7 +10,8 @@ compared bit for bit (metrics, summary, configs, learner and batch checkpoints; 
 vectorisation of the per-run maths: equality would then hold to float32 rounding only, which
 these tests do not rely on.
 
-* a DSOM-Q facing sweep (2 configs x 3 seeds, 6 chunks) and a tiny DQN facing sweep;
+* a DSOM-Q facing sweep (2 configs x 3 seeds, 6 chunks) and a tiny DQN facing sweep (its
+  carry all-gathered in pieces of 64 kB);
 * process 1 writes nothing into the run directory (every write it attempts is audited);
 * process 1 killed (SIGKILL) after chunk 2: process 0 stops within seconds with a
   ``ProcessLostError`` naming ``--resume``, and ``--resume`` on both processes ends with the
@@ -131,7 +132,10 @@ def work(tmp_path_factory):
 def test_two_processes_write_the_run_dir_of_one(work, spec):
     name = spec["name"]
     out, audit = work / f"mh-{name}", work / f"audit-{name}.json"
-    res = _launch(work / f"{name}.toml", out, work / "cache", [], ["--audit", str(audit)])
+    # the DQN carry is gathered in pieces of at most 64 kB (as a big carry is), on both
+    pieces = ["--gather-bytes", str(64 * 1024)] if spec is DQN else []
+    res = _launch(work / f"{name}.toml", out, work / "cache", pieces,
+                  [*pieces, "--audit", str(audit)])  # fmt: skip
     _ok(res)
     assert_same_run_dir(work / f"ref-{name}", out)
     # process 1 took part in every chunk but wrote nothing into the run directory
@@ -142,7 +146,7 @@ def test_a_killed_process_stops_the_other_and_resume_finishes(work):
     spec, out = work / f"{FACING['name']}.toml", work / "mh-killed"
     hb = ["--heartbeat-s", str(HEARTBEAT_S)]
     res = _launch(spec, out, work / "cache", hb, [*hb, "--die-after-chunk", "2"])
-    assert res[1]["rc"] == -9 and "killed after chunk 2" in res[1]["out"]
+    assert res[1]["rc"] == -9 and "SIGKILL after chunk 2" in res[1]["out"]
     assert res[0]["rc"] != 0, "process 0 went on without process 1"
     assert "ProcessLostError" in res[0]["out"] and "--resume on every host" in res[0]["out"]
     assert res[0]["s"] < 60, f"process 0 took {res[0]['s']:.0f} s to stop"

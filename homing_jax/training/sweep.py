@@ -113,18 +113,30 @@ def _get(tree: Any) -> Any:
         raise _lost(e) from e
 
 
+# Bytes of one gather program's output: each device holds a replicated copy of what it gathers
+# (all runs of the batch), so a big carry (a DQN learner: ~27 MB per run) goes in pieces.
+_GATHER_BYTES = 256 * 2**20
+
+
 def _allgather(tree: Any) -> Any:
-    # The whole tree in one program (multihost_utils.process_allgather compiles one per leaf:
-    # dozens of compiles on the first chunk and checkpoint), then each leaf from a local copy.
+    # Few programs per tree (multihost_utils.process_allgather compiles one per leaf: dozens of
+    # compiles on the first chunk and checkpoint), each leaf then read from a local copy.
     leaves, treedef = jax.tree.flatten(tree)
-    shardings = {x.sharding for x in leaves if isinstance(x, jax.Array)}
+    shardings = {x.sharding if isinstance(x, jax.Array) else None for x in leaves}
     if len(shardings) != 1 or not isinstance(next(iter(shardings)), NamedSharding):
         from jax.experimental import multihost_utils
 
         return multihost_utils.process_allgather(tree, tiled=True)
-    mesh = next(iter(shardings)).mesh
-    out = _gather_program(NamedSharding(mesh, PartitionSpec()))(leaves)
-    return treedef.unflatten([np.asarray(x.addressable_data(0)) for x in out])
+    gather = _gather_program(NamedSharding(next(iter(shardings)).mesh, PartitionSpec()))
+    out, piece, size = [], [], 0
+    for x in [*leaves, None]:  # None: flush the last piece
+        if piece and (x is None or size + x.nbytes > _GATHER_BYTES):
+            out += [np.asarray(y.addressable_data(0)) for y in gather(piece)]
+            piece, size = [], 0
+        if x is not None:
+            piece.append(x)
+            size += x.nbytes
+    return treedef.unflatten(out)
 
 
 @functools.cache
