@@ -21,6 +21,11 @@ class UserError(ValueError):
     """
 
 
+class ProcessLostError(RuntimeError):
+    """A collective across the processes of a multi-host sweep failed: another process has
+    died. Every committed chunk is saved; the message says to resume on every host."""
+
+
 def _where(exc: BaseException, path: str | None) -> str:
     # The innermost frame in the user's file (else the innermost frame): where to look.
     frames = [
@@ -55,4 +60,4 @@ def user_code(what: str, path: str | None = None) -> Iterator[None]:
         raise UserError(f"{what} failed: {_where(e, path)}{msg}") from e
 
 
-__all__ = ["UserError", "user_code"]
+__all__ = ["ProcessLostError", "UserError", "user_code"]

@@ -148,7 +148,9 @@ def test_a_killed_process_stops_the_other_and_resume_finishes(work):
     res = _launch(spec, out, work / "cache", hb, [*hb, "--die-after-chunk", "2"])
     assert res[1]["rc"] == -9 and "SIGKILL after chunk 2" in res[1]["out"]
     assert res[0]["rc"] != 0, "process 0 went on without process 1"
-    assert "ProcessLostError" in res[0]["out"] and "--resume on every host" in res[0]["out"]
+    # ProcessLostError's message (a traceback, or the CLI's one line)
+    assert "another process has probably died" in res[0]["out"]
+    assert "--resume on every host" in res[0]["out"]
     assert res[0]["s"] < 60, f"process 0 took {res[0]['s']:.0f} s to stop"
     assert not (out / "summary.csv").exists()  # stopped mid-sweep: chunks 1-2 committed
     _ok(_launch(spec, out, work / "cache", [*hb, "--resume"], [*hb, "--resume"]))

@@ -52,6 +52,7 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from homing_jax.errors import ProcessLostError
 from homing_jax.io import results
 from homing_jax.io.console import compiling
 from homing_jax.io.progress import ProgressBar
@@ -98,10 +99,6 @@ def _put(tree: Any, sharding: NamedSharding) -> Any:
         return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
 
     return jax.tree.map(put, tree)
-
-
-class ProcessLostError(RuntimeError):
-    """A collective across the processes of a multi-host sweep failed (a process died)."""
 
 
 def _get(tree: Any) -> Any:
