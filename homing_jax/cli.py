@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from homing_jax import cli_tools
-from homing_jax.errors import UserError
+from homing_jax.errors import ProcessLostError, UserError
 
 _MAX_GROUPS = 32  # homing_jax.training.sweep_spec.MAX_GROUPS, without importing it for --help
 
@@ -181,7 +181,10 @@ def _cmd_eval(args) -> int:
         return 0
     print(format_table(rows, [k for k in rows[0] if k != "per_seed"]))
     out = Path(args.out) if args.out else Path(args.run_dir) / "eval.json"
-    atomic_write_bytes(out, json.dumps(rows, indent=1).encode())
+    import jax
+
+    if jax.process_index() == 0:  # every host evaluates; one writes
+        atomic_write_bytes(out, json.dumps(rows, indent=1).encode())
     print(f"wrote {out}")
     return 0
 
@@ -321,6 +324,11 @@ def main(argv: list[str] | None = None) -> int:
 
             import_user_code(args.imports, "--import")
         return int(args.fn(args) or 0)
+    except ProcessLostError as e:
+        # another host died: skip JAX's shutdown barrier, which would wait for it
+        print(f"homing-jax: error: {_error_text(e)}", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        os._exit(1)
     except (UserError, KeyError, ValueError) as e:
         print(f"homing-jax: error: {_error_text(e)}", file=sys.stderr)
         return 2
@@ -339,6 +347,8 @@ def _init_distributed() -> None:
         kw["num_processes"] = int(os.environ["JAX_NUM_PROCESSES"])
     if "JAX_PROCESS_ID" in os.environ:
         kw["process_id"] = int(os.environ["JAX_PROCESS_ID"])
+    if "HOMING_JAX_HEARTBEAT_S" in os.environ:  # how soon a lost host is noticed (JAX: 100 s)
+        kw["heartbeat_timeout_seconds"] = int(os.environ["HOMING_JAX_HEARTBEAT_S"])
     jax.distributed.initialize(**kw)  # coordinator from JAX_COORDINATOR_ADDRESS or auto-detect
 
 

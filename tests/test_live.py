@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import inspect
-
 import numpy as np
 import pytest
 
@@ -14,37 +12,10 @@ import test_sweep  # noqa: E402,F401  (registers the toy preset)
 from homing_jax.io import live  # noqa: E402
 from homing_jax.training import sweep  # noqa: E402
 
-HOOKED = "LiveMetrics" in inspect.getsource(sweep)
-
 
 def _hook(monkeypatch):
-    """The launcher hook (see io/live.py), patched in until sweep.py carries it."""
-    if HOOKED:
-        return
-    cls = sweep._InFlight
-    init, record, close = cls.__init__, cls._record, cls.close
-
-    def new_init(self, *a, **k):
-        init(self, *a, **k)
-        self.live = live.LiveMetrics.for_flight(self)
-
-    def new_record(self, items):
-        before = next(iter(self.metrics.values())).shape[1] if self.metrics else 0
-        record(self, items)
-        if self.live is not None:
-            new = {k: v[:, before:] for k, v in self.metrics.items()}
-            self.live.add(items[0][0], self.live.by_config(new), len(items))
-
-    def new_close(self):
-        try:
-            close(self)
-        finally:
-            if self.live is not None:
-                self.live.close()
-
-    monkeypatch.setattr(cls, "__init__", new_init)
-    monkeypatch.setattr(cls, "_record", new_record)
-    monkeypatch.setattr(cls, "close", new_close)
+    """The launcher carries the hook (training/inflight.py); nothing to patch."""
+    del monkeypatch
 
 
 SPEC = {"name": "live", "preset": "toy", "seeds": 3, "axes": {"grid": {"lr": [0.1, 0.5]}}}

@@ -27,6 +27,7 @@ from flax import struct
 from homing_jax.rewards.inputs import RewardInputs
 from homing_jax.rewards.registry import get_reward
 from homing_jax.training import presets, sweep
+from homing_jax.training.inflight import InFlight
 
 
 @struct.dataclass
@@ -339,7 +340,7 @@ def test_metrics_handed_over_in_order_at_any_interval(interval_s):
 
     store = types.SimpleNamespace(timings=[])
     bar = ProgressBar(5, quiet=True)
-    flight = sweep._InFlight(0, 0, 3, 2, {}, store, bar, interval_s=interval_s)
+    flight = InFlight(0, 0, 3, 2, {}, store, bar, interval_s=interval_s)
     want = []
     try:
         for k in range(5):

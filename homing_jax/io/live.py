@@ -101,7 +101,10 @@ class LiveMetrics:
         import jax
 
         store = flight.store
-        run_dir = Path(getattr(store, "root", None) or store.run_dir)
+        root = getattr(store, "root", None) or getattr(store, "run_dir", None)
+        if root is None:  # a store without a run directory (tests drive the hand-over alone)
+            return None
+        run_dir = Path(root)
         if jax.process_index() != 0 or not enabled(run_dir):
             return None
         spec = tomllib.loads((run_dir / "spec.toml").read_text())

@@ -39,7 +39,6 @@ whose peer hangs.
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import functools
 import math
@@ -58,6 +57,13 @@ from homing_jax.io.console import compiling
 from homing_jax.io.progress import ProgressBar
 from homing_jax.io.run_store import RunStore
 from homing_jax.training.batching import stack_inputs
+from homing_jax.training.distributed import (
+    _get,
+    _put,
+    _same_everywhere,
+    _sync,
+)
+from homing_jax.training.inflight import InFlight
 from homing_jax.training.loop import Trainer, as_arrays
 from homing_jax.training.runs import evaluate_sweep, with_init_from
 from homing_jax.training.sweep_spec import (
@@ -87,95 +93,6 @@ def _auto_batch(trainer: Trainer, hyper: Any, n_devices: int) -> int | None:
     shape = jax.eval_shape(trainer.init, jax.random.PRNGKey(0), as_arrays(hyper))
     per_run = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(shape))
     return max(1, int(0.8 * limit * n_devices / (4 * max(per_run, 1))))
-
-
-def _put(tree: Any, sharding: NamedSharding) -> Any:
-    if jax.process_count() == 1:
-        return jax.device_put(tree, sharding)
-
-    # Every process holds the whole (identically built) batch and gives its devices their rows.
-    def put(x):
-        x = np.asarray(x)
-        return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
-
-    return jax.tree.map(put, tree)
-
-
-def _get(tree: Any) -> Any:
-    if jax.process_count() == 1:
-        return jax.device_get(tree)
-    try:
-        return _allgather(tree)
-    except jax.errors.JaxRuntimeError as e:
-        raise _lost(e) from e
-
-
-# Bytes of one gather program's output: each device holds a replicated copy of what it gathers
-# (all runs of the batch), so a big carry (a DQN learner: ~27 MB per run) goes in pieces.
-_GATHER_BYTES = 256 * 2**20
-
-
-def _allgather(tree: Any) -> Any:
-    # Few programs per tree (multihost_utils.process_allgather compiles one per leaf: dozens of
-    # compiles on the first chunk and checkpoint), each leaf then read from a local copy.
-    leaves, treedef = jax.tree.flatten(tree)
-    shardings = {x.sharding if isinstance(x, jax.Array) else None for x in leaves}
-    if len(shardings) != 1 or not isinstance(next(iter(shardings)), NamedSharding):
-        from jax.experimental import multihost_utils
-
-        return multihost_utils.process_allgather(tree, tiled=True)
-    gather = _gather_program(NamedSharding(next(iter(shardings)).mesh, PartitionSpec()))
-    out, piece, size = [], [], 0
-    for x in [*leaves, None]:  # None: flush the last piece
-        if piece and (x is None or size + x.nbytes > _GATHER_BYTES):
-            out += [np.asarray(y.addressable_data(0)) for y in gather(piece)]
-            piece, size = [], 0
-        if x is not None:
-            piece.append(x)
-            size += x.nbytes
-    return treedef.unflatten(out)
-
-
-@functools.cache
-def _gather_program(replicated: NamedSharding):
-    return jax.jit(lambda xs: xs, out_shardings=replicated)
-
-
-def _lost(e: Exception) -> ProcessLostError:
-    first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-    return ProcessLostError(
-        f"process {jax.process_index()} of {jax.process_count()}: a collective with the other "
-        f"processes failed ({first}); another process has probably died. Every committed "
-        "chunk is saved: start the same command with --resume on every host"
-    )
-
-
-def _sync(name: str) -> None:
-    """Barrier across the processes of a multi-host sweep (nothing on one process)."""
-    if jax.process_count() == 1:
-        return
-    from jax.experimental import multihost_utils
-
-    try:
-        multihost_utils.sync_global_devices(f"homing_jax.sweep.{name}")
-    except jax.errors.JaxRuntimeError as e:
-        raise _lost(e) from e
-
-
-def _same_everywhere(what: str, values: Sequence[int], hint: str) -> None:
-    """Raise unless every process of a multi-host sweep holds the same ``values``."""
-    if jax.process_count() == 1:
-        return
-    from jax.experimental import multihost_utils
-
-    try:
-        rows = np.asarray(multihost_utils.process_allgather(np.asarray(values, np.int64)))
-    except jax.errors.JaxRuntimeError as e:
-        raise _lost(e) from e
-    rows = rows.reshape(jax.process_count(), -1)
-    if (rows != rows[0]).any():
-        per = "; ".join(f"process {i}: {r.tolist()}" for i, r in enumerate(rows))
-        raise RuntimeError(f"{what} differ between processes ({per}); {hint}")
 
 
 def _programs(trainer: Trainer, sharding: NamedSharding):
@@ -345,7 +262,7 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                 carry, metrics = _restore(store, g, b, init.eval_shape(keys, hyper), quiet)
                 carry = _put(carry, sharding)
             store.add_phase("init_s", time.perf_counter() - t_init)
-            flight = _InFlight(g.index, b, size, len(runs), metrics, store, bar)
+            flight = InFlight(g.index, b, size, len(runs), metrics, store, bar)
             try:
                 for k in range(done[b], tr.n_chunks):
                     if budget[0] <= 0:
@@ -432,116 +349,6 @@ def _restore(store, g: Group, b: int, template: Any, quiet: bool) -> tuple[Any, 
             print(f"group {g.index} batch {b}: no replay saved at chunk {chunk}; "
                   "it restarts empty and refills before learning resumes")  # fmt: skip
     return core.replace(replay=bulk), metrics
-
-
-class _InFlight:
-    """Chunks whose metrics are still on the device, and the batch's host metrics.
-
-    ``push`` stashes a dispatched chunk's metrics (still on the device); ``before_dispatch``
-    (called just before the next chunk is dispatched) hands the stashed chunks to one worker
-    thread, at most every ``interval_s`` seconds. The worker waits for them, copies them to
-    the host, appends them to ``metrics``, advances the progress bar and records in
-    ``timing.json`` per chunk its share of the period (time since the previous hand-over's
-    metrics arrived, split evenly over the chunks handed over), the worker's host time in it
-    (the period minus its wait for the device), the time the chunk's dispatch took
-    (``dispatch_s``) and its share of the copy to the host once ready (``get_s``).
-    ``collect`` hands over and waits until every pushed chunk is recorded (before every
-    checkpoint, so nothing recorded is lost).
-
-    On a GPU a dispatch may return only when the device is (nearly) done with a chunk, so
-    host work between two dispatches can lie on the device's critical path, and each fetch of
-    metrics costs a fixed few milliseconds there. Fetching every ``interval_s`` (several short
-    chunks at once) makes that a small share of the period; chunks longer than ``interval_s``
-    are still fetched one by one. Handing over just before a dispatch lets the worker's
-    Python work run while the main thread waits inside that dispatch, without the GIL.
-    Multi-host runs collect on the main thread (their all-gathers must keep one order on
-    every host).
-    """
-
-    def __init__(
-        self, group: int, batch: int, size: int, n_real: int, metrics, store, bar,
-        interval_s: float = 0.25,
-    ):  # fmt: skip
-        self.group, self.batch, self.size, self.n_real = group, batch, size, n_real
-        self.metrics, self.store, self.bar = metrics, store, bar
-        self.interval_s = interval_s
-        self.last = self.handed = time.perf_counter()
-        self.pending: list[concurrent.futures.Future | list] = []
-        self.stashed: list[tuple] = []
-        self.pool = (
-            concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="sweep-metrics")
-            if jax.process_count() == 1
-            else None
-        )
-
-    def push(self, k: int, m: dict, dispatch_s: float = 0.0) -> None:
-        if self.pool is None:
-            self.collect()
-            self.pending.append([(k, m, dispatch_s)])
-            return
-        # nothing per leaf here (no copy_to_host_async): on the main thread every call is
-        # per-chunk cost, which counts on chunks of a few ms; the worker fetches when handed over
-        self.stashed.append((k, m, dispatch_s))
-
-    def before_dispatch(self, force: bool = False) -> None:
-        """Hand the stashed chunks to the worker if due; drop (and check) recorded ones."""
-        now = time.perf_counter()
-        if self.stashed and (force or now - self.handed >= self.interval_s):
-            self.pending.append(self.pool.submit(self._record, self.stashed))
-            self.stashed, self.handed = [], now
-        while self.pending and isinstance(self.pending[0], concurrent.futures.Future):
-            if not self.pending[0].done():
-                break
-            self.pending.pop(0).result()  # a worker's exception is raised here
-
-    def collect(self) -> None:
-        if self.pool is not None:
-            self.before_dispatch(force=True)
-        pending, self.pending = self.pending, []
-        for job in pending:  # in push order; a worker's exception is raised here
-            job.result() if isinstance(job, concurrent.futures.Future) else self._record(job)
-
-    def close(self) -> None:
-        """Record what is pending (if it can) and stop the worker."""
-        try:
-            self.collect()
-        finally:
-            if self.pool is not None:
-                self.pool.shutdown(wait=True)
-
-    def _record(self, items: list[tuple[int, dict, float]]) -> None:
-        t0 = time.perf_counter()
-        jax.block_until_ready([m for _, m, _ in items])
-        wait_s = time.perf_counter() - t0
-        got = [
-            {name: np.asarray(v) for name, v in g.items()} for g in _get([m for _, m, _ in items])
-        ]  # one call: the copies overlap
-        get_s = time.perf_counter() - t0 - wait_s
-        new = {n: np.concatenate([g[n] for g in got], 1) for n in got[0]}
-        env_steps = _env_steps_delta(new, self.metrics, self.n_real)
-        old = self.metrics
-        self.metrics = {n: np.concatenate([old[n], v], 1) if n in old else v
-                        for n, v in new.items()}  # fmt: skip
-        now = time.perf_counter()
-        dt, self.last = (now - self.last) / len(items), now
-        host_s = max(0.0, dt - wait_s / len(items))
-        for k, _, dispatch_s in items:
-            self.store.timings.append(
-                {"group": self.group, "batch": self.batch, "chunk": k, "runs": self.size,
-                 "seconds": dt, "host_s": host_s, "dispatch_s": dispatch_s,
-                 "get_s": get_s / len(items)}
-            )  # fmt: skip
-        self.bar.update(len(items), env_steps)
-
-
-def _env_steps_delta(m: dict, previous: dict, n_real: int) -> float:
-    # 'env_steps' is cumulative per evaluation point: the chunk's share is last minus previous.
-    if "env_steps" not in m:
-        return 0.0
-    now = m["env_steps"][:n_real, -1].astype(np.float64)
-    before = previous["env_steps"][:n_real, -1].astype(np.float64) if previous else 0.0
-    return float(np.sum(now - before))
-
 
 __all__ = [
     "Group",
