@@ -17,10 +17,7 @@ PKG = Path(__file__).resolve().parents[1] / "homing_jax"
 MAX_LINES = 420
 # Modules other work is splitting right now (io/results.py was too, and is done); each entry goes
 # once its split lands.
-OVER_LIMIT_ALLOWED = {
-    "homing_jax/training/trainer.py",  # the generic trainer, being split
-    "homing_jax/training/sweep.py",  # the sweep launcher, being split
-}
+OVER_LIMIT_ALLOWED: set[str] = set()  # every module is under the limit
 # Import edges that close a cycle today, each a lazy import in a file being split by other work;
 # the cycle test ignores exactly these edges (remove an entry once its cycle is gone).
 KNOWN_CYCLE_EDGES: set[tuple[str, str]] = set()
