@@ -111,7 +111,7 @@ def evaluate(
     """
     starts = jnp.deg2rad(jnp.asarray(start_angles_deg(unique=False)))
     n = starts.shape[0]
-    keys = jax.random.split(key, repeats * n).reshape(repeats, n, -1)
+    keys = jax.random.split(key, (repeats, n))  # raw or typed keys alike
     run = jax.vmap(jax.vmap(lambda k, y: episode_from(k, policy, table, hyper, y, max_moves)))
     ret, moves = run(keys, jnp.broadcast_to(starts, (repeats, n)))
     per_start = ret.mean(axis=0)

@@ -276,10 +276,11 @@ class Trainer:
         squeeze = self.static.stack == 0
 
         def one(ls, k):
-            batch = rp.replay_sample(self.replay_static, replay, k, hyper.gamma)
+            k_sample, k_update = jax.random.split(k)
+            batch = rp.replay_sample(self.replay_static, replay, k_sample, hyper.gamma)
             if squeeze:  # the ring stores a one-frame stack; the learner reads raw obs
                 batch = batch.replace(obs=batch.obs[..., 0], next_obs=batch.next_obs[..., 0])
-            new, m = self.learner.update(k, ls, batch, hyper)
+            new, m = self.learner.update(k_update, ls, batch, hyper)
             new = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, ls)
             return new, {**_scalars(m), "_applied": active.astype(jnp.float32)}
 
@@ -304,7 +305,7 @@ class Trainer:
 
     def _dataset_iteration(self, carry: TrainCarry, hyper: TrainHyper):
         st = self.static
-        key, k_draw, k_learn = jax.random.split(carry.key, 3)
+        key, k_draw = jax.random.split(carry.key)
         mask_fn = getattr(self.learner, "action_mask", None)
         relabel = getattr(self.task, "relabel", None)
         allowed = None if mask_fn is None else mask_fn(carry.learner)
@@ -331,7 +332,6 @@ class Trainer:
             return new, {**m, "_applied": jnp.float32(per_update), "_r": batch.reward}
 
         learner, lm = _scan_updates(one, carry.learner, k_draw, st.updates_per_step)
-        del k_learn
         reward = lm.pop("_r")
         totals = carry.totals.at[3].add(jnp.sum(lm["_applied"]))
         new = carry.replace(key=key, learner=learner, iteration=carry.iteration + 1,
