@@ -17,6 +17,7 @@ import pytest
 from homing_jax.training.facing import build_facing, facing_hyper
 from homing_jax.training.loop import as_arrays
 
+
 @pytest.fixture(autouse=True)
 def _reuse_checked():
     # on for these tests only (set at import it would reach every test collected after)
