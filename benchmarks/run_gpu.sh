@@ -103,4 +103,13 @@ case $part in
 open(sys.argv[2], 'wb').write(p(sys.argv[1]))" $R/dqn_room8_camera "$out/room8_camera_best.msgpack"
     tar czf "$out/runs1.tgz" -C $R --exclude=ckpt --exclude=learner facing_study dqn_room8_camera
     ;;
+  specs1short)  # the same, cut to fit a short device budget: room8 camera for 10 chunks
+    R=/tmp/runs; mkdir -p $R
+    timeout 100 python3 -m homing_jax.cli sweep train/facing_study.toml --out $R/facing_study \
+      > "$out/facing_study.log" 2>&1; echo "facing rc=$?" >&2; tail -n 2 "$out/facing_study.log"
+    timeout 260 python3 -m homing_jax.cli sweep train/dqn_room8_camera.toml n_chunks=10 \
+      --out $R/dqn_room8_camera > "$out/dqn_room8.log" 2>&1; echo "dqn rc=$?" >&2
+    tail -n 4 "$out/dqn_room8.log"
+    tar czf "$out/runs1.tgz" -C $R --exclude=ckpt --exclude=learner facing_study dqn_room8_camera
+    ;;
 esac
