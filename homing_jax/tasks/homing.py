@@ -344,6 +344,18 @@ class HomingTask(RobotTask):
         """``n`` procedural layouts of the scene."""
         return lay.sample_layouts(key, self.scene, layouts, n)
 
+    def renew_layouts(
+        self, key: Array, layouts: lay.LayoutStatic, layout: lay.LayoutFields, ended: Array,
+        pool: int = 0,
+    ) -> lay.LayoutFields:  # fmt: skip
+        """``layout`` with fresh layouts for the robots whose episode ended on this call
+        (``tasks.layouts.resample_ended``); the next (reset) call spawns them in the new room,
+        so this needs the ``next_step`` autoreset."""
+        if self.static.autoreset != "next_step":
+            raise ValueError("renewing layouts per episode needs autoreset='next_step'")
+        sample = lambda k, n: self.sample_layouts(k, layouts, n)  # noqa: E731
+        return lay.resample_ended(key, layout, ended, sample, pool)
+
     def layout_models(self, model: mjx.Model, layout: lay.LayoutFields) -> tuple[Any, Any]:
         """``(batched model, in_axes)`` of one layout per robot."""
         batched = lay.apply_layout(model, layout)

@@ -37,6 +37,8 @@ episode then times out); only world-body box partitions can move.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -268,3 +270,33 @@ def model_axes(model: mjx.Model) -> mjx.Model:
     """``in_axes`` of a model from :func:`apply_layout` on batched fields: 0 on them only."""
     axes = jax.tree.map(lambda _: None, model)
     return axes.replace(**{f: 0 for f in _FIELDS})
+
+
+def resample_ended(key: Array, fields: Any, ended: Array, sample: Callable[[Array, int], Any],
+                   pool: int = 0) -> Any:  # fmt: skip
+    """``fields`` (one layout per robot, leading axis ``[n]``) with the robots where ``ended``
+    given fresh layouts: the trainer's per-episode resampling (``TrainStatic.resample_layouts``).
+
+    Args:
+        key: PRNG key, consumed once (by ``sample``).
+        fields: the current layouts, any pytree with leading axis ``[n]``.
+        ended: ``[n]`` bool, robots whose episode ended on this move.
+        sample: ``sample(key, m)`` -> ``m`` fresh layouts (leading axis ``[m]``).
+        pool: 0 draws ``n`` layouts and keeps those of the ended robots (``jnp.where``: every
+            robot's layout is sampled on every move); ``k > 0`` draws only ``k`` and gives the
+            ``j``-th ended robot (robot order) ``pool[j]``; ended robots beyond the ``k``-th keep
+            their layout for one more episode.
+    """
+    n = ended.shape[0]
+    if pool == 0:
+        fresh = sample(key, n)
+        return jax.tree.map(lambda a, b: jnp.where(_bcast(ended, a), a, b), fresh, fields)
+    fresh = sample(key, pool)
+    rank = jnp.cumsum(ended) - 1  # index into the pool of each ended robot
+    take = ended & (rank < pool)
+    idx = jnp.clip(rank, 0, pool - 1)
+    return jax.tree.map(lambda a, b: jnp.where(_bcast(take, b), a[idx], b), fresh, fields)
+
+
+def _bcast(mask: Array, like: Array) -> Array:
+    return mask.reshape(mask.shape + (1,) * (like.ndim - 1))
