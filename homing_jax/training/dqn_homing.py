@@ -34,7 +34,8 @@ episodes counted over all streams, with the report's per-action decay per stream
 ``n_envs`` layouts of the training scene from its key (``tasks/layouts.py``: partitions moved,
 stretched or removed, spawn points and wall colours redrawn), keeps them in the carry and
 steps the envs over the batched model fields (``in_axes``), so one program serves every
-layout; each robot keeps its room for the whole run.
+layout; each robot keeps its room for the whole run, or, with ``resample_layouts``, gets a
+fresh one for every episode (sampled on the move that ends its episode, spawned in on the next).
 """
 
 from __future__ import annotations
@@ -81,6 +82,10 @@ class DQNHomingStatic:
         layouts: per-env procedural rooms (see module docstring): ``None``/``False`` (off),
             ``True`` (``LayoutStatic()`` ranges), a dict of ``LayoutStatic`` fields (TOML) or
             a ``LayoutStatic``.
+        resample_layouts: a fresh layout for every episode of a robot instead of one per
+            robot for the whole run (``TrainStatic.resample_layouts``; needs ``layouts``).
+        resample_pool: layouts sampled per move when resampling (0: one per robot; see
+            ``TrainStatic.resample_pool``).
     """
 
     scene: str = "room8"
@@ -109,6 +114,8 @@ class DQNHomingStatic:
     eval_episodes: int = 100
     eval_in_chunk: bool = False
     layouts: Any = None
+    resample_layouts: bool = False
+    resample_pool: int = 0
 
     def __post_init__(self) -> None:
         lo = self.layouts
@@ -164,6 +171,7 @@ def build_dqn_homing(
         updates_per_step=static.updates_per_step, learning_starts=static.learning_starts,
         exploration=static.exploration, adaptive_lr=static.adaptive_lr,
         stop_at_budget=static.stop_at_budget, layouts=static.layouts,
+        resample_layouts=static.resample_layouts, resample_pool=static.resample_pool,
         eval_episodes=static.eval_episodes, eval_in_chunk=static.eval_in_chunk, name=name,
     )  # fmt: skip
     trainer = Trainer(env, learner, train, init_params=init_params, name=name)

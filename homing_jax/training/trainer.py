@@ -19,12 +19,12 @@ The parts are composed, not copied: frame stacking (``stack``) and the replay ri
 (``learners/replay.py``) for learners whose ``update_mode`` is ``"replay"``; the report's
 epsilon strategies and adaptive learning rate (``learners/exploration.py``) when
 ``exploration`` is set; per-robot procedural layouts when ``layouts`` is set (the task must
-offer ``layout_models``). An online learner (``update_mode = "online"``) is updated on every
-robot's fresh transition, in robot order; reset calls of a ``next_step`` autoreset (no
-transition) are skipped. Evaluation is the task's: ``task.evaluate(key, policy, hyper, model)``
-(or an ``evaluator`` passed in) runs the greedy :class:`~homing_jax.types.EvalPolicy` the
-trainer builds from the learner and its frame stack; with ``eval_in_chunk`` every chunk ends
-with one evaluation, logged as ``eval/<name>``.
+offer ``layout_models``; ``renew_layouts`` with ``resample_layouts``). An online learner
+(``update_mode = "online"``) is updated on every robot's fresh transition, in robot order; reset
+calls of a ``next_step`` autoreset (no transition) are skipped. Evaluation is the task's:
+``task.evaluate(key, policy, hyper, model)`` (or an ``evaluator`` passed in) runs the greedy
+:class:`~homing_jax.types.EvalPolicy` the trainer builds from the learner and its frame stack;
+with ``eval_in_chunk`` every chunk ends with one evaluation, logged as ``eval/<name>``.
 
 Metrics leave a chunk with a leading axis of length 1 (see :mod:`homing_jax.training.metrics`).
 """
@@ -213,7 +213,7 @@ class Trainer:
 
     def _env_iteration(self, carry: TrainCarry, hyper: TrainHyper):
         st = self.static
-        key, k_act, k_env, k_learn = jax.random.split(carry.key, 4)
+        key, k_act, k_env, k_learn, *k_lay = jax.random.split(carry.key, 4 + st.resample_layouts)
         eps = self._epsilon(carry)
         action = self.learner.act(k_act, carry.learner, carry.obs, hyper.learner, eps)
         model, m_axes = self._model(carry.layout)
@@ -221,6 +221,9 @@ class Trainer:
             jax.random.split(k_env, st.n_envs), carry.env_state, action, hyper.task, model
         )
         done = ts.terminated | ts.truncated
+        layout = carry.layout  # renewed where an episode ended: the reset call spawns in it
+        if st.resample_layouts:
+            layout = self.task.renew_layouts(k_lay[0], st.layouts, layout, done, st.resample_pool)
         moved = ~ts.first | done  # False on next_step reset calls: no transition
         obs = self._stack_push(carry.obs, ts.obs, ts.first)
         explore, counted = carry.explore, carry.counted
@@ -253,7 +256,7 @@ class Trainer:
         new = carry.replace(
             key=key, learner=learner, iteration=carry.iteration + 1, totals=totals, lr=lr,
             env_state=env_state, obs=obs, frame=ts.obs, explore=explore, counted=counted,
-            replay=replay,
+            replay=replay, layout=layout,
         )  # fmt: skip
         eps_mean = None if eps is None else jnp.mean(eps)
         return new, tm.step_metrics(ts, done, moved, eps_mean, lm)

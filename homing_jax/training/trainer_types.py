@@ -33,7 +33,21 @@ class TrainStatic:
             own exploration rate.
         adaptive_lr: set the learner's ``lr`` from the schedule's collision/success counts.
         stop_at_budget: stop learning once ``exploration.n_episodes`` episodes are counted.
-        layouts: per-robot procedural layouts (a ``tasks.layouts.LayoutStatic``), or None.
+        layouts: per-robot procedural layouts (a ``tasks.layouts.LayoutStatic``), or None:
+            ``init`` samples one per robot (the task's ``sample_layouts``) into
+            ``carry.layout`` and the envs step over the batched model fields (``in_axes``).
+        resample_layouts: False keeps each robot's layout for the whole run; True gives a
+            robot a fresh layout for every episode: on the move whose ``terminated |
+            truncated`` ends a robot's episode its ``carry.layout`` entry is replaced by a new
+            sample (the task's ``renew_layouts``; a fifth key split from the carry's key), so
+            the next, ``next_step`` reset call spawns it in the new room. Needs ``layouts``
+            and a ``next_step`` autoreset.
+        resample_pool: 0 samples a layout for every robot on every move and keeps those of
+            the robots that finished (``jnp.where``; measured on 2 CPU cores, room10_partitions,
+            16 robots, state obs, one update per move: 9.5 vs 7.8 ms per move with resampling
+            off, +20 %, less with rendering obs); ``k > 0`` samples only ``k`` per move (pool 2:
+            8.1 ms) and hands them to the first ``k`` robots that finished, in robot order;
+            any others keep their room for one more episode.
         eval_episodes: test episodes of ``evaluate`` (tasks with a fixed protocol ignore it).
         eval_in_chunk: end every chunk with one evaluation (``eval/<name>`` metrics).
         scan_unroll: iterations per step of the chunk's ``lax.scan`` (same updates, same
@@ -55,6 +69,8 @@ class TrainStatic:
     adaptive_lr: bool = False
     stop_at_budget: bool = False
     layouts: Any = None
+    resample_layouts: bool = False
+    resample_pool: int = 0
     eval_episodes: int = 100
     eval_in_chunk: bool = False
     scan_unroll: int = 1
@@ -72,6 +88,11 @@ class TrainStatic:
                 raise ValueError(f"{f} must be an integer >= 0, got {v!r}")
         if self.data not in DATA_SOURCES:
             raise ValueError(f"data must be one of {DATA_SOURCES}, got {self.data!r}")
+        if self.resample_layouts and self.layouts is None:
+            raise ValueError("resample_layouts needs layouts")
+        p = self.resample_pool
+        if isinstance(p, bool) or not isinstance(p, int) or not 0 <= p <= self.n_envs:
+            raise ValueError(f"resample_pool must be an integer in [0, n_envs], got {p!r}")
         if self.stop_at_budget and self.exploration is None:
             raise ValueError("stop_at_budget needs an exploration schedule (its n_episodes)")
 
