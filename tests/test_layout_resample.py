@@ -107,3 +107,13 @@ def test_resampled_spec_runs_as_a_tiny_privileged_sweep(tmp_path):
     assert res.complete
     m = res.metrics[0]
     assert m["env_steps"].shape[:2] == (2, 2) and (m["episodes"].sum(axis=1) > 0).all()
+
+
+def test_pool_hands_fresh_layouts_to_the_first_finished_robots():
+    old = {"a": np.zeros((5, 2), np.float32)}
+    sample = lambda k, m: {"a": 1.0 + np.arange(m, dtype=np.float32)[:, None] * np.ones(2)}  # noqa: E731
+    ended = np.array([False, True, False, True, True])
+    out = lay.resample_ended(jax.random.key(0), old, ended, sample, pool=2)["a"][:, 0]
+    np.testing.assert_array_equal(out, [0, 1, 0, 2, 0])  # pool[0], pool[1]; the third waits
+    out = lay.resample_ended(jax.random.key(0), old, ended, sample, pool=0)["a"][:, 0]
+    np.testing.assert_array_equal(out, [0, 2, 0, 4, 5])  # every finished robot, its own draw
