@@ -88,8 +88,11 @@ def params_bytes(source: str | Path) -> bytes:
     return serialization.to_bytes(tr.learner.params(state))
 
 
-def with_init_from(trainer: Any, source: str | Path) -> Any:
+def with_init_from(trainer: Any, source: str | Path, data: bytes | None = None) -> Any:
     """A copy of ``trainer`` whose learners start from the params of ``source``.
+
+    ``data`` are those params already read (:func:`params_bytes`), so several trainers of one
+    sweep share one read of the source.
 
     Raises:
         UserError: the learner cannot load params, or the saved params do not fit it.
@@ -97,7 +100,7 @@ def with_init_from(trainer: Any, source: str | Path) -> Any:
     if not hasattr(getattr(trainer, "learner", None), "load_params"):
         raise UserError(f"init_from: {type(trainer).__name__}'s learner cannot load params")
     new = copy.copy(trainer)
-    new._init_params = params_bytes(source)
+    new._init_params = params_bytes(source) if data is None else data
     try:  # fail now, before any compile, if the saved tree does not fit this learner
         hyper = as_arrays(new.default_hyper())
         jax.eval_shape(new.init_learner, jax.random.PRNGKey(0), hyper)

@@ -65,7 +65,7 @@ from homing_jax.training.distributed import (
 )
 from homing_jax.training.inflight import InFlight
 from homing_jax.training.loop import Trainer, as_arrays
-from homing_jax.training.runs import evaluate_sweep, with_init_from
+from homing_jax.training.runs import evaluate_sweep, params_bytes, with_init_from
 from homing_jax.training.sweep_spec import (
     Group,
     SweepSpec,
@@ -160,8 +160,9 @@ def run_sweep(
         spec = dataclasses.replace(spec, max_groups=max(spec.max_groups, count_groups(spec)))
     groups, records = plan(spec)
     if spec.init_from:  # every learner starts from an earlier run's model (transfer)
+        data = params_bytes(spec.init_from)  # read (or planned from its run dir) once
         for g in groups:
-            g.trainer = with_init_from(g.trainer, spec.init_from)
+            g.trainer = with_init_from(g.trainer, spec.init_from, data)
     trainer = groups[0].trainer
     metric = spec.primary_metric or getattr(trainer, "primary_metric", None) or "eval/score"
     devices = list(devices) if devices is not None else jax.devices()

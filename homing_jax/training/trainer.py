@@ -105,7 +105,9 @@ class Trainer:
 
     def default_hyper(self) -> TrainHyper:
         """Defaults of every part (the learner's, the schedule's, the task's, the evaluator's)."""
-        ev = getattr(self.evaluator, "eval_hyper", None)
+        # only an evaluator given (or the task itself) can have traced parameters: building
+        # the task's own one here would precompute its test geometry at every plan
+        ev = getattr(self._evaluator or self.task, "eval_hyper", None)
         return TrainHyper(
             learner=self.learner.default_hyper(),
             exploration=None if self.static.exploration is None else ex.ExplorationHyper(),
@@ -182,7 +184,8 @@ class Trainer:
     @property
     def evaluator(self) -> Any:
         """The evaluation protocol: the one passed in, ``task.evaluator(eval_episodes)``
-        (built on first use: it may precompute on the host), or the task itself."""
+        (built on first use: it may precompute on the host; it has no traced parameters of its
+        own), or the task itself."""
         if self._evaluator is None:
             make = getattr(self.task, "evaluator", None)
             self._evaluator = make(self.static.eval_episodes) if callable(make) else self.task
