@@ -3,16 +3,25 @@
 * :class:`ObsSpec` -- shape and dtype of one observation (what a task promises, what a learner
   is built for);
 * :class:`Transition` / :class:`NStepTransition` -- what a learner learns from;
-* :class:`EvalPolicy` -- the greedy policy a trainer hands to a task's ``evaluate``.
+* :class:`EvalPolicy` -- the greedy policy a trainer hands to a task's ``evaluate``;
+* :class:`RobotView` -- what a robot sees, as host arrays (``sensors/views.py`` fills it,
+  ``io/images.py`` draws it).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
+import numpy as np
 from flax import struct
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from homing_jax.sim.scene import Scene
 
 Array = jax.Array
 PRNGKey = jax.Array
@@ -65,3 +74,34 @@ class EvalPolicy(NamedTuple):
 
     init: Callable[[Any], Any]
     act: Callable[[Any, Any, Array], tuple[Array, Any]]
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotView:
+    """One robot's camera frame and lidar scan, numpy only (plus the scene they came from).
+
+    Attributes:
+        scene: the scene.
+        data: C ``MjData`` with the robot placed (poses for a top-down map).
+        rgb: colour image ``[H, W, 3]`` in [0, 1].
+        depth: z-depth ``[H, W]`` in metres.
+        seg: geom id per pixel ``[H, W]``, -1 for sky.
+        target: target mask ``[H, W]``.
+        lidar_origin: the lidar site ``[3]``.
+        ranges: beam ranges ``[n_beams]`` in metres, ``max_range_m`` where nothing is in range.
+        in_range: beams with a return within ``max_range_m`` ``[n_beams]``.
+        beam_angles: beam angles (rad, counter-clockwise from the heading) ``[n_beams]``.
+        hfov_deg: the camera's horizontal field of view.
+    """
+
+    scene: Scene
+    data: mujoco.MjData
+    rgb: np.ndarray
+    depth: np.ndarray
+    seg: np.ndarray
+    target: np.ndarray
+    lidar_origin: np.ndarray
+    ranges: np.ndarray
+    in_range: np.ndarray
+    beam_angles: np.ndarray
+    hfov_deg: float

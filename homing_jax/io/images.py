@@ -2,14 +2,13 @@
 
 Host-side drawing only (numpy + matplotlib's object API, no pyplot state). The arrays come from
 the sensors (:func:`homing_jax.sensors.views.robot_view` renders them); this module knows no
-sensor: it draws the fields of :class:`ViewArrays`.
+sensor: it draws the fields of :class:`RobotView`.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
 
 import mujoco
 import numpy as np
@@ -17,26 +16,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 from scipy.spatial import ConvexHull, QhullError
 
-if TYPE_CHECKING:
-    from homing_jax.sim.scene import Scene
+from homing_jax.types import RobotView
 
 _T = mujoco.mjtGeom
-
-
-class ViewArrays(Protocol):
-    """What :func:`write_view_png` draws (:class:`homing_jax.sensors.views.RobotView` fits)."""
-
-    scene: Scene
-    data: mujoco.MjData
-    rgb: np.ndarray
-    depth: np.ndarray
-    seg: np.ndarray
-    target: np.ndarray
-    lidar_origin: np.ndarray
-    ranges: np.ndarray
-    in_range: np.ndarray
-    beam_angles: np.ndarray
-    hfov_deg: float
 
 
 def _hull(pts: np.ndarray) -> np.ndarray:
@@ -92,7 +74,7 @@ def _seg_image(m: mujoco.MjModel, seg: np.ndarray) -> np.ndarray:
     return out
 
 
-def _draw_map(ax, view: ViewArrays) -> None:
+def _draw_map(ax, view: RobotView) -> None:
     sc, d = view.scene, view.data
     m, info = sc.mj_model, sc.info
     for g in (*info.obstacle_geoms, *info.target_geoms):
@@ -118,12 +100,12 @@ def _draw_map(ax, view: ViewArrays) -> None:
     ax.set_title("map: lidar (red: hit, grey: out of range), camera fov (blue)")
 
 
-def write_view_png(view: ViewArrays, out_path: str | os.PathLike, dpi: int = 110) -> Path:
+def write_view_png(view: RobotView, out_path: str | os.PathLike, dpi: int = 110) -> Path:
     """Draw what a robot sees and write one PNG (folders are created).
 
     Args:
-        view: the arrays (:class:`ViewArrays`), e.g. a
-            :class:`~homing_jax.sensors.views.RobotView`.
+        view: the arrays (:class:`~homing_jax.types.RobotView`, from
+            :func:`homing_jax.sensors.views.robot_view`).
         out_path: the PNG to write.
         dpi: resolution of the figure.
 

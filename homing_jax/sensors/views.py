@@ -8,7 +8,6 @@ shows exactly what the sensors give a robot.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 
 import jax
@@ -19,37 +18,7 @@ from mujoco import mjx
 from homing_jax.sensors.camera import CameraStatic, make_camera, render
 from homing_jax.sensors.lidar import LidarStatic, beam_angles, cast_lidar, make_lidar
 from homing_jax.sim.scene import Scene, load_scene
-
-
-@dataclasses.dataclass(frozen=True)
-class RobotView:
-    """One robot's camera frame and lidar scan, numpy only (plus the scene they came from).
-
-    Attributes:
-        scene: the scene.
-        data: C ``MjData`` with the robot placed (poses for a top-down map).
-        rgb: colour image ``[H, W, 3]`` in [0, 1].
-        depth: z-depth ``[H, W]`` in metres.
-        seg: geom id per pixel ``[H, W]``, -1 for sky.
-        target: target mask ``[H, W]``.
-        lidar_origin: the lidar site ``[3]``.
-        ranges: beam ranges ``[n_beams]`` in metres, ``max_range_m`` where nothing is in range.
-        in_range: beams with a return within ``max_range_m`` ``[n_beams]``.
-        beam_angles: beam angles (rad, counter-clockwise from the heading) ``[n_beams]``.
-        hfov_deg: the camera's horizontal field of view.
-    """
-
-    scene: Scene
-    data: mujoco.MjData
-    rgb: np.ndarray
-    depth: np.ndarray
-    seg: np.ndarray
-    target: np.ndarray
-    lidar_origin: np.ndarray
-    ranges: np.ndarray
-    in_range: np.ndarray
-    beam_angles: np.ndarray
-    hfov_deg: float
+from homing_jax.types import RobotView
 
 
 def place_robot(scene: Scene, pose: tuple[float, float, float] | None) -> mujoco.MjData:
