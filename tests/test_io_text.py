@@ -45,7 +45,7 @@ def test_to_toml_round_trips_a_spec():
         "overrides": {"n_envs": 16, "learner.eps_l_after": 0.1, "reward": "simple"},
         "axes": {
             "grid": {"learner.n_b": [0.0, 5000.0, 1e12]},
-            "random": {"count": 4, "dqn.lr": {"log_uniform": [3e-5, 3e-3]}},
+            "random": {"count": 4, "learner.lr": {"log_uniform": [3e-5, 3e-3]}},
             "cases": [{"scene": "room8"}, {"scene": "house", "n_envs": 8}],
         },
     }

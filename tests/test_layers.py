@@ -14,10 +14,9 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "homing_jax"
-MAX_LINES = 420
-# Modules other work is splitting right now (io/results.py was too, and is done); each entry goes
-# once its split lands.
-OVER_LIMIT_ALLOWED: set[str] = set()  # every module is under the limit
+MAX_LINES = 400
+# Modules allowed over the limit (none: the design's "a module under ~400 lines").
+OVER_LIMIT_ALLOWED: set[str] = set()  # every module is within the limit
 # Import edges that close a cycle today, each a lazy import in a file being split by other work;
 # the cycle test ignores exactly these edges (remove an entry once its cycle is gone).
 KNOWN_CYCLE_EDGES: set[tuple[str, str]] = set()

@@ -11,10 +11,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from homing_jax.learners.framestack import framestack_init, framestack_push
 from homing_jax.learners.replay import (
     ReplayStatic,
-    framestack_init,
-    framestack_push,
     replay_add,
     replay_can_sample,
     replay_init,

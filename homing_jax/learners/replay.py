@@ -23,12 +23,11 @@ Contract for the training loop (``tasks/core.py`` describes the two autoreset mo
         frame = newest(ts.obs)
         stack = framestack_push(stack, frame, ts.first)
 
-``framestack_push`` (:mod:`homing_jax.learners.framestack`, re-exported here) pads exactly as
-sampling does, so the replayed ``obs`` of a step equals the
-stack the learner acted on. ``start`` flags are derived: a slot starts an episode when the
-previous slot of its stream was an autoreset, or was done and this slot is no autoreset (the
-very first slot always does); pass ``is_start`` only to force extra starts (e.g. after
-resetting envs by hand).
+``framestack_push`` (:mod:`homing_jax.learners.framestack`) pads exactly as sampling does, so
+the replayed ``obs`` of a step equals the stack the learner acted on. ``start`` flags are
+derived: a slot starts an episode when the previous slot of its stream was an autoreset, or
+was done and this slot is no autoreset (the very first slot always does); pass ``is_start``
+only to force extra starts (e.g. after resetting envs by hand).
 
 ``next_step`` autoreset (the homing default). The call that ends an episode returns the frame it
 reached, so the next slot -- the reset call's, flagged ``autoreset`` -- holds the episode's
@@ -70,7 +69,6 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from homing_jax.learners.framestack import framestack_init, framestack_push  # noqa: F401
 from homing_jax.types import NStepTransition, Transition
 
 Array = jax.Array

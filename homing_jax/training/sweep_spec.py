@@ -8,37 +8,31 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     seed = 0
     max_batch = 256                # runs per compiled call (memory bound); "auto" or absent
     checkpoint_every = 1           # chunks between checkpoints (learner, envs, schedule)
-    replay_checkpoint_every = 0    # chunks between replay-buffer checkpoints (0: never;
-                                   # a resume then refills the replay, see training/sweep.py)
-    primary_metric = "eval/score"  # default: trainer.primary_metric, else "eval/score"
-    imports = ["my_rewards.py"]    # user code run first (registers rewards, presets); .py
-                                   # paths relative to the spec file, or module names
-    init_from = "../runs/room8"    # start every learner from an earlier run directory's best
-                                   # model or a model file (relative to the spec file); see
-                                   # training/transfer.py
-    max_groups = 32                # refuse more static groups (compiles) than this; the
-                                   # default guards against a typo compiling for hours
+    replay_checkpoint_every = 0    # chunks between replay checkpoints (0: never; a resume
+                                   # then refills the replay, see training/sweep.py)
+    primary_metric = "success_rate"  # default: the trainer's primary_metric
+    imports = ["my_rewards.py"]    # user code run first (.py relative to the spec, or modules)
+    init_from = "../runs/room8"    # start every learner from a run dir's best model or a
+                                   # model file (relative to the spec; training/runs.py)
+    tensorboard = false            # live TensorBoard event files (io/live.py)
+    max_groups = 32                # refuse more static groups (compiles) than this
 
     [overrides]                    # dotted key = value, into static or hyper
     reward = "max_distance"
-    "dqn.gamma" = 0.99
+    "learner.gamma" = 0.99
 
     [axes.grid]                    # Cartesian product
-    "dqn.lr" = [1e-4, 3e-4]
+    "learner.lr" = [1e-4, 3e-4]
     n_envs = [32, 64]              # a static key: one compile per value
 
-    [[axes.cases]]                 # named settings (several keys together), crossed with
-    case = "5 actions"             # the grid; `case` is an optional label
-    "learner.n_b" = 0.0
-    [[axes.cases]]
-    case = "developmental"
-    "learner.n_b" = 5000.0
-    "learner.eps_l_after" = 0.01
+    [[axes.cases]]                 # named settings (several keys at once), crossed with the
+    case = "short horizon"         # grid; `case` is a label, not applied
+    "learner.gamma" = 0.9
+    "exploration.eps_end" = 0.1
 
     [axes.random]                  # `count` draws, crossed with the grid
     count = 8
-    "exploration.eps_end" = { uniform = [0.01, 0.1] }
-    "dqn.tau" = { log_uniform = [1e-3, 1e-1] }
+    "learner.tau" = { log_uniform = [1e-3, 1e-1] }
 
 Every key is classified against the preset's trainer (see :mod:`homing_jax.training.presets`;
 the value checks are in :mod:`homing_jax.training.overrides`): hyper leaves are traced, static
@@ -188,7 +182,7 @@ def _parse_random(table: Mapping[str, Any]) -> tuple[dict[str, tuple[str, float,
         # else `count` draws of nothing would silently run the grid once
         raise UserError(
             f"[axes.random] has count = {count} but no keys; add keys such as "
-            "'\"dqn.lr\" = {log_uniform = [1e-4, 1e-2]}' or remove count"
+            "'\"learner.lr\" = {log_uniform = [1e-4, 1e-2]}' or remove count"
         )
     axes = {}
     for key, v in _flatten(table, lambda t: any(d in t for d in _DISTS)).items():

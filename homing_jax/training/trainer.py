@@ -39,6 +39,7 @@ import jax.numpy as jnp
 from homing_jax.learners import exploration as ex
 from homing_jax.learners import replay as rp
 from homing_jax.learners.base import UPDATE_MODES
+from homing_jax.learners.framestack import framestack_init, framestack_push
 from homing_jax.training import metrics as tm
 from homing_jax.training.datasets import sorted_dataset
 from homing_jax.training.trainer_types import (
@@ -46,8 +47,10 @@ from homing_jax.training.trainer_types import (
     TrainCarry,
     TrainHyper,
     TrainStatic,
+    replay_static_for,
+    stacked_obs_spec,
 )
-from homing_jax.types import EvalPolicy, ObsSpec, Transition
+from homing_jax.types import EvalPolicy, Transition
 
 Array = jax.Array
 
@@ -94,7 +97,7 @@ class Trainer:
         self._init_params = init_params
         self.replay_static = None
         if learner.update_mode == "replay" and static.data == "env":
-            self.replay_static = _replay_static(task, static)
+            self.replay_static = replay_static_for(task, static)
         self.dataset = None if dataset is None else sorted_dataset(dataset, task.num_actions)
         self.n_datasets = 0 if dataset is None else int(self.dataset.counts.shape[0])
         self.model = getattr(task, "scene", None) and task.scene.mjx_model
@@ -163,10 +166,10 @@ class Trainer:
         return self.task.layout_models(self.model, layout)
 
     def _stack_init(self, obs):
-        return obs if self.static.stack == 0 else rp.framestack_init(obs, self.static.stack)
+        return obs if self.static.stack == 0 else framestack_init(obs, self.static.stack)
 
     def _stack_push(self, stack, obs, first):
-        return obs if self.static.stack == 0 else rp.framestack_push(stack, obs, first)
+        return obs if self.static.stack == 0 else framestack_push(stack, obs, first)
 
     # -- evaluation ---------------------------------------------------------------------------
 
@@ -378,29 +381,6 @@ def _scan_updates(one, learner, key, n: int):
         _, shapes = jax.eval_shape(one, learner, key)
         return learner, jax.tree.map(lambda s: jnp.zeros((0, *s.shape), s.dtype), shapes)
     return jax.lax.scan(one, learner, jax.random.split(key, n))
-
-
-def stacked_obs_spec(task, stack: int) -> ObsSpec:
-    """The observation a learner reads under frame stacking ``stack`` (0: the task's own)."""
-    spec = task.obs_spec
-    if stack == 0:
-        return spec
-    return ObsSpec(shape=(*tuple(spec.shape), stack), dtype=spec.dtype)
-
-
-def _replay_static(task, st: TrainStatic) -> rp.ReplayStatic:
-    spec = task.obs_spec
-    stack = max(st.stack, 1)
-    cap = max(st.replay_size // st.n_envs, stack + st.n_step + 1)
-    task_static = getattr(task, "static", None)
-    same_step = getattr(task_static, "autoreset", "next_step") == "same_step"
-    max_steps = getattr(task_static, "max_steps", 1)
-    # next_step: a truncated move's last frame is the next (autoreset) slot's frame
-    return rp.ReplayStatic(
-        capacity=cap, n_streams=st.n_envs, frame_shape=tuple(spec.shape),
-        frame_dtype=jnp.dtype(spec.dtype).name, stack=stack, batch_size=st.batch_size,
-        final_capacity=cap // max_steps + 1 if same_step else 0, n_step=st.n_step,
-    )  # fmt: skip
 
 
 def make_trainer(task, learner, static: TrainStatic, **kwargs: Any) -> Trainer:

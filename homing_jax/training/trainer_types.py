@@ -1,4 +1,5 @@
-"""Static config, traced hyper-parameters and carry of the generic trainer (``trainer.py``)."""
+"""Static config, traced hyper-parameters and carry of the generic trainer (``trainer.py``),
+and the observation and replay shapes they imply."""
 
 from __future__ import annotations
 
@@ -6,9 +7,12 @@ import dataclasses
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 from flax import struct
 
 from homing_jax.learners import exploration as ex
+from homing_jax.learners import replay as rp
+from homing_jax.types import ObsSpec
 
 Array = jax.Array
 
@@ -135,3 +139,27 @@ class DataHyper:
     """Traced choice of the fixed data set (when the trainer holds several)."""
 
     index: Any = 0
+
+
+def stacked_obs_spec(task, stack: int) -> ObsSpec:
+    """The observation a learner reads under frame stacking ``stack`` (0: the task's own)."""
+    spec = task.obs_spec
+    if stack == 0:
+        return spec
+    return ObsSpec(shape=(*tuple(spec.shape), stack), dtype=spec.dtype)
+
+
+def replay_static_for(task, st: TrainStatic) -> rp.ReplayStatic:
+    """The replay ring of ``task``'s frames under ``st`` (capacity split over the robots)."""
+    spec = task.obs_spec
+    stack = max(st.stack, 1)
+    cap = max(st.replay_size // st.n_envs, stack + st.n_step + 1)
+    task_static = getattr(task, "static", None)
+    same_step = getattr(task_static, "autoreset", "next_step") == "same_step"
+    max_steps = getattr(task_static, "max_steps", 1)
+    # next_step: a truncated move's last frame is the next (autoreset) slot's frame
+    return rp.ReplayStatic(
+        capacity=cap, n_streams=st.n_envs, frame_shape=tuple(spec.shape),
+        frame_dtype=jnp.dtype(spec.dtype).name, stack=stack, batch_size=st.batch_size,
+        final_capacity=cap // max_steps + 1 if same_step else 0, n_step=st.n_step,
+    )  # fmt: skip
