@@ -12,19 +12,16 @@ import test_sweep  # noqa: E402,F401  (registers the toy preset)
 from homing_jax.io import live  # noqa: E402
 from homing_jax.training import sweep  # noqa: E402
 
-
-def _hook(monkeypatch):
-    """The launcher carries the hook (training/inflight.py); nothing to patch."""
-    del monkeypatch
-
-
 SPEC = {"name": "live", "preset": "toy", "seeds": 3, "axes": {"grid": {"lr": [0.1, 0.5]}}}
 
 
-def test_sweep_writes_tensorboard_events(tmp_path, monkeypatch):
-    _hook(monkeypatch)
-    monkeypatch.setenv(live.ENV_FLAG, "1")
-    res = sweep.run_sweep(SPEC, tmp_path / "run", quiet=True)
+@pytest.mark.parametrize("how", ["spec", "env"])
+def test_sweep_writes_tensorboard_events(tmp_path, monkeypatch, how):
+    monkeypatch.delenv(live.ENV_FLAG, raising=False)
+    if how == "env":
+        monkeypatch.setenv(live.ENV_FLAG, "1")
+    spec = {**SPEC, "tensorboard": True} if how == "spec" else SPEC
+    res = sweep.run_sweep(spec, tmp_path / "run", quiet=True)
     for cid in (0, 1):
         d = live.config_dir(tmp_path / "run", cid)
         assert list(d.glob("events.out.tfevents.*")), f"no event file in {d}"
@@ -38,7 +35,6 @@ def test_sweep_writes_tensorboard_events(tmp_path, monkeypatch):
 
 
 def test_off_by_default(tmp_path, monkeypatch):
-    _hook(monkeypatch)
     monkeypatch.delenv(live.ENV_FLAG, raising=False)
     sweep.run_sweep({**SPEC, "seeds": 1}, tmp_path / "run", quiet=True)
     assert not (tmp_path / "run" / live.SUBDIR).exists()
