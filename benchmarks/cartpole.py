@@ -35,10 +35,10 @@ import homing_jax
 
 homing_jax.import_mjx_quietly()  # before anything imports mujoco.mjx (its warp notices)
 
+from homing_jax.engine.trainer import TrainStatic, make_trainer
 from homing_jax.interop.gymnax_env import cartpole_task
 from homing_jax.learners.dqn import build_dqn
 from homing_jax.learners.exploration import ExplorationStatic
-from homing_jax.training.trainer import TrainStatic, make_trainer
 from homing_jax.types import EvalPolicy
 
 FIG = Path(__file__).resolve().parents[1] / "docs" / "figures"

@@ -4,12 +4,12 @@ Prints two JSON lines (the first survives a timeout of the second part). Two mea
 one ``dqn_fast``-like config (preset ``dqn_fast``, sizes from the
 arguments), in one process, on the launcher's own compiled programs:
 
-* ``per_checkpoint``: the launcher's checkpoint unit (``training/sweep.py::_checkpoint``:
+* ``per_checkpoint``: the launcher's checkpoint unit (``launch/sweep.py::_checkpoint``:
   carry to the host, learner file, batch checkpoint) written ``--repeats`` times at the
   library's default cadence -- the core carry *without* its replay buffer -- and with the
   replay (what ``replay_checkpoint_every`` adds when due): median seconds and the bytes
   written, next to the in-memory bytes of core and replay;
-* ``launcher``: :func:`homing_jax.training.sweep.run_sweep` with the library's default
+* ``launcher``: :func:`homing_jax.launch.sweep.run_sweep` with the library's default
   checkpoint cadence (every chunk, no replay) against a ``baseline`` loop that dispatches the
   same compiled chunk program ``n_chunks`` times and blocks once at the end (what a bare
   jitted loop costs, not one that waits on every chunk). Steady time is the chunks after the
@@ -43,7 +43,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from homing_jax.io.run_store import RunStore
-from homing_jax.training import sweep
+from homing_jax.launch import sweep
 
 
 def _spec(a) -> dict:

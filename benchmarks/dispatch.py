@@ -16,7 +16,7 @@ as its own ratio against the bare blocking loop:
 * ``async_copy_get_prev``: as ``async_get_prev`` with ``copy_to_host_async`` at dispatch;
 * ``async_get_every_N``: dispatch only, ``device_get`` of the last N chunks' metrics every N;
 * ``async_nodonate``: ``async`` with a program that does not donate the carry;
-* ``launcher``: :func:`homing_jax.training.sweep.run_sweep`, quiet, no checkpoints.
+* ``launcher``: :func:`homing_jax.launch.sweep.run_sweep`, quiet, no checkpoints.
 
 Per pattern: mean seconds per chunk (steady: the first chunk of each is left out), the mean
 time inside the dispatch call, and the ratio to ``block``. Prints one JSON object with the
@@ -44,7 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import sweep as sweep_bench  # noqa: E402  (the sweep benchmark's spec builder and stand-in)
 
 from homing_jax.cli import parse_assignments  # noqa: E402
-from homing_jax.training import presets, sweep  # noqa: E402
+from homing_jax.launch import presets, sweep  # noqa: E402
 
 
 def _setup(spec: dict):

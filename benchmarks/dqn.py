@@ -1,7 +1,7 @@
 """DQN homing throughput and time-to-skill; prints JSON (one object per line, then a summary).
 
 End-to-end env steps/s counts everything of a generic-trainer chunk
-(``training/trainer.py`` via ``build_dqn_homing``): acting, physics, rendering of the
+(``engine/trainer.py`` via ``build_dqn_homing``): acting, physics, rendering of the
 observations (camera + lidar for ``camera_lidar``), replay writes, sampling and gradient
 updates. Compile time is measured separately (AOT ``lower().compile()``)::
 
@@ -32,11 +32,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from homing_jax.engine.loop import as_arrays
+from homing_jax.engine.trainer import Trainer
 from homing_jax.learners import exploration as ex
 from homing_jax.learners import replay as rp
 from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
-from homing_jax.training.loop import as_arrays
-from homing_jax.training.trainer import Trainer
 
 
 def _static(a, n_envs: int, batch: int, **kw) -> DQNHomingStatic:

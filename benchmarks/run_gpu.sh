@@ -99,7 +99,7 @@ case $part in
     timeout 380 python3 -m homing_jax.cli sweep train/dqn_room8_camera.toml \
       --out $R/dqn_room8_camera > "$out/dqn_room8.log" 2>&1; echo "dqn rc=$?" >&2
     tail -n 8 "$out/dqn_room8.log"
-    python3 -c "from homing_jax.training.runs import params_bytes as p; import sys; \
+    python3 -c "from homing_jax.launch.runs import params_bytes as p; import sys; \
 open(sys.argv[2], 'wb').write(p(sys.argv[1]))" $R/dqn_room8_camera "$out/room8_camera_best.msgpack"
     tar czf "$out/runs1.tgz" -C $R --exclude=ckpt --exclude=learner facing_study dqn_room8_camera
     ;;

@@ -5,7 +5,7 @@
 
 Two ways to train the same runs on the same devices and sharding:
 
-* ``launcher``: :func:`homing_jax.training.sweep.run_sweep` (metrics to host every chunk,
+* ``launcher``: :func:`homing_jax.launch.sweep.run_sweep` (metrics to host every chunk,
   progress, checkpoints every ``--checkpoint-every`` chunks -- default: the library's cadence,
   the carry without its replay every chunk -- results files);
 * ``direct``: the bare ``jax.jit(vmap(run_chunk), donate)`` loop, waiting on the device only.
@@ -52,7 +52,7 @@ import numpy as np
 from flax import struct
 
 from homing_jax.cli import parse_assignments
-from homing_jax.training import presets, sweep
+from homing_jax.launch import presets, sweep
 
 
 @struct.dataclass

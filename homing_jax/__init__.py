@@ -49,15 +49,15 @@ _LAZY = {
     "get_reward": ("homing_jax.rewards", "get_reward"),
     "list_rewards": ("homing_jax.rewards", "list_rewards"),
     "RewardInputs": ("homing_jax.rewards", "RewardInputs"),
-    "register_preset": ("homing_jax.training.presets", "register_preset"),
-    "list_presets": ("homing_jax.training.presets", "list_presets"),
+    "register_preset": ("homing_jax.launch.presets", "register_preset"),
+    "list_presets": ("homing_jax.launch.presets", "list_presets"),
     "register_task": ("homing_jax.registry", "register_task"),
     "register_learner": ("homing_jax.registry", "register_learner"),
     "register_observation": ("homing_jax.tasks.homing", "register_observation"),
     "register_network": ("homing_jax.learners.networks", "register_network"),
     "make_learner": ("homing_jax.registry", "make_learner"),
-    "make_trainer": ("homing_jax.training.trainer", "make_trainer"),
-    "TrainStatic": ("homing_jax.training.trainer", "TrainStatic"),
+    "make_trainer": ("homing_jax.engine.trainer", "make_trainer"),
+    "TrainStatic": ("homing_jax.engine.trainer", "TrainStatic"),
     "SweepResults": ("homing_jax.io.results", "SweepResults"),
 }
 
@@ -102,7 +102,7 @@ def train(
 
     Args:
         preset_or_trainer: a registered preset name or an object following the
-            :class:`~homing_jax.training.loop.Trainer` protocol, e.g. one from
+            :class:`~homing_jax.engine.loop.Trainer` protocol, e.g. one from
             :func:`make_trainer` (then only hyper overrides).
         seeds: independent runs (>= 1), vmapped in one program.
         out: run directory (a fresh temporary directory when None).
@@ -115,7 +115,7 @@ def train(
     Returns:
         The results (see :class:`~homing_jax.io.results.SweepResults`).
     """
-    from homing_jax.training.sweep import run_sweep
+    from homing_jax.launch.sweep import run_sweep
 
     _prepare()
     name = preset_or_trainer if isinstance(preset_or_trainer, str) else preset_or_trainer.name
@@ -142,10 +142,10 @@ def sweep(
 ) -> SweepResults:
     """Run a sweep from a TOML path or a dict of the same structure.
 
-    See :mod:`homing_jax.training.sweep_spec` for the spec format; ``out`` defaults to
+    See :mod:`homing_jax.launch.sweep_spec` for the spec format; ``out`` defaults to
     ``runs/<spec name>``; ``yes`` allows more static groups than the spec's ``max_groups``.
     """
-    from homing_jax.training.sweep import run_sweep
+    from homing_jax.launch.sweep import run_sweep
 
     _prepare()
     return run_sweep(spec_or_path, out, resume=resume, quiet=quiet, max_chunks=max_chunks, yes=yes)
@@ -157,7 +157,7 @@ def evaluate(run_dir: str | Path, seed: int = 1, overrides: dict | None = None) 
     ``overrides`` test them in another setting, e.g. ``{"scene": "room10_partitions",
     "max_steps": 100}``. Returns one row per config (mean, min and max over seeds).
     """
-    from homing_jax.training.runs import evaluate_sweep
+    from homing_jax.launch.runs import evaluate_sweep
 
     _prepare()
     return evaluate_sweep(run_dir, seed=seed, overrides=overrides)

@@ -27,16 +27,16 @@ from pathlib import Path
 from homing_jax import cli_tools
 from homing_jax.errors import ProcessLostError, UserError
 
-_MAX_GROUPS = 32  # homing_jax.training.sweep_spec.MAX_GROUPS, without importing it for --help
+_MAX_GROUPS = 32  # homing_jax.launch.sweep_spec.MAX_GROUPS, without importing it for --help
 
 
 def _cmd_list(args) -> int:
+    from homing_jax.launch.presets import list_presets
     from homing_jax.learners.networks import network_names
     from homing_jax.registry import LEARNERS, TASKS
     from homing_jax.rewards import list_rewards
     from homing_jax.sim.scene import list_scenes
     from homing_jax.tasks.homing import ACTION_SETS, OBSERVATIONS
-    from homing_jax.training.presets import list_presets
 
     print("tasks:       ", ", ".join(TASKS.names()))
     print("scenes:      ", ", ".join(list_scenes()))
@@ -106,7 +106,7 @@ def check_out(out: str | Path, resume: bool) -> Path:
 def _confirm_groups(spec, yes: bool):
     # --yes lifts the cap on static groups to this spec's count, so that the run directory's
     # spec.toml records it and `eval` / `--resume --yes` plan the same spec.
-    from homing_jax.training.sweep_spec import count_groups
+    from homing_jax.launch.sweep_spec import count_groups
 
     if not yes:
         return spec
@@ -114,14 +114,14 @@ def _confirm_groups(spec, yes: bool):
 
 
 def _run(spec, out: Path, args) -> int:
-    from homing_jax.training.sweep import run_sweep
+    from homing_jax.launch.sweep import run_sweep
 
     res = run_sweep(spec, out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks)
     return _finish(res)
 
 
 def _cmd_train(args) -> int:
-    from homing_jax.training.sweep import parse_spec
+    from homing_jax.launch.sweep import parse_spec
 
     spec = parse_spec({
         "name": args.preset,
@@ -138,7 +138,7 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from homing_jax.training.sweep import parse_spec
+    from homing_jax.launch.sweep import parse_spec
 
     spec = parse_spec(args.spec)
     overrides = parse_assignments(args.overrides)
@@ -156,7 +156,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_show(args) -> int:
-    from homing_jax.training.describe import describe_preset, format_rows
+    from homing_jax.launch.describe import describe_preset, format_rows
 
     rows = describe_preset(args.preset)
     print(f"preset {args.preset}: static keys recompile, traced keys vary in one program")
@@ -168,7 +168,7 @@ def _cmd_eval(args) -> int:
     from homing_jax.io.checkpoint import atomic_write_bytes
     from homing_jax.io.console import compiling
     from homing_jax.io.results import SweepResults, format_table
-    from homing_jax.training.runs import evaluate_sweep
+    from homing_jax.launch.runs import evaluate_sweep
 
     run_dir = Path(args.run_dir)
     if not (run_dir / "spec.toml").is_file():
@@ -320,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
         _init_distributed()
     try:
         if args.imports:
-            from homing_jax.training.overrides import import_user_code
+            from homing_jax.launch.overrides import import_user_code
 
             import_user_code(args.imports, "--import")
         return int(args.fn(args) or 0)

@@ -86,10 +86,10 @@ def cmd_rollout(args) -> int:
     import jax
     import numpy as np
 
+    from homing_jax.engine.rollout import make_rollout
     from homing_jax.io.console import compiling
     from homing_jax.io.plots import plot_trajectories
     from homing_jax.tasks.homing import make_homing
-    from homing_jax.training.rollout import make_rollout
 
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise UserError(f"--out {args.out} is a file; expected a folder for the rollout's files")
@@ -155,7 +155,7 @@ def cmd_render(args) -> int:
 
 def cmd_video(args) -> int:
     """``homing-jax video RUN_DIR``: GIF of greedy episodes (map + path, view, Q-values)."""
-    from homing_jax.training.episode import write_episode_gif
+    from homing_jax.launch.episode_gif import write_episode_gif
 
     run_dir = Path(args.run_dir)
     if not (run_dir / "spec.toml").is_file():

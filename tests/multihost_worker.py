@@ -68,7 +68,7 @@ def main() -> int:
             jax.distributed.initialize, heartbeat_timeout_seconds=a.heartbeat_s
         )
     from homing_jax import cli
-    from homing_jax.training import sweep
+    from homing_jax.launch import sweep
 
     if a.gather_bytes is not None:  # many small gather programs instead of one
         sweep._GATHER_BYTES = a.gather_bytes

@@ -73,7 +73,7 @@ def test_make_builds_tasks_and_lists_known():
 
 
 def test_custom_reward_reaches_the_homing_trainer():
-    presets = pytest.importorskip("homing_jax.training.presets")
+    presets = pytest.importorskip("homing_jax.launch.presets")
     if "dqn_homing" not in presets.list_presets():
         pytest.skip("dqn_homing preset not available")
 

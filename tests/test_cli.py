@@ -259,7 +259,7 @@ def test_many_groups_need_yes(tmp_path, capsys):
 
 
 def test_default_group_cap_is_32(tmp_path, capsys):
-    from homing_jax.training.sweep_spec import MAX_GROUPS, parse_spec
+    from homing_jax.launch.sweep_spec import MAX_GROUPS, parse_spec
 
     assert MAX_GROUPS == 32 and parse_spec({"preset": "toy"}).max_groups == 32
     grid = ", ".join(str(n) for n in range(2, 35))  # 33 static groups
@@ -287,7 +287,7 @@ def test_show_lists_static_and_traced_keys(capsys):
 
 
 def test_show_reads_help_from_attributes():
-    from homing_jax.training.describe import docstring_fields
+    from homing_jax.launch.describe import docstring_fields
 
     class Cfg:
         """A config.

@@ -21,7 +21,7 @@ import pytest
 from flax import struct
 
 from homing_jax.io import checkpoint
-from homing_jax.training import presets, sweep
+from homing_jax.launch import presets, sweep
 
 sys.path.insert(0, str(Path(__file__).parent))
 import test_sweep  # noqa: E402  (registers the toy preset)
@@ -91,7 +91,7 @@ import os, re, sys
 sys.path.insert(0, {tests!r})
 import test_crash_safety
 from homing_jax.io import checkpoint
-from homing_jax.training.sweep import run_sweep
+from homing_jax.launch.sweep import run_sweep
 
 ctx, at, log = ["begin"], os.environ.get("FAULT_AT"), os.environ.get("FAULT_LOG")
 FINISH = ("metrics", "summary.csv", "summary.json", "curves.png", "timing.json")

@@ -7,9 +7,10 @@ import pytest
 
 PIL = pytest.importorskip("PIL.Image")
 
-from homing_jax.training import sweep  # noqa: E402
-from homing_jax.training.episode import record_episodes, write_episode_gif  # noqa: E402
-from homing_jax.training.runs import learner_of_run  # noqa: E402
+from homing_jax.engine.episode import record_episodes  # noqa: E402
+from homing_jax.launch import sweep  # noqa: E402
+from homing_jax.launch.episode_gif import write_episode_gif  # noqa: E402
+from homing_jax.launch.runs import learner_of_run  # noqa: E402
 
 TINY = {
     "name": "tiny_facing",

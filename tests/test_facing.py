@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from sensor_helpers import jit_quick
 
+from homing_jax.engine.loop import as_arrays
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as F
 from homing_jax.tasks.facing_data import CACHE_DIR, collect_samples_table
 from homing_jax.training import facing as T
 from homing_jax.training import facing_eval as E
-from homing_jax.training.loop import as_arrays
 
 NOISE_FREE = F.FacingHyper(drive=DriveHyper())
 # The table-based protocol compiled, not run op by op (the policy is a static argument)

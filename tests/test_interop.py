@@ -9,6 +9,7 @@ import pytest
 
 gymnax = pytest.importorskip("gymnax")
 
+from homing_jax.engine.trainer import TrainStatic, make_trainer  # noqa: E402
 from homing_jax.interop.gymnax_env import (  # noqa: E402
     GymnaxEnv,
     GymnaxTask,
@@ -17,7 +18,6 @@ from homing_jax.interop.gymnax_env import (  # noqa: E402
     legacy_step_api,
 )
 from homing_jax.learners.dqn import build_dqn  # noqa: E402
-from homing_jax.training.trainer import TrainStatic, make_trainer  # noqa: E402
 
 
 def test_homing_task_behind_the_gymnax_api(homing_env):

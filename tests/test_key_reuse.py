@@ -14,8 +14,8 @@ import jax
 import numpy as np
 import pytest
 
+from homing_jax.engine.loop import as_arrays
 from homing_jax.training.facing import build_facing, facing_hyper
-from homing_jax.training.loop import as_arrays
 
 
 @pytest.fixture(autouse=True)

@@ -3,7 +3,7 @@
 Every ``import`` / ``from ... import`` of a ``homing_jax`` module is read from the source with
 ``ast`` -- at module level and inside functions alike, so a cycle hidden behind a lazy import
 counts -- and checked against the dependency direction of ``DESIGN.md``:
-``sim <- sensors <- tasks <- training``; rewards and learners depend on nothing in tasks; io
+``sim <- sensors <- tasks <- engine <- launch``; rewards and learners depend on nothing in tasks; io
 (results, plots, images) knows no sensors, tasks, training or learners. Nothing here imports the
 package, so the test is instant.
 """
@@ -21,13 +21,16 @@ OVER_LIMIT_ALLOWED: set[str] = set()  # every module is within the limit
 # the cycle test ignores exactly these edges (remove an entry once its cycle is gone).
 KNOWN_CYCLE_EDGES: set[tuple[str, str]] = set()
 # layer -> layers it must not import (``homing_jax.<layer>`` and everything under it)
+UPPER = ("engine", "launch", "training")
 FORBIDDEN = {
-    "sim": ("sensors", "tasks", "training"),
-    "sensors": ("tasks", "training", "learners"),
-    "tasks": ("learners", "training"),
-    "learners": ("tasks", "training", "sensors"),
-    "rewards": ("tasks", "training", "sensors"),
-    "io": ("sensors", "tasks", "training", "learners"),
+    "sim": ("sensors", "tasks", *UPPER),
+    "sensors": ("tasks", "learners", *UPPER),
+    "tasks": ("learners", *UPPER),
+    "learners": ("tasks", "sensors", *UPPER),
+    "rewards": ("tasks", "sensors", *UPPER),
+    "io": ("sensors", "tasks", "learners", *UPPER),
+    # the engine runs any task x learner: it knows no spec, preset, run directory or experiment
+    "engine": ("launch", "training"),
 }
 
 
@@ -85,7 +88,7 @@ def _layer(mod: str) -> str | None:
 
 def test_the_graph_sees_lazy_imports():
     # cli imports (almost) everything inside its command functions: the walk must find them
-    assert "homing_jax.training.sweep" in GRAPH["homing_jax.cli"]
+    assert "homing_jax.launch.sweep" in GRAPH["homing_jax.cli"]
     assert any(_layer(m) == "sim" for m in GRAPH["homing_jax.sensors.camera"])
 
 

@@ -12,12 +12,12 @@ import jax
 import numpy as np
 import pytest
 
+from homing_jax.engine.loop import as_arrays
+from homing_jax.engine.trainer import TrainStatic
+from homing_jax.launch import sweep
 from homing_jax.learners import exploration as ex
 from homing_jax.tasks import layouts as lay
-from homing_jax.training import sweep
 from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
-from homing_jax.training.loop import as_arrays
-from homing_jax.training.trainer import TrainStatic
 
 SCENE = "room10_partitions"
 SPEC = Path(__file__).parents[1] / "train" / "dqn_layouts_resampled_camera.toml"

@@ -7,6 +7,7 @@ import pytest
 from mujoco import mjx
 from sensor_helpers import jit_quick
 
+from homing_jax.engine.loop import as_arrays
 from homing_jax.learners import exploration as ex
 from homing_jax.sensors.camera import CameraStatic, make_camera, render, render_grey_u8
 from homing_jax.sensors.lidar import cast_lidar
@@ -14,7 +15,6 @@ from homing_jax.sim import robot
 from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.homing import make_homing
 from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
-from homing_jax.training.loop import as_arrays
 
 SCENE = "room10_partitions"
 

@@ -10,7 +10,7 @@ pytest.importorskip("tensorboardX")
 import test_sweep  # noqa: E402,F401  (registers the toy preset)
 
 from homing_jax.io import live  # noqa: E402
-from homing_jax.training import sweep  # noqa: E402
+from homing_jax.launch import sweep  # noqa: E402
 
 SPEC = {"name": "live", "preset": "toy", "seeds": 3, "axes": {"grid": {"lr": [0.1, 0.5]}}}
 

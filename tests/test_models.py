@@ -6,8 +6,8 @@ from pathlib import Path
 import jax
 import pytest
 
-from homing_jax.training import presets
-from homing_jax.training.loop import as_arrays
+from homing_jax.engine.loop import as_arrays
+from homing_jax.launch import presets
 
 MODEL = Path(__file__).resolve().parent.parent / "train" / "models"
 

@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 
 from homing_jax.io.results import to_toml
-from homing_jax.training import sweep
+from homing_jax.launch import sweep
 
 WORKER = Path(__file__).with_name("multihost_worker.py")
 TIMEOUT_S = 150  # per launch: a hung collective fails the test instead of hanging CI

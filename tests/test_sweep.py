@@ -24,10 +24,10 @@ import numpy as np
 import pytest
 from flax import struct
 
+from homing_jax.launch import presets, sweep
+from homing_jax.launch.inflight import InFlight
 from homing_jax.rewards.inputs import RewardInputs
 from homing_jax.rewards.registry import get_reward
-from homing_jax.training import presets, sweep
-from homing_jax.training.inflight import InFlight
 
 
 @struct.dataclass
@@ -194,7 +194,7 @@ KILL_CHILD = """
 import sys
 sys.path.insert(0, {tests!r})
 import test_sweep  # registers the toy preset
-from homing_jax.training.sweep import run_sweep
+from homing_jax.launch.sweep import run_sweep
 run_sweep({spec!r}, {out!r}, quiet=True)
 """
 

@@ -21,6 +21,10 @@ from flax import struct
 from sensor_helpers import jit_quick
 
 import homing_jax as hj
+from homing_jax.engine.loop import as_arrays
+from homing_jax.engine.trainer import TrainStatic, make_trainer
+from homing_jax.launch import presets, sweep
+from homing_jax.launch.runs import learner_of_run
 from homing_jax.learners import exploration as ex
 from homing_jax.registry import (
     LEARNERS,
@@ -32,11 +36,7 @@ from homing_jax.registry import (
 )
 from homing_jax.tasks import homing
 from homing_jax.tasks.core import Timestep
-from homing_jax.training import presets, sweep
 from homing_jax.training.facing import build_facing, facing_hyper
-from homing_jax.training.loop import as_arrays
-from homing_jax.training.runs import learner_of_run
-from homing_jax.training.trainer import TrainStatic, make_trainer
 from homing_jax.types import ObsSpec
 
 # -- (a) DQN x facing table ------------------------------------------------------------------

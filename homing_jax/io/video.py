@@ -3,7 +3,7 @@
 Each frame has three panels: the top-down scene (obstacles, targets, the path so far and the
 robot's heading), the robot's view (its camera frame, or the observation drawn as stripes /
 an image when there is no camera) and the Q-values per action with the chosen one marked. The
-episodes come from :func:`homing_jax.training.episode.record_episodes` (anything with the same
+episodes come from :func:`homing_jax.engine.episode.record_episodes` (anything with the same
 fields: ``pose``, ``obs``, ``view``, ``q``, ``action``, ``reward``, ``terminated``, ``ret``).
 GIFs are written with Pillow (the ``[video]`` extra; matplotlib already depends on it).
 """

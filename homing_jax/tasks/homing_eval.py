@@ -263,7 +263,7 @@ def make_evaluator(env: Any, n_episodes: int = 100, grid_res_m: float = 0.05):
     """Build a jittable ``evaluator(key, policy, task_hyper, model=None) -> metrics``.
 
     The occupancy grid and distance fields are computed once here, on the host; the returned
-    function is pure, so ``training.sweep`` can vmap it over runs.
+    function is pure, so ``launch.sweep`` can vmap it over runs.
     """
     paths = ShortestPaths(env.scene, grid_res_m)
     run = greedy_episodes(env, n_episodes)

@@ -2,8 +2,8 @@
 
 :class:`DQNHomingStatic` is the flat static config of the report's setting (task, network,
 replay, schedule); :func:`build_dqn_homing` turns it into the homing task, the ``"dqn"``
-learner and a :class:`~homing_jax.training.trainer.TrainStatic`, and binds them with
-:func:`~homing_jax.training.trainer.make_trainer`. One *iteration* is one move of all
+learner and a :class:`~homing_jax.engine.trainer.TrainStatic`, and binds them with
+:func:`~homing_jax.engine.trainer.make_trainer`. One *iteration* is one move of all
 ``n_envs`` robots; everything of it runs inside one jitted ``lax.scan`` chunk::
 
     eps-greedy act over the n_envs streams -> env.step (physics, sensors, autoreset)
@@ -18,7 +18,7 @@ exploration state unchanged; the acting stack restarts on ``ts.first``. A ``same
 (passed as ``env``) works too, with the side ring of final frames. ``env_steps`` counts env
 calls, reset calls included; ``reward/<term>`` are means over the moves that were transitions.
 
-Metrics: see :mod:`homing_jax.training.metrics` (``success_rate``, ``loss``, ``epsilon``,
+Metrics: see :mod:`homing_jax.engine.metrics` (``success_rate``, ``loss``, ``epsilon``,
 ``reward/<term>``, ...).
 
 *Counted episodes.* The report advances its episode counter on successful episodes only
@@ -43,11 +43,11 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from homing_jax.engine.trainer import Trainer, TrainStatic, stacked_obs_spec
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dqn import build_dqn
 from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.homing import HomingTask, make_homing
-from homing_jax.training.trainer import Trainer, TrainStatic, stacked_obs_spec
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Presets of DQN homing: the report's experiments and the GPU-scale settings.
 
-Built-in entries of the preset registry (``training/presets.py`` names them; this module
+Built-in entries of the preset registry (``launch/presets.py`` names them; this module
 imports nothing of it); the TOML specs in ``train/`` build on them:
 
 * ``dqn_room8_table1`` -- Table 1 (room8);
@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from homing_jax.engine.trainer import Trainer
 from homing_jax.learners import exploration as ex
 from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
-from homing_jax.training.trainer import Trainer
 
 _REPORT_CNN = {"obs": "camera_lidar", "network": "nature_cnn", "stack": 4}
 

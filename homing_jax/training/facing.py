@@ -1,7 +1,7 @@
 """The facing study (the DSOM paper's Figs. 4 and 5) as generic-trainer programs.
 
 :func:`build_facing` binds a facing task, a learner and a data regime into one
-:class:`~homing_jax.training.trainer.Trainer`:
+:class:`~homing_jax.engine.trainer.Trainer`:
 
 * ``regime="fixed"`` -- the paper's: a set of transitions collected once with a random policy
   (``tasks/facing_data.py``: in MJX, or on the perception table), reused; each iteration is one
@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from homing_jax.engine.trainer import Trainer, TrainHyper, TrainStatic, stacked_obs_spec
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dsom_q import DSOMQHyper
 from homing_jax.registry import make_learner
@@ -44,7 +45,6 @@ from homing_jax.tasks import facing as fc
 from homing_jax.tasks.facing_data import cached_samples
 from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
 from homing_jax.training.facing_eval import evaluate as paper_protocol
-from homing_jax.training.trainer import Trainer, TrainHyper, TrainStatic, stacked_obs_spec
 
 Array = jax.Array
 REGIMES = ("fixed", "online")

@@ -1,6 +1,6 @@
 """Presets of the facing study: the DSOM paper's settings, and DQN on the facing task.
 
-Built-in entries of the preset registry (``training/presets.py`` names them; this module
+Built-in entries of the preset registry (``launch/presets.py`` names them; this module
 imports nothing of it). Every preset takes the keywords of
 :func:`~homing_jax.training.facing.build_facing` as static keys.
 """
@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from homing_jax.engine.trainer import Trainer
 from homing_jax.training.facing import build_facing, scenario_hyper
-from homing_jax.training.trainer import Trainer
 
 # setting name -> scenario_hyper arguments; the paper's Figs. 4 and 5 settings
 PAPER_SETTINGS: dict[str, dict] = {

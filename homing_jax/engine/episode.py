@@ -1,14 +1,15 @@
 """Greedy episodes of a trained policy, recorded frame by frame (for videos), and their GIF.
 
     frames = record_episodes(trainer, learner_state, n_episodes=2)   # host arrays, per episode
-    write_episode_gif(run_dir, "episode.gif", n_episodes=2)          # the run's best learner
+
+(a run directory's GIF, ``write_episode_gif``, is the launcher's: ``launch/episode_gif.py``)
 
 One *frame* per observation: the first of an episode and one after each move, so an episode of
 ``m`` moves has ``m + 1`` frames. Each holds the robot's pose, the observation, what the camera
 sees (when the task has one), the learner's Q-values of that observation and the action taken
 from it (-1 on the last frame). Episodes run side by side, each to its end (``terminated`` or
 ``truncated``): the task is stepped with a ``next_step`` autoreset, so the state an episode ends
-in is still there to draw. This module sits in ``training`` because it needs both the task and
+in is still there to draw. This module sits in the engine because it needs both the task and
 the learner (Q-values); the drawing is ``io/video.py``'s.
 """
 
@@ -16,7 +17,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from pathlib import Path
 from typing import Any
 
 import jax
@@ -77,18 +77,6 @@ def _episode_task(trainer: Any) -> tuple[Any, Any]:
     raise ValueError(f"{type(task).__name__} has no scene to draw an episode in")
 
 
-def config_hyper(run_dir: str | Path, config: int) -> Any:
-    """The ``TrainHyper`` a run directory's sweep gave ``config`` (host arrays)."""
-    from homing_jax.io import results
-    from homing_jax.training.loop import as_arrays
-    from homing_jax.training.sweep_spec import parse_spec, plan
-
-    spec = parse_spec(results.SweepResults(run_dir, complete=False).spec)
-    groups, _ = plan(spec)
-    g = next(g for g in groups if config in g.config_ids)
-    return as_arrays(g.hypers[g.config_ids.index(config)], on_host=True)
-
-
 def _q_fn(learner: Any, learner_state: Any, lhyper: Any):
     q = getattr(learner, "q_values", None)
     if q is None:
@@ -102,7 +90,8 @@ _PROGRAMS: dict[tuple[int, int, int], tuple[Any, Any, Any]] = {}
 _TASKS: dict[int, tuple[Any, tuple[Any, Any]]] = {}
 
 
-def _task_of(trainer: Any) -> tuple[Any, Any]:
+def episode_task(trainer: Any) -> tuple[Any, Any]:
+    """``(task, model)`` the episodes of ``trainer`` run in (built once per trainer)."""
     if id(trainer) not in _TASKS:
         _TASKS[id(trainer)] = (trainer, _episode_task(trainer))
     return _TASKS[id(trainer)][1]
@@ -117,7 +106,7 @@ def _cached_program(trainer: Any, n_episodes: int, T: int):
 
 def _program(trainer: Any, n_episodes: int, T: int):
     """``run(key, learner_state, hyper)``: the episodes' frames as stacked device arrays."""
-    task, model = _task_of(trainer)
+    task, model = episode_task(trainer)
     info = task.scene.info
     camera = getattr(task, "camera", None)
 
@@ -168,7 +157,7 @@ def record_episodes(
     """Run ``n_episodes`` greedy episodes side by side and record every frame.
 
     Args:
-        trainer: a :class:`~homing_jax.training.trainer.Trainer` (its task, learner, policy).
+        trainer: a :class:`~homing_jax.engine.trainer.Trainer` (its task, learner, policy).
         learner_state: the trained learner state (e.g. from ``runs.learner_of_run``).
         n_episodes: episodes to record.
         seed: PRNG seed of the spawns.
@@ -176,7 +165,7 @@ def record_episodes(
         max_moves: moves at most per episode (default the task's ``max_steps``).
     """
     hyper = trainer.default_hyper() if hyper is None else hyper
-    task, _ = _task_of(trainer)
+    task, _ = episode_task(trainer)
     T = int(max_moves or task.static.max_steps)
     run = _cached_program(trainer, n_episodes, T)
     key = jax.random.PRNGKey(seed)
@@ -201,37 +190,3 @@ def record_episodes(
             )
         )
     return episodes
-
-
-def write_episode_gif(
-    run_dir: str | Path, out_path: str | Path, n_episodes: int = 2, *,
-    config: int | None = None, seed: int | None = None, episode_seed: int = 0,
-    max_moves: int | None = None, fps: float = 4.0,
-) -> Path:  # fmt: skip
-    """An animated GIF of greedy episodes of a run's trained learner.
-
-    Args:
-        run_dir: a sweep's run directory.
-        out_path: the GIF to write.
-        n_episodes: episodes, one after the other in the GIF.
-        config, seed: which run (default: the best config's best seed, as ``learner_of_run``).
-        episode_seed: PRNG seed of the episodes' spawns.
-        max_moves: moves at most per episode (default the task's ``max_steps``).
-        fps: frames per second.
-
-    Returns:
-        The path written; the GIF has ``moves + 1`` frames per episode.
-    """
-    from homing_jax.io.video import EpisodeScene, write_gif
-    from homing_jax.training.runs import learner_of_run
-
-    trainer, state, (cfg, sd) = learner_of_run(run_dir, config, seed)
-    hyper = config_hyper(run_dir, cfg)
-    episodes = record_episodes(trainer, state, n_episodes, episode_seed, hyper, max_moves)
-    scene = _task_of(trainer)[0].scene
-    names = getattr(trainer.task, "action_names", None)
-    meta = EpisodeScene(
-        mj_model=scene.mj_model, info=scene.info, action_names=names,
-        title=f"{Path(run_dir).name}: config {cfg}, seed {sd} (greedy)",
-    )  # fmt: skip
-    return write_gif(out_path, meta, episodes, fps=fps)

@@ -22,11 +22,11 @@ import jax
 import numpy as np
 from flax import serialization
 
+from homing_jax.engine.batching import stack_inputs
+from homing_jax.engine.loop import as_arrays
 from homing_jax.errors import UserError
 from homing_jax.io import checkpoint, results
-from homing_jax.training.batching import stack_inputs
-from homing_jax.training.loop import as_arrays
-from homing_jax.training.sweep_spec import parse_spec, plan
+from homing_jax.launch.sweep_spec import parse_spec, plan
 
 
 def final_learners(run_dir: Path, group: int) -> dict[tuple[int, int], Path]:

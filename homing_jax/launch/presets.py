@@ -4,7 +4,7 @@ A *preset* is a function of keyword arguments (the static config: shapes, names,
 choices such as ``reward="max_distance"`` or ``n_envs=64``) returning a :class:`Trainer`, or
 ``(trainer, hyper_overrides)`` where ``hyper_overrides`` maps dotted hyper keys to values::
 
-    from homing_jax.training.presets import register_preset
+    from homing_jax.launch.presets import register_preset
 
     @register_preset("my_dqn", description="DQN homing, my defaults")
     def my_dqn(reward: str = "max_distance", n_envs: int = 64, **static):
@@ -37,8 +37,8 @@ from typing import Any
 import jax
 import numpy as np
 
+from homing_jax.engine.loop import Trainer
 from homing_jax.registry import Registry
-from homing_jax.training.loop import Trainer
 
 PresetFn = Callable[..., Any]
 

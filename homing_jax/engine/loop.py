@@ -10,7 +10,7 @@ pure functions of a traced ``hyper`` pytree and a PRNG key:
 
 ``metrics`` is a dict of arrays whose leading axis is "evaluation points in this chunk" (the
 same length every chunk), e.g. ``{"eval/score": [k], "iteration": [k], "train/td_error": [k]}``.
-Because both functions are pure, ``training.sweep`` can ``jax.vmap`` them over (hyper, seed),
+Because both functions are pure, ``launch.sweep`` can ``jax.vmap`` them over (hyper, seed),
 shard that axis over devices, checkpoint ``carry`` between chunks and resume after a crash:
 host I/O never enters traced code. ``run_trainer`` below is the plain single-run driver.
 """
@@ -28,7 +28,7 @@ Array = jax.Array
 
 
 class Trainer(Protocol):
-    """What ``run_trainer`` and ``training.sweep`` need from an experiment."""
+    """What ``run_trainer`` and ``launch.sweep`` need from an experiment."""
 
     name: str
     n_chunks: int

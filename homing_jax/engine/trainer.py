@@ -26,7 +26,7 @@ calls of a ``next_step`` autoreset (no transition) are skipped. Evaluation is th
 :class:`~homing_jax.types.EvalPolicy` the trainer builds from the learner and its frame stack;
 with ``eval_in_chunk`` every chunk ends with one evaluation, logged as ``eval/<name>``.
 
-Metrics leave a chunk with a leading axis of length 1 (see :mod:`homing_jax.training.metrics`).
+Metrics leave a chunk with a leading axis of length 1 (see :mod:`homing_jax.engine.metrics`).
 """
 
 from __future__ import annotations
@@ -36,13 +36,9 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from homing_jax.learners import exploration as ex
-from homing_jax.learners import replay as rp
-from homing_jax.learners.base import UPDATE_MODES
-from homing_jax.learners.framestack import framestack_init, framestack_push
-from homing_jax.training import metrics as tm
-from homing_jax.training.datasets import sorted_dataset
-from homing_jax.training.trainer_types import (
+from homing_jax.engine import metrics as tm
+from homing_jax.engine.datasets import sorted_dataset
+from homing_jax.engine.trainer_types import (
     DataHyper,
     TrainCarry,
     TrainHyper,
@@ -50,6 +46,10 @@ from homing_jax.training.trainer_types import (
     replay_static_for,
     stacked_obs_spec,
 )
+from homing_jax.learners import exploration as ex
+from homing_jax.learners import replay as rp
+from homing_jax.learners.base import UPDATE_MODES
+from homing_jax.learners.framestack import framestack_init, framestack_push
 from homing_jax.types import EvalPolicy, Transition
 
 Array = jax.Array

@@ -7,7 +7,7 @@ import functools
 import jax
 import numpy as np
 
-from homing_jax.training.loop import as_arrays
+from homing_jax.engine.loop import as_arrays
 
 
 @functools.cache

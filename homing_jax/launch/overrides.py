@@ -1,7 +1,7 @@
 """Overrides checked against a preset before anything is built: types, counts, user code.
 
-A sweep's configs (:mod:`homing_jax.training.sweep_spec`) are split into static and traced
-(hyper) overrides by the preset (:func:`~homing_jax.training.presets.split_overrides`); here a
+A sweep's configs (:mod:`homing_jax.launch.sweep_spec`) are split into static and traced
+(hyper) overrides by the preset (:func:`~homing_jax.launch.presets.split_overrides`); here a
 static key must keep its default's type (an integral float becomes the int), count keys
 (``n_*``, ``*_every``, ``*_size``, ``*_per_chunk``, ``max_steps``) must be >= 1, and every
 config gets the key of its static group. The user code a spec or ``--import`` names is imported
@@ -17,9 +17,9 @@ import re
 from pathlib import Path
 from typing import Any
 
+from homing_jax.engine.loop import Trainer
 from homing_jax.errors import UserError, user_code
-from homing_jax.training import presets
-from homing_jax.training.loop import Trainer
+from homing_jax.launch import presets
 
 # Static keys that count something: an integer >= 1 (0 or less would make an empty run).
 _COUNT_KEY = re.compile(r"(^|\.)n_|_every$|_size$|_per_chunk$|^max_steps$")

@@ -1,7 +1,7 @@
 """Sweeps: many (config x seed) training runs, one compile per static group, sharded, resumable.
 
 The spec (TOML or dict: preset, overrides, grid/random axes, seeds) is parsed, expanded and
-grouped by :mod:`homing_jax.training.sweep_spec`, whose names are re-exported here. Each group
+grouped by :mod:`homing_jax.launch.sweep_spec`, whose names are re-exported here. Each group
 compiles ``jit(vmap(init))`` and ``jit(vmap(run_chunk), donate carry)`` once over the flattened
 (config x seed) axis; the runs go in batches of at most ``max_batch`` (each padded to the same
 size, a multiple of the device count, so every batch reuses the compile), sharded over a 1-D
@@ -51,22 +51,22 @@ import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from homing_jax.engine.batching import stack_inputs
+from homing_jax.engine.loop import Trainer, as_arrays
 from homing_jax.errors import ProcessLostError
 from homing_jax.io import results
 from homing_jax.io.console import compiling
 from homing_jax.io.progress import ProgressBar
 from homing_jax.io.run_store import RunStore
-from homing_jax.training.batching import stack_inputs
-from homing_jax.training.distributed import (
+from homing_jax.launch.distributed import (
     _get,
     _put,
     _same_everywhere,
     _sync,
 )
-from homing_jax.training.inflight import InFlight
-from homing_jax.training.loop import Trainer, as_arrays
-from homing_jax.training.runs import evaluate_sweep, params_bytes, with_init_from
-from homing_jax.training.sweep_spec import (
+from homing_jax.launch.inflight import InFlight
+from homing_jax.launch.runs import evaluate_sweep, params_bytes, with_init_from
+from homing_jax.launch.sweep_spec import (
     Group,
     SweepSpec,
     _cached,

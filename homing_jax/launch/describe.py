@@ -15,7 +15,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from homing_jax.training import presets
+from homing_jax.launch import presets
 
 _SECTION = re.compile(r"^(Attributes|Args|Arguments):\s*$")
 _ENTRY = re.compile(r"^([\w\s,/*]+?)(?:\s*\([^)]*\))?:\s*(.*)$")

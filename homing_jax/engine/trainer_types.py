@@ -117,7 +117,7 @@ class TrainHyper:
 class TrainCarry:
     """Full training state of one run (donated between chunks).
 
-    ``replay`` is the part that checkpoints may leave out (see ``training/sweep.py``).
+    ``replay`` is the part that checkpoints may leave out (see ``launch/sweep.py``).
     """
 
     key: Array

@@ -9,11 +9,11 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     max_batch = 256                # runs per compiled call (memory bound); "auto" or absent
     checkpoint_every = 1           # chunks between checkpoints (learner, envs, schedule)
     replay_checkpoint_every = 0    # chunks between replay checkpoints (0: never; a resume
-                                   # then refills the replay, see training/sweep.py)
+                                   # then refills the replay, see launch/sweep.py)
     primary_metric = "success_rate"  # default: the trainer's primary_metric
     imports = ["my_rewards.py"]    # user code run first (.py relative to the spec, or modules)
     init_from = "../runs/room8"    # start every learner from a run dir's best model or a
-                                   # model file (relative to the spec; training/runs.py)
+                                   # model file (relative to the spec; launch/runs.py)
     tensorboard = false            # live TensorBoard event files (io/live.py)
     max_groups = 32                # refuse more static groups (compiles) than this
 
@@ -34,10 +34,10 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     count = 8
     "learner.tau" = { log_uniform = [1e-3, 1e-1] }
 
-Every key is classified against the preset's trainer (see :mod:`homing_jax.training.presets`;
-the value checks are in :mod:`homing_jax.training.overrides`): hyper leaves are traced, static
+Every key is classified against the preset's trainer (see :mod:`homing_jax.launch.presets`;
+the value checks are in :mod:`homing_jax.launch.overrides`): hyper leaves are traced, static
 keys split configs into *groups* (:func:`plan`), each of which
-:mod:`homing_jax.training.sweep` compiles once. Nothing here compiles: a bad spec or override
+:mod:`homing_jax.launch.sweep` compiles once. Nothing here compiles: a bad spec or override
 fails before any device work, with a :class:`~homing_jax.errors.UserError` (a ``ValueError``)
 or a ``KeyError`` naming the file, key and what is expected. Static counts (``n_*``,
 ``*_every``, ``*_size``, ``*_per_chunk``, ``max_steps``) must be integers >= 1 and a static
@@ -58,10 +58,10 @@ from typing import Any
 import numpy as np
 
 from homing_jax import resources
+from homing_jax.engine.loop import Trainer
 from homing_jax.errors import UserError
-from homing_jax.training import presets
-from homing_jax.training.loop import Trainer
-from homing_jax.training.overrides import (
+from homing_jax.launch import presets
+from homing_jax.launch.overrides import (
     check_static,
     check_trainer,
     classify,

@@ -1,6 +1,6 @@
 """The sweep launcher's metrics hand-over: chunks whose metrics are still on the device.
 
-See :class:`InFlight`; the launcher (``training/sweep.py``) pushes each dispatched chunk's
+See :class:`InFlight`; the launcher (``launch/sweep.py``) pushes each dispatched chunk's
 metrics and collects them before every checkpoint.
 """
 
@@ -13,7 +13,7 @@ import jax
 import numpy as np
 
 from homing_jax.io.live import LiveMetrics
-from homing_jax.training.distributed import _get
+from homing_jax.launch.distributed import _get
 
 
 class InFlight:
