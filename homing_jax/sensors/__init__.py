@@ -1,7 +1,8 @@
 """homing_jax.sensors: ray-cast camera, lidar, retina and the DQN observation.
 
 One API per sensor: ``make_camera`` / ``render``, ``make_lidar`` / ``scan``, ``retina``, and
-the DQN report's uint8 frames (``observation``); ``raycast`` is the exact caster with
+the DQN report's uint8 frames (``observation``, target pixels found by colour in
+``target_colour``); ``raycast`` is the exact caster with
 ``mujoco.mj_ray`` semantics that they are tested against; ``views`` renders what one robot sees
 as host arrays for pictures. How a level sensor is cast (the 2.5-D grid backend in ``_grid`` /
 ``_grid_shading``, its column reduction, the shading caster per platform) is chosen inside the

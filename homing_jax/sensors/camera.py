@@ -12,8 +12,11 @@ Pixel ``(r, c)`` (row 0 at the top, column 0 at the left) looks along
 * ``rgb`` in [0, 1]: the geom's material colour (its own rgba without material) times
   ``ambient + diffuse * max(0, -n . light)`` for a fixed directional light; sky colour where no
   geom is hit; the floor may be given its own colour.
-* ``seg`` is the geom id, -1 for sky; ``target`` marks pixels of the scene's target geoms;
-  ``grey`` is the ITU-R 601 luma of ``rgb``.
+* ``seg`` is the geom id, -1 for sky; ``grey`` is the ITU-R 601 luma of ``rgb``; ``target``
+  marks the pixels whose shaded colour matches a target geom's colour
+  (:mod:`~homing_jax.sensors.target_colour`: the report's marking, so green distractors are
+  marked too), or, with the PRIVILEGED ``target_mark="identity_privileged"``, the pixels that
+  show a target geom.
 
 ``level=True`` (default) models the camera as level: its frame is the site position and the
 heading of the site's x axis, ignoring the small roll and pitch a flat robot picks up in the
@@ -38,6 +41,7 @@ from mujoco import mjx
 from homing_jax.sensors._grid import cast_grid
 from homing_jax.sensors._grid_shading import cast_grid_coded, cast_grid_lit, cast_grid_payload
 from homing_jax.sensors.raycast import CasterSpec, Hits, cast_rays, make_caster_spec
+from homing_jax.sensors.target_colour import TARGET_MARKS, colour_match, reference_chroma
 from homing_jax.sim.scene import Scene
 
 Array = jax.Array
@@ -61,6 +65,10 @@ class CameraStatic:
         ambient / diffuse: shading weights.
         sky_rgb: colour where nothing is hit.
         floor_rgb: colour of the floor geom; ``None`` keeps its material colour.
+        target_mark: ``"colour"`` (the report's: pixels of the target's colour) or
+            ``"identity_privileged"`` (PRIVILEGED: pixels showing a target geom).
+        target_chroma_tol / target_min_value: the colour match's chromaticity tolerance per
+            channel and minimum brightest channel (see :mod:`~homing_jax.sensors.target_colour`).
     """
 
     width: int = 84
@@ -76,6 +84,9 @@ class CameraStatic:
     diffuse: float = 0.6
     sky_rgb: tuple[float, float, float] = (0.62, 0.76, 0.92)
     floor_rgb: tuple[float, float, float] | None = None
+    target_mark: str = "colour"
+    target_chroma_tol: float = 0.1
+    target_min_value: float = 0.2
 
     def __post_init__(self):
         if self.width < 1 or self.height < 1:
@@ -88,6 +99,10 @@ class CameraStatic:
             raise ValueError(f"depth must be 'z' or 'ray', got {self.depth!r}")
         if self.fast and not self.level:
             raise ValueError("fast=True (column caster) needs level=True")
+        if self.target_mark not in TARGET_MARKS:
+            raise ValueError(f"target_mark must be one of {TARGET_MARKS}, got {self.target_mark!r}")
+        if not (0.0 <= self.target_chroma_tol <= 1.0 and 0.0 <= self.target_min_value <= 1.0):
+            raise ValueError("target_chroma_tol and target_min_value must lie in [0, 1]")
 
     @property
     def focal_px(self) -> float:
@@ -104,7 +119,8 @@ class Camera:
         spec: geoms the camera sees (the robot excluded).
         site: site id of the camera.
         floor_geom: geom id of the floor (for ``floor_rgb``).
-        target_geoms: geom ids that make the target mask.
+        target_geoms: the target's geom ids: their colours are the references of the colour
+            mask (their identity makes only the PRIVILEGED identity mask).
     """
 
     static: CameraStatic
@@ -123,7 +139,7 @@ class CameraImage:
         rgb: float32 in [0, 1].
         seg: geom id, -1 for sky, int32.
         grey: float32 in [0, 1].
-        target: bool, pixel shows a target geom.
+        target: bool, the pixel is marked as target (by colour, or PRIVILEGED by identity).
     """
 
     depth: Array
@@ -281,10 +297,31 @@ def _render(cam: Camera, model: mjx.Model, data: mjx.Data, caster) -> CameraImag
     depth = jnp.where(hit, jnp.clip(z, st.near_m, st.far_m), st.far_m)
     seg = jnp.where(hit, geom, -1)
     rgb, grey = _shade(cam, model, seg, lam, hit)
-    target = jnp.zeros(seg.shape, bool)
-    for g in cam.target_geoms:
-        target = target | (seg == g)
+    if st.target_mark == "colour":
+        target = jnp.where(hit, _matches(cam, model, rgb), _sky_marked(cam, model))
+    else:  # PRIVILEGED: which geom the pixel shows
+        target = _is_target_geom(cam, seg)
     return CameraImage(depth=depth, rgb=rgb, seg=seg, grey=grey, target=target)
+
+
+def _is_target_geom(cam: Camera, geom: Array) -> Array:
+    """PRIVILEGED identity mask: ``geom`` is one of the target's geoms."""
+    out = jnp.zeros(jnp.shape(geom), bool)
+    for g in cam.target_geoms:
+        out = out | (geom == int(g))
+    return out
+
+
+def _matches(cam: Camera, model: mjx.Model, rgb: Array) -> Array:
+    """Colour mask of shaded colours ``rgb [..., 3]`` against the target geoms' colours."""
+    st = cam.static
+    refs = reference_chroma(_base_rgb(cam, model), cam.target_geoms)
+    return colour_match(rgb, refs, st.target_chroma_tol, st.target_min_value)
+
+
+def _sky_marked(cam: Camera, model: mjx.Model) -> Array:
+    """Whether the sky colour itself matches the target's (a scalar; False in every scene)."""
+    return _matches(cam, model, jnp.asarray(cam.static.sky_rgb, jnp.float32))
 
 
 def _depth_along(st: CameraStatic, z: Array) -> Array:
@@ -333,14 +370,16 @@ def render_grey_u8(
         img = render(cam, model, data)
         return encode_grey(img.grey, img.target, mark_target), img.target
     base = _base_rgb(cam, model)
-    targets = np.asarray(cam.target_geoms, np.int32)
 
     def payload_of(geom, lam):
         geom = jnp.asarray(geom, jnp.int32)
         val = jnp.round(scale * jnp.clip(_grey_of(st, base, geom, lam), 0.0, 1.0))
-        is_t = jnp.zeros(jnp.shape(geom), bool)
-        for g in targets:
-            is_t = is_t | (geom == int(g))
+        if st.target_mark == "colour":  # the shaded colour, as render() shades it
+            shade = st.ambient + st.diffuse * lam
+            rgb = jnp.clip(base[jnp.maximum(geom, 0)] * shade[..., None], 0.0, 1.0)
+            is_t = _matches(cam, model, rgb)
+        else:  # PRIVILEGED identity
+            is_t = _is_target_geom(cam, geom)
         if mark_target:
             val = jnp.where(is_t, 255.0, val)
         return val.astype(jnp.int32) | (is_t.astype(jnp.int32) << 8)
@@ -349,6 +388,8 @@ def render_grey_u8(
         cam.spec, model, data, *_level_grid(cam, data), _light(st), payload_of, bits=9
     )
     hit = hit & (_depth_along(st, z) <= st.far_m)  # the far plane clips
+    sky_t = _sky_marked(cam, model) if st.target_mark == "colour" else jnp.bool_(False)
     sky = round(scale * _sky_luma(st))
+    sky = jnp.where(sky_t & mark_target, 255, sky)
     grey = jnp.where(hit, payload & 0xFF, sky).astype(jnp.uint8)
-    return grey, hit & ((payload >> 8) == 1)
+    return grey, jnp.where(hit, (payload >> 8) == 1, sky_t)

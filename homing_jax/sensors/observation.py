@@ -4,8 +4,9 @@ Frame layout, uint8 ``[H + 1, W]`` (85x84 by default), small enough for a replay
 
 * rows ``0..H-1``: the camera's grey image. With ``mark_target=True`` (the report's encoding)
   grey ``g`` in [0, 1] is stored as ``round(254 g)`` and target pixels as 255, so the mark is
-  unambiguous; with ``mark_target=False`` (plain) it is ``round(255 g)`` and targets are not
-  marked.
+  unambiguous (target pixels are those of the target's colour, as in the report: see
+  :mod:`~homing_jax.sensors.target_colour`; the camera's ``target_mark``); with
+  ``mark_target=False`` (plain) it is ``round(255 g)`` and targets are not marked.
 * row ``H``: the lidar. Column ``j`` holds beam ``j`` -- beam 0 straight ahead, then
   counter-clockwise in steps of ``360 / W`` degrees (ROS ``LaserScan`` order), so the 84 beams
   cover the full circle. A value is the range in units of ``lidar_unit_m`` (0.1 m: 35 = 3.5 m);

@@ -23,7 +23,10 @@ Observation modes (static ``obs``):
     target pixels 255, lidar row in 0.1 m units) with the lidar row moved to **row 0 (top)**:
     the Nature CNN's first conv (8x8, stride 4, VALID) covers rows 0..83 of 85 rows, so a
     bottom lidar row would never be seen; at the top it is, and the dropped bottom image row is
-    floor right in front of the robot. ``image_px`` shrinks the frame for CPU tests.
+    floor right in front of the robot. Target pixels are found by **colour** as in the report
+    (``sensors/target_colour.py``: green distractors are marked too). ``image_px`` shrinks it.
+  * ``"camera_lidar_idmask_privileged"``: PRIVILEGED: target pixels marked from the target
+    geom's identity (simulator state no camera has), for comparison only.
 
 With a rendering mode ``in_sight`` is "the camera's target mask is non-empty" (else the field
 of view check), and ``RewardInputs.lidar`` carries the lidar ranges in metres (empty in
@@ -216,11 +219,14 @@ class ObservationMode:
             and the ``HomingReadings`` the judge needs (``in_sight``, ``lidar_m``).
         spec: ``spec(static: HomingStatic) -> ObsSpec``.
         renders: the mode renders the camera (``task.observer`` is built for it).
+        target_mark: how its camera marks target pixels (``CameraStatic.target_mark``:
+            ``"colour"``, or the PRIVILEGED ``"identity_privileged"``).
     """
 
     sense: Any
     spec: Any
     renders: bool = False
+    target_mark: str = "colour"
 
 
 OBSERVATIONS = Registry("observation")
@@ -228,14 +234,16 @@ OBSERVATIONS = Registry("observation")
 
 
 def register_observation(
-    name: str, sense: Any, spec: Any, *, renders: bool = False, replace: bool = False
+    name: str, sense: Any, spec: Any, *, renders: bool = False, replace: bool = False,
+    target_mark: str = "colour",
 ) -> ObservationMode:
     """Register a homing observation mode (see :class:`ObservationMode`).
 
     Raises:
         ValueError: ``name`` is taken and ``replace`` is False.
     """
-    return OBSERVATIONS.register(name, ObservationMode(sense, spec, renders), replace=replace)
+    mode = ObservationMode(sense, spec, renders, target_mark)
+    return OBSERVATIONS.register(name, mode, replace=replace)
 
 
 register_observation("state", _sense_state, lambda s: ObsSpec(shape=(5,), dtype=jnp.float32))
@@ -245,11 +253,11 @@ register_observation(
 register_observation(
     "lidar_pose", _sense_lidar_pose, lambda s: ObsSpec(shape=(s.image_px + 9,), dtype=jnp.float32)
 )
-register_observation(
-    "camera_lidar",
-    _sense_camera_lidar,
-    lambda s: ObsSpec(shape=(s.image_px + 1, s.image_px), dtype=jnp.uint8),
-    renders=True,
+_frame_spec = lambda s: ObsSpec(shape=(s.image_px + 1, s.image_px), dtype=jnp.uint8)  # noqa: E731
+register_observation("camera_lidar", _sense_camera_lidar, _frame_spec, renders=True)
+register_observation(  # PRIVILEGED: target pixels from the target geom's identity
+    "camera_lidar_idmask_privileged", _sense_camera_lidar, _frame_spec, renders=True,
+    target_mark="identity_privileged",
 )
 
 
@@ -277,7 +285,9 @@ class HomingTask(RobotTask):
         self.lidar = make_lidar(scene, report_lidar(px)) if static.obs in LIDAR_MODES else None
         self.observer = None
         if self.renders:
-            cam = CameraStatic(width=px, height=px, hfov_deg=static.fov_deg)
+            cam = CameraStatic(
+                width=px, height=px, hfov_deg=static.fov_deg, target_mark=mode.target_mark
+            )
             self.observer = make_dqn_observer(
                 scene, DqnObsStatic(camera=cam, lidar=report_lidar(px))
             )
