@@ -9,6 +9,10 @@
 #   bash benchmarks/run_gpu.sh round3 OUT_DIR    # issues 19/14: DQN breakdown 1024/4096/16384,
 #        checkpoints at dqn_fast room8 1024 robots, DSOM-Q study (800 runs x 20k) through the
 #        launcher, DQN throughput 4096/16384 with learning: ~480 s of timeouts, one 10-min call
+#   bash benchmarks/run_gpu.sh camera OUT_DIR    # issue 26 part 3: room8 camera sweep, the
+#        transfer to room10_partitions (init_from), the cross-room tests both ways; ~8 min
+#   bash benchmarks/run_gpu.sh layouts OUT_DIR   # procedural rooms (fixed per robot), tested in
+#        room8 / room10_partitions / house; ~6 min
 #   bash benchmarks/run_gpu.sh round3-cpu OUT_DIR  # the same steps at tiny sizes (CPU dry run,
 #        ~5 min on 2 cores; uses .venv/bin/python when present, or $PY)
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
@@ -111,5 +115,44 @@ open(sys.argv[2], 'wb').write(p(sys.argv[1]))" $R/dqn_room8_camera "$out/room8_c
       --out $R/dqn_room8_camera > "$out/dqn_room8.log" 2>&1; echo "dqn rc=$?" >&2
     tail -n 4 "$out/dqn_room8.log"
     tar czf "$out/runs1.tgz" -C $R --exclude=ckpt --exclude=learner facing_study dqn_room8_camera
+    ;;
+esac
+sweep_part() {  # sweep_part NAME TIMEOUT_S SPEC [key=value ...]: run dir runs/NAME, log in OUT
+  local name=$1 t=$2 spec=$3; shift 3
+  echo "== sweep $name: $spec $*" >&2
+  timeout -s INT "$t" "$PY" -m homing_jax.cli sweep "$spec" "$@" --out "runs/$name" \
+    > "$out/$name.log" 2>&1
+  echo "== $name rc=$?" >&2
+  tail -n 14 "$out/$name.log" >&2
+}
+eval_part() {  # eval_part RUN NAME TIMEOUT_S key=value ...: greedy tests in another setting
+  local run=$1 name=$2 t=$3; shift 3
+  echo "== eval $run $*" >&2
+  timeout "$t" "$PY" -m homing_jax.cli eval "runs/$run" "$@" --out "runs/$run/$name.json" \
+    > "$out/$run.$name.log" 2>&1
+  echo "== eval $run/$name rc=$?" >&2
+  tail -n 8 "$out/$run.$name.log" >&2
+}
+pack() {  # pack ARCHIVE RUN...: the runs' results and best model, not their replay or learners
+  local r
+  for r in "${@:2}"; do
+    "$PY" -c "from homing_jax.launch.runs import params_bytes as p; import sys
+open(sys.argv[2], 'wb').write(p(sys.argv[1]))" "runs/$r" "runs/$r/best.msgpack" || true
+  done
+  tar czf "$out/$1.tgz" -C runs --exclude=ckpt --exclude=learner "${@:2}"
+}
+case $part in
+  camera)  # the report's sensors at GPU scale: room8, then the transfer to room10_partitions
+    sweep_part dqn_room8_camera 250 train/dqn_room8_camera.toml
+    eval_part dqn_room8_camera eval_partitions 60 scene=room10_partitions max_steps=100
+    sweep_part dqn_partitions_camera 230 train/dqn_partitions_camera.toml
+    eval_part dqn_partitions_camera eval_room8 60 scene=room8 max_steps=60
+    pack camera dqn_room8_camera dqn_partitions_camera
+    ;;
+  layouts)  # procedural rooms, then rooms never seen
+    sweep_part dqn_layouts_camera 300 train/dqn_layouts_camera.toml
+    eval_part dqn_layouts_camera eval_room8 60 scene=room8 max_steps=60
+    eval_part dqn_layouts_camera eval_house 80 scene=house max_steps=100
+    pack layouts dqn_layouts_camera
     ;;
 esac
