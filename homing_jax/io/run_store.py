@@ -39,7 +39,7 @@ import numpy as np
 
 from homing_jax.io import checkpoint
 from homing_jax.io.results import SweepResults, run_id, to_toml
-from homing_jax.io.summary import _iterations, diverged_runs, plot_curves
+from homing_jax.io.summary import _iterations, diverged_runs, pad_points, plot_curves
 
 
 @dataclasses.dataclass(frozen=True)
@@ -304,14 +304,16 @@ class RunStore:
 
     # ------------------------------------------------------------------------- results
 
-    def _group_metrics(self, g: int) -> tuple[list[list[int]], dict[str, np.ndarray]]:
-        runs, parts = [], []
+    def _group_metrics(self, g: int) -> tuple[list[list[int]], dict[str, np.ndarray], int]:
+        # (runs, metrics, chunks run); a batch stopped at its budget (sweep.py) repeats its
+        # last point up to the longest batch's length
+        runs, parts, chunks = [], [], 0
         for path in sorted((self.root / "ckpt").glob(f"g{g:03d}_b???.msgpack")):
             extra = checkpoint.load_extra(path)
-            n = len(extra["runs"])
+            n, chunks = len(extra["runs"]), max(chunks, int(extra["chunk"]))
             runs += [list(r) for r in extra["runs"]]
             parts.append({k: np.asarray(v)[:n] for k, v in extra["metrics"].items()})
-        return runs, {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        return runs, {k: pad_points([p[k] for p in parts]) for k in parts[0]}, chunks
 
     def add_phase(self, name: str, seconds: float) -> None:
         """Add ``seconds`` to phase ``name`` of ``timing.json`` (setup, inputs, checkpoint...)."""
@@ -361,14 +363,14 @@ class RunStore:
     def _write_metrics(self, groups, metric: str) -> None:
         index: dict[str, Any] = {"primary_metric": metric, "groups": []}
         for g in groups:
-            runs, m = self._group_metrics(g.index)
+            runs, m, chunks = self._group_metrics(g.index)
             name = f"group{g.index:03d}.npz"
             buf = io.BytesIO()
             np.savez(buf, **m)
             checkpoint.atomic_write_bytes(self.root / "metrics" / name, buf.getvalue())
             div = diverged_runs(m)
             index["groups"].append({
-                "file": name, "static": g.static, "n_chunks": g.trainer.n_chunks,
+                "file": name, "static": g.static, "n_chunks": chunks,
                 "iterations_per_chunk": g.trainer.iterations_per_chunk,
                 "runs": [run_id(c, s) for c, s in runs],
                 "diverged": [run_id(c, s) for (c, s), d in zip(runs, div, strict=True) if d],

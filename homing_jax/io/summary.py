@@ -23,6 +23,14 @@ LATE_FRACTION = 0.25  # "level" and "stability" look at the last quarter of the 
 SPEED_FRACTION = 0.9  # "speed": iterations until 90% of the way from the start to the level
 
 
+def pad_points(parts: list[np.ndarray]) -> np.ndarray:
+    """Concatenate batches' metrics ``[runs, points, ...]`` over runs; a batch with fewer
+    points (stopped at its budget) repeats its last point up to the longest's length."""
+    t = max(x.shape[1] for x in parts)
+    pads = [[(0, 0), (0, t - x.shape[1])] + [(0, 0)] * (x.ndim - 2) for x in parts]
+    return np.concatenate([np.pad(x, w, mode="edge") for x, w in zip(parts, pads, strict=True)])
+
+
 def _iterations(m: dict[str, np.ndarray], iterations_per_chunk: int, n_chunks: int) -> np.ndarray:
     t = next(iter(m.values())).shape[1]
     if "iteration" in m:

@@ -58,6 +58,7 @@ from homing_jax.io import results
 from homing_jax.io.console import compiling
 from homing_jax.io.progress import ProgressBar
 from homing_jax.io.run_store import RunStore
+from homing_jax.launch.budget import budget_spent, chunks_done, mark_budget_spent, progress_line
 from homing_jax.launch.distributed import (
     _get,
     _put,
@@ -238,7 +239,7 @@ def _check_metric(g: Group, metric: str, sharding: NamedSharding, size: int) -> 
 def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, budget):
     tr = g.trainer
     batches, size = layout
-    done = [store.chunks_done(g.index, b) for b in range(len(batches))]
+    done = [chunks_done(store, g, b) for b in range(len(batches))]
     _same_everywhere(
         f"group {g.index}: chunks done per batch", done,
         "every host must see the same run directory (shared storage) and resume together",
@@ -286,6 +287,12 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                         _checkpoint(store, g, b, k + 1, carry, flight.metrics, runs,
                                     bool(every) and (k + 1) % every == 0)  # fmt: skip
                         store.add_phase("checkpoint_s", time.perf_counter() - t_ckpt)
+                        spent = budget_spent(tr, flight.metrics, len(runs))
+                        progress_line(g, b, k + 1, tr.n_chunks, flight.metrics, len(runs),
+                                       quiet, spent)  # fmt: skip
+                        if spent and k + 1 < tr.n_chunks:  # stop_at_budget: nothing left to learn
+                            mark_budget_spent(store, g, b, k + 1)
+                            break
             finally:
                 flight.close()
         return True
