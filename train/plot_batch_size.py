@@ -53,6 +53,12 @@ def describe(res: SweepResults, device: str | None = None) -> str:
         device = json.loads(path.read_text()).get("device") if path.exists() else None
     n_envs, stack = ov.get("n_envs"), ov.get("stack")
     obs = f"{ov.get('obs', '?')}" + (f" x{stack}" if stack and stack > 1 else "")
+    if ov.get("obs") in ("state", "lidar", "lidar_pose") or "privileged" in str(ov.get("obs")):
+        obs = f"PRIVILEGED {obs} (true target state)"  # not the report's camera
+    if ov.get("scene"):
+        obs = f"{ov['scene']}, {obs}"
+    else:
+        obs = f"room10_partitions (B.2.2), {obs}"
     moves = ov.get("steps_per_chunk", 0) * ov.get("n_chunks", 0)
     parts = [
         str(device or "device ?"),

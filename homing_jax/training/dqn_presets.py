@@ -5,7 +5,7 @@ imports nothing of it); the TOML specs in ``train/`` build on them:
 
 * ``dqn_room8_table1`` -- Table 1 (room8);
 * ``dqn_partitions_table2`` -- the Table 2 retrain in room10_partitions;
-* ``dqn_batch_size`` -- section 2.2.2.1, batch size as a static axis;
+* ``dqn_batch_size`` -- section 2.2.2.1 (room10_partitions = B.2.2), batch size a static axis;
 * ``dqn_fast`` -- GPU scale: many robots, double DQN, clipped gradients, k updates per move;
 * ``dqn_homing`` -- any :class:`~homing_jax.training.dqn_homing.DQNHomingStatic` field.
 """
@@ -58,8 +58,9 @@ def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
 
 
 def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **kw):
-    """Section 2.2.2.1 (room8): gamma .99, eps 1->.05, 100 episodes, batch size varied."""
-    kw = {**_REPORT_CNN, "scene": "room8", "max_steps": 60, "replay_size": 10_000,
+    """Section 2.2.2.1, in the report's environment B.2.2 (room10_partitions, 100 moves):
+    gamma .99, eps 1->.05, 100 episodes, batch size varied."""
+    kw = {**_REPORT_CNN, "scene": "room10_partitions", "max_steps": 100, "replay_size": 10_000,
           "learning_starts": 256, "steps_per_chunk": 500, "n_chunks": 40,
           "count_only_successes": False, "stop_at_budget": True, "double_dqn": False,
           "max_grad_norm": None, **kw}  # fmt: skip
