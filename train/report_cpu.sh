@@ -1,5 +1,6 @@
 #!/bin/sh
-# The report's (001) one-robot experiments as a chain of committed specs, each resumable:
+# The report's (001) one-robot experiments as a chain of committed specs, each resumable
+# (in the background: nohup sh train/report_cpu.sh > runs/report_cpu.log 2>&1 &):
 # rerun the script after a kill and every step continues where it stopped (a finished sweep
 # or an eval file already written is skipped). Runs on whatever JAX finds (CPU or GPU):
 #   sh train/report_cpu.sh            # HJ="python -m homing_jax.cli" to use a checkout
@@ -7,9 +8,11 @@
 set -e
 HJ=${HJ:-homing-jax}
 R=${RUNS:-runs}
-sweep() {  # sweep SPEC RUN: start, or resume a stopped one
+sweep() {  # sweep SPEC RUN: start, or resume a stopped one; progress lines go to RUN.log
   if [ -f "$2/summary.json" ]; then return 0; fi
-  if [ -f "$2/spec.toml" ]; then $HJ sweep "$1" --out "$2" --resume; else $HJ sweep "$1" --out "$2"; fi
+  if [ -f "$2/spec.toml" ]; then set -- "$1" "$2" --resume; fi
+  spec=$1; run=$2; shift 2
+  $HJ sweep "$spec" --out "$run" "$@" >> "$run.log" 2>&1
 }
 ev() {  # ev RUN NAME key=value...: 100 greedy test episodes per seed
   run=$1; name=$2; shift 2

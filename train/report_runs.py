@@ -61,8 +61,42 @@ def run_metrics(run: Path) -> dict:
     rows = sorted((c for c in timing.get("chunks", []) if c["group"] == 0 and c["batch"] == 0),
                   key=lambda c: c["chunk"])  # fmt: skip
     secs = np.cumsum([c["seconds"] for c in rows])[:done]
+    if len(secs) < done:  # cut short: timing.json is written at the end; read the log instead
+        secs = log_seconds(run.parent / f"{run.name}.log")[:done]
     return {"m": m, "done": done, "planned": planned, "status": status, "secs": secs,
             "device": timing.get("device", "?"), "spec": spec}  # fmt: skip
+
+
+def log_seconds(log: Path) -> np.ndarray:
+    """Cumulative training seconds after each chunk of batch 0 from the sweep's progress lines
+    (``[HH:MM:SS] group 0 batch 0: chunk k/n; ...``; every launch appends to the log). The first
+    chunk of each launch is taken to last as long as its second (its start is not logged)."""
+    if not log.exists():
+        return np.zeros(0)
+    stamps: dict[int, float] = {}
+    launches: list[list[tuple[int, float]]] = [[]]
+    day = 0.0
+    last = None
+    for line in log.read_text(errors="replace").splitlines():
+        if line.startswith("compiling group 0 init"):
+            launches.append([])
+        if "] group 0 batch 0: chunk " not in line or not line.startswith("["):
+            continue
+        h, m, sec = (int(x) for x in line[1:9].split(":"))
+        t = h * 3600 + m * 60 + sec + day
+        if last is not None and t < last:
+            day, t = day + 86400.0, t + 86400.0
+        last = t
+        k = int(line.split(": chunk ")[1].split("/")[0])
+        launches[-1].append((k, t))
+    total = 0.0
+    for pts in (p for p in launches if p):
+        d = [b - a for (_, a), (_, b) in zip(pts, pts[1:], strict=False)]
+        first = d[0] if d else 0.0
+        for i, (k, _) in enumerate(pts):
+            total += first if i == 0 else d[i - 1]
+            stamps[k] = total
+    return np.asarray([stamps[k] for k in sorted(stamps)], np.float64)
 
 
 def _spread(rows: list[dict], key: str) -> tuple[float, float, float]:
@@ -131,6 +165,27 @@ def plot_curves(path: Path, info: dict[str, dict]) -> None:
     fig.savefig(path, dpi=110)
 
 
+def _cell(r: dict, key: str) -> str:
+    if r.get(key) is None:
+        return "not tested"
+    return f"{r[key]:.2f} [{r[key + '_min']:.2f}, {r[key + '_max']:.2f}]"
+
+
+def markdown(rows: list[dict]) -> str:
+    """The summary as a markdown table (README_dqn)."""
+    out = ["| experiment | report | greedy success, mean [min, max] over seeds | collision | SPL "
+           "| moves per seed | counted episodes [min, max] | training |",
+           "|---|---|---|---|---|---:|---|---|"]  # fmt: skip
+    for r in rows:
+        out.append(
+            f"| {r['experiment']} | {r['report']} | {_cell(r, 'success_rate')} "
+            f"| {_cell(r, 'collision_rate')} | {_cell(r, 'spl')} | {r['moves_per_seed']:,.0f} "
+            f"| {r['counted_episodes_min']:.0f}-{r['counted_episodes_max']:.0f} "
+            f"| {r['training_status']} |"
+        )
+    return "\n".join(out) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--runs", default="runs", help="folder holding the run directories")
@@ -146,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
+    (out / f"{args.stem}_table.md").write_text(markdown(rows))
     if info:
         plot_curves(out / f"{args.stem}_curves.png", info)
     print(json.dumps(rows, indent=1))
