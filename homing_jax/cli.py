@@ -151,7 +151,9 @@ def _cmd_sweep(args) -> int:
     spec = dataclasses.replace(spec, overrides={**spec.overrides, **overrides})
     if args.tensorboard:
         spec = dataclasses.replace(spec, tensorboard=True)
-    out = check_out(args.out or Path("runs") / spec.name, args.resume)
+    from homing_jax.io.results import default_run_dir
+
+    out = check_out(args.out or default_run_dir(spec.name), args.resume)
     return _run(_confirm_groups(spec, args.yes), out, args)
 
 
@@ -174,8 +176,13 @@ def _cmd_eval(args) -> int:
     if not (run_dir / "spec.toml").is_file():
         raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
     overrides = parse_assignments(args.overrides)
+
+    def progress(line: str) -> None:
+        if not args.quiet:
+            print(line, file=sys.stderr, flush=True)
+
     with compiling(f"the evaluation of {run_dir}", quiet=args.quiet, and_run=True):
-        rows = evaluate_sweep(run_dir, seed=args.seed, overrides=overrides)
+        rows = evaluate_sweep(run_dir, seed=args.seed, overrides=overrides, progress=progress)
     if rows is None:
         print(SweepResults(args.run_dir).table())
         return 0

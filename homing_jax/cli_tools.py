@@ -87,6 +87,7 @@ def cmd_rollout(args) -> int:
     import numpy as np
 
     from homing_jax.engine.rollout import make_rollout
+    from homing_jax.io.checkpoint import atomic_write_bytes
     from homing_jax.io.console import compiling
     from homing_jax.io.plots import plot_trajectories
     from homing_jax.tasks.homing import make_homing
@@ -125,7 +126,7 @@ def cmd_rollout(args) -> int:
     print(json.dumps(summary, indent=1))
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "rollout_summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_bytes(out_dir / "rollout_summary.json", json.dumps(summary, indent=1).encode())
     png = plot_trajectories(
         out_dir / "rollout.png",
         env.scene,

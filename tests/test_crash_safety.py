@@ -267,3 +267,99 @@ def test_damaged_checkpoint_error_names_the_file(tmp_path):
         with pytest.raises(checkpoint.CheckpointError, match="truncated or corrupt") as e:
             load()
         assert str(path) in str(e.value) and e.value.path == path
+
+
+def _flip(path: Path, at: float = 0.5, bit: int = 4) -> None:
+    data = bytearray(path.read_bytes())
+    data[int(len(data) * at)] ^= 1 << bit
+    path.write_bytes(bytes(data))
+
+
+def test_flipped_bit_in_a_finished_runs_record_is_named_and_not_used(tmp_path, capsys):
+    # The run is finished: the resume re-reads every record and rewrites the results. The
+    # damaged record is refused and its chunk rerun from .prev, so the results stay right.
+    err = _resume_after(tmp_path, capsys, "bit", lambda r: _flip(r / "ckpt/g000_b000.msgpack"))
+    assert err.count("\n") == 1, err
+    assert "ckpt/g000_b000.msgpack: corrupt (its payload's checksum differs" in err
+    assert "resumes from ckpt/g000_b000.prev.msgpack (chunk 2)" in err
+
+
+def test_every_single_bit_flip_of_a_checkpoint_is_detected_or_harmless():
+    extra = {"chunk": 3, "metrics": {"eval/success": [0.167]}}
+    data = checkpoint.tree_to_bytes({"w": np.float32([0.5, -0.003])}, extra)
+    template = {"w": np.zeros(2, np.float32)}
+    detected = harmless = 0
+    for i in range(len(data)):
+        for bit in range(8):
+            bad = bytearray(data)
+            bad[i] ^= 1 << bit
+            try:
+                tree, got = checkpoint.load_tree("x.msgpack", template, bytes(bad))
+            except checkpoint.CheckpointError:
+                detected += 1
+                continue
+            # only the wrapper's own fields (a key name, the format number) may change
+            # unnoticed, and then what is read is exactly what was written
+            np.testing.assert_array_equal(tree["w"], np.float32([0.5, -0.003]))
+            assert got == extra
+            harmless += 1
+    assert detected + harmless == 8 * len(data) and harmless < 64, (detected, harmless)
+
+
+def test_learner_files_are_verified_on_every_read(tmp_path, capsys):
+    from homing_jax.cli import main
+    from homing_jax.launch import runs
+
+    run = tmp_path / "run"
+    sweep.run_sweep(TOY, run, quiet=True)
+    learner = run / "learner" / "g000_b000_c0003.msgpack"
+    good = learner.read_bytes()
+    assert runs.read_learner(learner) == good
+    _flip(learner)  # inside the payload: the file's own checksum
+    with pytest.raises(checkpoint.CheckpointError, match="checksum differs") as e:
+        runs.learner_of_run(run)
+    assert e.value.path == learner
+    # a whole, self-consistent file that is not the committed one: the record's size and CRC
+    state, extra = checkpoint.tree_from_bytes({"q": np.zeros((4, 3), np.float32)}, good)
+    state = {"q": np.array(state["q"])}
+    state["q"][0, 0] = -1e36
+    learner.write_bytes(checkpoint.tree_to_bytes(state, extra))
+    with pytest.raises(checkpoint.CheckpointError, match="recorded") as e:
+        runs.learner_of_run(run)
+    assert "ckpt/g000_b000.msgpack" in str(e.value)
+    capsys.readouterr()
+    assert main(["eval", str(run), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("homing-jax: error: ") and str(learner) in err
+    assert not (run / "eval.json").exists()
+
+
+def test_atomic_write_removes_its_temp_file_when_it_fails(tmp_path):
+    target = tmp_path / "eval.json"
+    target.mkdir()  # os.replace of a file over a directory fails
+    with pytest.raises(OSError):
+        checkpoint.atomic_write_bytes(target, b"{}")
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["eval.json"]
+
+
+def test_fresh_run_clears_dead_temp_files_and_damaged_run_files_are_named(tmp_path, capsys):
+    from homing_jax.io import results
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()  # fmt: skip
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / f".spec.toml.tmp{dead}").write_bytes(b"torn")  # a first launch killed in its write
+    sweep.run_sweep(TOY, run, quiet=True, max_chunks=1)
+    assert not list(run.glob(".*.tmp*"))
+    (run / "configs.json").write_text('{"configs": [')  # torn: rewritten before any chunk
+    capsys.readouterr()
+    full = sweep.run_sweep(TOY, run, quiet=True, resume=True)
+    err = capsys.readouterr().err
+    assert f"{run / 'configs.json'}: unreadable or damaged JSON" in err and "rewritten" in err
+    assert len(full.summary) == 2
+    (run / "spec.toml").write_text("name = [")
+    with pytest.raises(results.UserError, match=r"spec\.toml: unreadable or damaged TOML"):
+        sweep.run_sweep(TOY, run, quiet=True, resume=True)
+    with pytest.raises(results.UserError, match="no such run directory"):
+        results.SweepResults(tmp_path / "nowhere")

@@ -11,7 +11,10 @@ fsync'ed, then ``os.replace``'d over the target (and the directory fsync'ed, so 
 survives a power cut): a process killed at any instant (SIGKILL included) leaves either the
 previous file or the new one, never a torn file, plus at most a stale temporary file, which
 :func:`remove_stale_tmp` deletes. A file that is torn anyway (a full disk, a copy cut short)
-fails to load with a :class:`CheckpointError` naming it, never a bare msgpack error.
+fails to load with a :class:`CheckpointError` naming it, never a bare msgpack error. Every
+file carries the CRC-32 of its payload (format 2), checked on every read: a file damaged in a
+way that still parses (a flipped bit in a metric, a counter or a weight) is refused the same
+way. Format-1 files (no checksum) are still read.
 
 The run directory's file operations go through :func:`atomic_write_bytes`,
 :func:`replace_file` and :func:`remove_file`, so a fault-injection test can stop the process
@@ -32,7 +35,7 @@ from flax import serialization
 
 from homing_jax.errors import UserError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the payload travels with its CRC-32; 1 (no checksum) is still read
 _TMP = re.compile(r"^\..+\.tmp(\d+)$")  # the temporary files of atomic_write_bytes
 
 
@@ -74,13 +77,35 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # a full disk, a directory in the way, Ctrl-C: no temp file stays
+        tmp.unlink(missing_ok=True)
+        raise
     _fsync_dir(path.parent)
     return path
+
+
+def savefig_atomic(fig: Any, path: str | os.PathLike, **kw: Any) -> Path:
+    """``fig.savefig`` into memory, then :func:`atomic_write_bytes` (format from the suffix)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format=Path(path).suffix.lstrip(".") or "png", **kw)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def savez_atomic(path: str | os.PathLike, **arrays: Any) -> Path:
+    """``np.savez`` into memory, then :func:`atomic_write_bytes`."""
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return atomic_write_bytes(path, buf.getvalue())
 
 
 def _fsync_dir(directory: Path) -> None:
@@ -170,15 +195,22 @@ def check_record(root: Path, record: dict[str, Any], data: bytes | None = None) 
 
 
 def tree_to_bytes(tree: Any, extra: dict[str, Any] | None = None) -> bytes:
-    """Serialise a pytree (plus ``extra``) to msgpack bytes."""
+    """Serialise a pytree (plus ``extra``) to msgpack bytes.
+
+    The payload (leaves, paths, ``extra``) is stored as one msgpack ``bin`` next to its
+    CRC-32, so that a damaged file that still parses (one flipped bit in a metric, a counter
+    or a weight) is refused on read instead of being taken for data.
+    """
     leaves_with_paths, _ = jax.tree_util.tree_flatten_with_path(tree)
     payload = {
-        "format": FORMAT_VERSION,
         "paths": [jax.tree_util.keystr(p) for p, _ in leaves_with_paths],
         "leaves": {str(i): _to_host(x) for i, (_, x) in enumerate(leaves_with_paths)},
         "extra": extra or {},
     }
-    return serialization.msgpack_serialize(payload)
+    body = serialization.msgpack_serialize(payload)
+    return serialization.msgpack_serialize(
+        {"format": FORMAT_VERSION, "crc32": zlib.crc32(body), "body": body}
+    )
 
 
 def tree_from_bytes(template: Any, data: bytes) -> tuple[Any, dict[str, Any]]:
@@ -213,11 +245,22 @@ def tree_from_bytes(template: Any, data: bytes) -> tuple[Any, dict[str, Any]]:
     return tree, dict(payload.get("extra", {}))
 
 
+class _Corrupt(Exception):
+    pass
+
+
 def _unpack(data: bytes) -> dict[str, Any]:
     # msgpack reports a torn file as "Unpack failed: incomplete input" (a ValueError) and
     # garbage as one of several exception types; the callers add the file's name.
     try:
         payload = serialization.msgpack_restore(data)
+        if isinstance(payload, dict) and "body" in payload:  # format 2: checksummed payload
+            body, crc = payload["body"], payload.get("crc32")
+            if not isinstance(body, bytes) or zlib.crc32(body) != crc:
+                raise _Corrupt
+            payload = serialization.msgpack_restore(body)
+    except _Corrupt:
+        raise ValueError("corrupt (its payload's checksum differs from the stored one)") from None
     except Exception as e:
         raise ValueError(f"truncated or corrupt ({e})") from None
     if not isinstance(payload, dict) or "leaves" not in payload or "extra" not in payload:

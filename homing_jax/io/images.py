@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 from scipy.spatial import ConvexHull, QhullError
 
+from homing_jax.io.checkpoint import savefig_atomic
 from homing_jax.types import RobotView
 
 _T = mujoco.mjtGeom
@@ -131,7 +132,4 @@ def write_view_png(view: RobotView, out_path: str | os.PathLike, dpi: int = 110)
     _draw_map(axs[1, 1], view)
     x, y = d.qpos[sc.info.qpos_adr : sc.info.qpos_adr + 2]
     fig.suptitle(f"{sc.info.name}: robot at ({x:.2f}, {y:.2f})")
-    out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    return out
+    return savefig_atomic(fig, out_path)

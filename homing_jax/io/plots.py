@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from homing_jax.io.checkpoint import savefig_atomic
+
 
 def _plt():
     import matplotlib
@@ -81,8 +83,6 @@ def plot_trajectories(
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=9)
     ax.legend(loc="upper right", fontsize=7)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    path = savefig_atomic(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path

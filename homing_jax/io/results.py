@@ -32,6 +32,7 @@ names of :mod:`homing_jax.io.summary` and :mod:`homing_jax.io.run_store`, which 
 from __future__ import annotations
 
 import json
+import os
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -86,12 +87,69 @@ def check_run_dir(out: str | Path, resume: bool, cli: bool = False) -> Path:
     flag, res, other = ("--out ", "--resume", "--out") if cli else ("", "resume=True", "out")
     if out.exists() and not out.is_dir():
         raise UserError(f"{flag}{out} is a file; expected a run directory (new, or to {res})")
+    check_writable_dir(out, flag)
     has_run = (out / "spec.toml").exists()
     if resume and not has_run:
         raise UserError(f"nothing to resume in {out} (no spec.toml); drop {res} to start it")
     if not resume and has_run:
         raise UserError(f"{out} already holds a sweep; pass {res} or another {other}")
     return out
+
+
+def check_writable_dir(out: Path, flag: str = "") -> None:
+    """Raise a :class:`UserError` unless directory ``out`` exists writable or can be created."""
+    for part in out.parts:
+        if len(os.fsencode(part)) > 255:
+            raise UserError(f"{flag}{out}: the name {part[:40]}... is {len(part)} characters "
+                            "long; a file system allows at most 255")  # fmt: skip
+    parent = out
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UserError(f"{flag}{out}: cannot be created, {parent} is a file")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        what = "is not writable" if parent == out else f"cannot be created in {parent}"
+        raise UserError(f"{flag}{out}: {what} (permission denied)")
+
+
+def default_run_dir(name: str) -> Path:
+    """``runs/<name>`` of a spec's name; a :class:`UserError` unless the name is a plain name
+    (no path separators, not ``.``/``..``, at most 100 characters), so it stays in ``runs/``."""
+    bad = not name or name in (".", "..") or any(c in name for c in "/\\\0") or len(name) > 100
+    if bad or not name.isprintable():
+        raise UserError(f"spec name {name[:60]!r}: expected a plain name of at most 100 "
+                        "characters without '/', '\\' or '..' (it names runs/<name>)")  # fmt: skip
+    return Path("runs") / name
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """A TOML file of a run directory; a :class:`UserError` naming it when unreadable."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise UserError(f"{path}: missing (is {Path(path).parent} a run directory?)") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        why = " ".join(str(e).split())
+        raise UserError(f"{path}: unreadable or damaged TOML ({why})") from None
+
+
+def read_json(path: Path) -> Any:
+    """A JSON file of a run directory; a :class:`UserError` naming it when unreadable."""
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise UserError(f"{path}: missing (is {Path(path).parent} a run directory?)") from None
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        why = " ".join(str(e).split())
+        raise UserError(f"{path}: unreadable or damaged JSON ({why})") from None
+
+
+def stale_configs(path: Path, doc: str) -> str | None:
+    """Why ``configs.json`` at ``path`` is not the JSON text ``doc`` (None when it is)."""
+    try:
+        return None if read_json(path) == json.loads(doc) else f"{path}: differs from the plan"
+    except UserError as e:
+        return str(e)
 
 
 class SweepResults:
@@ -108,8 +166,12 @@ class SweepResults:
     def __init__(self, run_dir: str | Path, complete: bool = True):
         self.run_dir = Path(run_dir)
         self.complete = complete
-        self.spec = tomllib.loads((self.run_dir / "spec.toml").read_text())
-        doc = json.loads((self.run_dir / "configs.json").read_text())
+        if not self.run_dir.is_dir():
+            raise UserError(f"{self.run_dir}: no such run directory")
+        self.spec = read_toml(self.run_dir / "spec.toml")
+        doc = read_json(self.run_dir / "configs.json")
+        if not isinstance(doc, dict) or not {"configs", "runs"} <= doc.keys():
+            raise UserError(f"{self.run_dir / 'configs.json'}: no configs/runs lists (damaged?)")
         self.configs, self.runs = doc["configs"], doc["runs"]
         self._metrics: dict[int, dict[str, np.ndarray]] | None = None
         self._summary: list[dict[str, Any]] | None = None

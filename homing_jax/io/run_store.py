@@ -15,7 +15,8 @@ in this order, each atomically:
 
 A kill anywhere leaves the last committed unit whole (its files are deleted only after the
 next commit), so a resume repeats at most the chunks since. On resume each batch's newest
-record is verified (it parses; its learner file has the recorded size and CRC; its replay
+record is verified (it parses and its payload matches its own CRC-32, as every checkpoint
+file's must on any read; its learner file has the recorded size and CRC; its replay
 file the recorded size, its CRC being checked when it is read); when the newest unit is
 missing, truncated or corrupt the previous one is used, else the batch restarts from
 scratch, and one line on stderr names the file and what was done. A unit whose replay is
@@ -38,7 +39,7 @@ import jax
 import numpy as np
 
 from homing_jax.io import checkpoint
-from homing_jax.io.results import SweepResults, run_id, to_toml
+from homing_jax.io.results import SweepResults, read_toml, run_id, stale_configs, to_toml
 from homing_jax.io.summary import _iterations, diverged_runs, pad_points, plot_curves
 
 
@@ -61,9 +62,7 @@ class Unit:
     files: tuple[dict[str, Any], ...]
 
 
-def _say(message: str) -> None:
-    # One line on stderr, also in quiet mode: a resume that recovers from a damaged file
-    # must say so, whatever else is silenced.
+def _say(message: str) -> None:  # one line on stderr, also in quiet mode: a recovery is news
     print(f"homing-jax: {message}", file=sys.stderr, flush=True)
 
 
@@ -81,8 +80,6 @@ class RunStore:
         self._units: dict[tuple[int, int], Unit | None] = {}
         self._fallbacks: dict[tuple[int, int], Unit | None] = {}
 
-    # ------------------------------------------------------------------------- names
-
     def _ckpt(self, g: int, b: int) -> Path:
         return self.root / "ckpt" / f"g{g:03d}_b{b:03d}.msgpack"
 
@@ -98,30 +95,33 @@ class RunStore:
     def _rel(self, path: Path) -> str:
         return path.relative_to(self.root).as_posix()
 
-    # ------------------------------------------------------------------------- start
-
     def begin(self, spec: dict[str, Any], records: list[dict], seeds: int, resume: bool) -> None:
         """Create the directory (or check it matches ``spec`` when resuming, and delete the
         temporary files of killed writers)."""
         text = to_toml(spec)
-        spec_path = self.root / "spec.toml"
+        spec_path, configs = self.root / "spec.toml", self.root / "configs.json"
         self.resume = resume
+        runs = [{"run_id": run_id(r["config_id"], s), "config_id": r["config_id"], "seed": s}
+                for r in records for s in range(seeds)]  # fmt: skip
+        doc = json.dumps({"configs": records, "runs": runs}, indent=1, default=str)
         if resume:
             if not spec_path.exists():
                 raise ValueError(f"nothing to resume in {self.root} (no spec.toml)")
-            if tomllib.loads(spec_path.read_text()) != tomllib.loads(text):
+            if read_toml(spec_path) != tomllib.loads(text):
                 raise ValueError(f"spec differs from the one in {spec_path}; use another --out")
             if self.writer:
                 checkpoint.remove_stale_tmp(self.root)
+                if (why := stale_configs(configs, doc)) is not None:  # rewritten before a chunk
+                    _say(f"{why}; rewritten from spec.toml")
+                    checkpoint.atomic_write_bytes(configs, doc.encode())
             return
         if spec_path.exists():
             raise ValueError(f"{self.root} already holds a sweep; pass --resume or another --out")
         if not self.writer:
             return
-        runs = [{"run_id": run_id(r["config_id"], s), "config_id": r["config_id"], "seed": s}
-                for r in records for s in range(seeds)]  # fmt: skip
-        doc = json.dumps({"configs": records, "runs": runs}, indent=1, default=str)
-        checkpoint.atomic_write_bytes(self.root / "configs.json", doc.encode())
+        if self.root.is_dir():  # a first launch killed inside its first writes left these
+            checkpoint.remove_stale_tmp(self.root)
+        checkpoint.atomic_write_bytes(configs, doc.encode())
         checkpoint.atomic_write_bytes(spec_path, text.encode())
 
     # ------------------------------------------------------------------------- units

@@ -11,12 +11,14 @@ GIFs are written with Pillow (the ``[video]`` extra; matplotlib already depends 
 from __future__ import annotations
 
 import dataclasses
+import io
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from homing_jax.io.checkpoint import atomic_write_bytes
 from homing_jax.io.plots import _plt, scene_patches
 
 
@@ -136,9 +138,8 @@ def write_gif(
     from PIL import Image
 
     frames = [Image.fromarray(f) for f in render_frames(scene, episodes)]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     # every frame differs (its caption counts the moves), so none is merged into the previous
-    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps),
-                   loop=0, optimize=False, disposal=1)  # fmt: skip
-    return path
+    buf = io.BytesIO()
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:],
+                   duration=int(1000 / fps), loop=0, optimize=False, disposal=1)  # fmt: skip
+    return atomic_write_bytes(path, buf.getvalue())

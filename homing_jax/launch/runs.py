@@ -1,6 +1,7 @@
 """Reading trained runs back: their learners, ``init_from`` transfer, and greedy tests.
 
 * :func:`learner_of_run` -- the final learner of one run of a sweep's run directory;
+* :func:`read_learner` -- a learner file's bytes, checked against its commit record;
 * :func:`with_init_from` -- a spec's ``init_from``: a model file (msgpack params, as
   ``params_to_bytes`` writes) or an earlier run directory. From a run directory the model is
   the final learner of config ``config`` (default: the best ``level`` of its summary) and seed
@@ -14,7 +15,8 @@
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +28,7 @@ from homing_jax.engine.batching import stack_inputs
 from homing_jax.engine.loop import as_arrays
 from homing_jax.errors import UserError
 from homing_jax.io import checkpoint, results
+from homing_jax.launch.lapack_batch import safe_runs_per_call
 from homing_jax.launch.sweep_spec import parse_spec, plan
 
 
@@ -40,12 +43,39 @@ def final_learners(run_dir: Path, group: int) -> dict[tuple[int, int], Path]:
     return out
 
 
+def read_learner(path: str | Path) -> bytes:
+    """The bytes of a run directory's learner file, verified against its batch's commit record.
+
+    The record (``ckpt/gXXX_bYYY.msgpack``, itself checksummed) lists the learner file's size
+    and CRC-32; this is the one reader of learner files (``eval``, ``init_from``, ``video``
+    and the Python API go through it).
+
+    Raises:
+        CheckpointError: the file is missing, unreadable, or not the one its record lists
+            (truncated, overwritten or damaged), naming the file and its record.
+    """
+    path = Path(path)
+    run_dir = path.parent.parent
+    ckpt = run_dir / "ckpt" / f"{path.stem.rsplit('_c', 1)[0]}.msgpack"
+    units = checkpoint.load_extra(ckpt).get("unit", []) if ckpt.is_file() else []
+    record = next((dict(f) for f in units if f.get("kind") == "learner"), None)
+    data = checkpoint.read_bytes(path)
+    if record is not None:
+        if record["file"] != path.relative_to(run_dir).as_posix():
+            raise checkpoint.CheckpointError(path, f"not the learner {ckpt} commits")
+        why = checkpoint.check_record(run_dir, record, data)
+        if why is not None:
+            raise checkpoint.CheckpointError(path, f"{why} (its record: {ckpt})")
+    return data
+
+
 def _load_batch_learners(g, path: Path, spec) -> tuple[Any, list[tuple[int, int]], Any]:
-    runs = [tuple(int(x) for x in r) for r in checkpoint.load_extra(path)["runs"]]
+    data = read_learner(path)
+    runs = [tuple(int(x) for x in r) for r in checkpoint.load_extra(path, data)["runs"]]
     keys, hyper = stack_inputs(g, runs, spec.seed)
     tr = g.trainer
     shape = jax.eval_shape(jax.vmap(lambda k, h: tr.learner_state(tr.init(k, h))), keys, hyper)
-    state, _ = checkpoint.load_tree(path, shape)
+    state, _ = checkpoint.load_tree(path, shape, data)
     return state, runs, hyper
 
 
@@ -110,15 +140,24 @@ def with_init_from(trainer: Any, source: str | Path, data: bytes | None = None) 
 
 
 def evaluate_sweep(
-    run_dir: str | Path, seed: int = 1, overrides: Mapping[str, Any] | None = None
+    run_dir: str | Path,
+    seed: int = 1,
+    overrides: Mapping[str, Any] | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> list[dict[str, Any]] | None:
     """Re-run ``trainer.evaluate(learner_state, hyper, key)`` on each run's final learner.
+
+    Runs are tested in vmapped calls of at most :func:`~homing_jax.launch.lapack_batch.
+    safe_runs_per_call` runs on CPU (the simulator's batched LAPACK calls would otherwise
+    deadlock XLA's thread pool on small hosts); every call's runs are padded to that size, so
+    one program serves them all.
 
     Args:
         run_dir: a sweep's run directory.
         seed: PRNG seed of the test episodes.
         overrides: spec overrides for the test (e.g. ``{"scene": "room10_partitions",
             "max_steps": 100}``: the trained models in a room they never saw).
+        progress: called with a line after every call (``tested 12/36 runs in 41 s``).
 
     Returns:
         One row per config: metrics averaged over seeds, their per-seed values under
@@ -132,18 +171,33 @@ def evaluate_sweep(
     groups, _ = plan(spec)
     if not callable(getattr(groups[0].trainer, "evaluate", None)):
         return None
-    per_config: dict[int, list[dict[str, float]]] = {}
+    batches, total = [], 0
     for g in groups:
-        tr = g.trainer
-        for path in sorted(set(final_learners(run_dir, g.index).values())):
-            state, runs, hyper = _load_batch_learners(g, path, spec)
-            base = jax.random.PRNGKey(seed)
-            ekeys = np.stack([np.asarray(jax.random.fold_in(base, c * spec.seeds + s))
-                              for c, s in runs])  # fmt: skip
-            out = jax.device_get(jax.jit(jax.vmap(tr.evaluate))(state, hyper, ekeys))
-            for i, (c, _) in enumerate(runs):
+        files = final_learners(run_dir, g.index)
+        batches += [(g, p) for p in sorted(set(files.values()))]
+        total += len(files)
+    per_config: dict[int, list[dict[str, float]]] = {}
+    done, t0, programs = 0, time.perf_counter(), {}
+    for g, path in batches:
+        state, runs, hyper = _load_batch_learners(g, path, spec)
+        base = jax.random.PRNGKey(seed)
+        ekeys = np.stack([np.asarray(jax.random.fold_in(base, c * spec.seeds + s))
+                          for c, s in runs])  # fmt: skip
+        if g.index not in programs:
+            fn = jax.vmap(g.trainer.evaluate)
+            one = jax.tree.map(lambda x: x[:1], (state, hyper, ekeys))
+            programs[g.index] = (jax.jit(fn), safe_runs_per_call(fn, *one) or len(runs))
+        fn, size = programs[g.index]
+        for lo in range(0, len(runs), size):
+            idx = np.minimum(np.arange(lo, lo + size), len(runs) - 1)  # pad with the last run
+            part = jax.tree.map(lambda x, i=idx: np.asarray(x)[i], (state, hyper, ekeys))
+            out = jax.device_get(fn(*part))
+            for i, (c, _) in enumerate(runs[lo : lo + size]):
                 row = {k: float(np.mean(v[i])) for k, v in out.items() if np.ndim(v) == 1}
                 per_config.setdefault(c, []).append(row)
+            done += len(runs[lo : lo + size])
+            if progress is not None:
+                progress(f"tested {done}/{total} runs in {time.perf_counter() - t0:.0f} s")
     rows = []
     for c, rs in sorted(per_config.items()):
         row: dict[str, Any] = {"config_id": c}

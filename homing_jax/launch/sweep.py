@@ -156,7 +156,9 @@ def run_sweep(
     t_start = time.perf_counter()
     quiet = quiet or jax.process_index() != 0  # multi-host: process 0 reports for all
     spec = parse_spec(spec)
-    run_dir = results.check_run_dir(Path(out) if out else Path("runs") / spec.name, resume)
+    run_dir = results.check_run_dir(
+        Path(out) if out else results.default_run_dir(spec.name), resume
+    )
     if yes:  # lift the cap on static groups to this spec's count (recorded in spec.toml)
         spec = dataclasses.replace(spec, max_groups=max(spec.max_groups, count_groups(spec)))
     groups, records = plan(spec)
@@ -357,6 +359,7 @@ def _restore(store, g: Group, b: int, template: Any, quiet: bool) -> tuple[Any, 
             print(f"group {g.index} batch {b}: no replay saved at chunk {chunk}; "
                   "it restarts empty and refills before learning resumes")  # fmt: skip
     return core.replace(replay=bulk), metrics
+
 
 __all__ = [
     "Group",

@@ -352,7 +352,9 @@ def measure_turns(task: FacingTask, hyper: FacingHyper | None = None) -> np.ndar
 
 def save_table(path: str, table: PerceptionTable) -> None:
     """Write a table to an ``.npz`` file (host side)."""
-    np.savez(path, **{k: np.asarray(v) for k, v in dataclasses.asdict(table).items()})
+    from homing_jax.io.checkpoint import savez_atomic
+
+    savez_atomic(path, **{k: np.asarray(v) for k, v in dataclasses.asdict(table).items()})
 
 
 def load_table(path: str) -> PerceptionTable:

@@ -17,6 +17,7 @@ import jax
 import numpy as np
 
 from homing_jax import resources
+from homing_jax.io.checkpoint import savez_atomic
 from homing_jax.tasks.facing import (
     CACHE_DIR,
     RETINA5,
@@ -112,5 +113,5 @@ def cached_samples(
         out = collect_samples_table(key, table, hyper, n)
     out = jax.tree.map(np.asarray, out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, **{f.name: getattr(out, f.name) for f in dataclasses.fields(Transition)})
+    savez_atomic(path, **{f.name: getattr(out, f.name) for f in dataclasses.fields(Transition)})
     return out
