@@ -95,8 +95,8 @@ class BanditTrainer:
 
 def _spec(args, overrides: dict) -> dict:
     preset = presets.get_preset(args.preset)
-    trainer, _ = preset.build(**presets.split_overrides(overrides, preset, preset.build()[0])[0])
-    leaves = presets.hyper_leaves(trainer.default_hyper())
+    trainer, _ = preset.build(**overrides.split_overrides(overrides, preset, preset.build()[0])[0])
+    leaves = overrides.hyper_leaves(trainer.default_hyper())
     key = args.axis or next((k for k in leaves if "lr" in k.split(".")[-1]), next(iter(leaves)))
     base = float(np.asarray(leaves[key]).mean()) or 1.0
     values = [float(v) for v in base * np.geomspace(0.5, 2.0, args.configs)]

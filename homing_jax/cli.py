@@ -161,8 +161,8 @@ def _cmd_show(args) -> int:
     from homing_jax.launch.describe import describe_preset, format_rows
 
     rows = describe_preset(args.preset)
-    print(f"preset {args.preset}: static keys recompile, traced keys vary in one program")
-    print(format_rows(rows))
+    print(f"preset {args.preset}: the values it runs with (key=value to override)")
+    print(format_rows(rows, long=args.long))
     return 0
 
 
@@ -244,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("show", help="a preset's static and traced keys: default, type, help")
     s.add_argument("preset", help="preset name (see: homing-jax list)")
+    s.add_argument("--long", action="store_true", help="the whole help of every key")
     s.set_defaults(fn=_cmd_show)
 
     s = sub.add_parser("train", help="train a preset (key=value overrides) over seeds")

@@ -20,6 +20,8 @@ import inspect
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
+from homing_jax.contract import check_learner, check_task
+
 
 class Registry:
     """A registry of named objects (see the module docstring).
@@ -130,11 +132,25 @@ def register_learner(name: str, build: Callable | None = None, *, replace: bool 
 
 
 def make_task(name: str, scene: str | None = None, **static: Any) -> Any:
-    """Build the task ``name`` (its default scene when ``scene`` is None)."""
+    """Build the task ``name`` (its default scene when ``scene`` is None), checked against the
+    task contract (``homing_jax/contract.py``).
+
+    Raises:
+        KeyError: unknown name. ContractError: the built task lacks a member it needs.
+    """
     factory = TASKS.get(name)
-    return factory(**static) if scene is None else factory(scene, **static)
+    task = factory(**static) if scene is None else factory(scene, **static)
+    check_task(task)
+    return task
 
 
 def make_learner(name: str, obs_spec: Any, num_actions: int, **static: Any) -> Any:
-    """Build the learner ``name`` for an observation spec and an action count."""
-    return LEARNERS.get(name)(obs_spec, num_actions, **static)
+    """Build the learner ``name`` for an observation spec and an action count, checked against
+    the learner contract (``homing_jax/contract.py``).
+
+    Raises:
+        KeyError: unknown name. ContractError: the built learner lacks a member it needs.
+    """
+    learner = LEARNERS.get(name)(obs_spec, num_actions, **static)
+    check_learner(learner)
+    return learner

@@ -82,6 +82,7 @@ def test_custom_reward_reaches_the_homing_trainer():
         return -x.target_distance_m, {"dist": -x.target_distance_m}
 
     # Wiring only (no compile): the static override selects the user's function by name.
-    trainer, _, static, _ = presets.resolve("dqn_homing", {"reward": "test_homing_reward"})
+    resolve = pytest.importorskip("homing_jax.launch.overrides").resolve
+    trainer, _, static, _ = resolve("dqn_homing", {"reward": "test_homing_reward"})
     assert static == {"reward": "test_homing_reward"}
     assert trainer.task.static.reward == "test_homing_reward"

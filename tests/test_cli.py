@@ -276,14 +276,27 @@ def test_eval_of_a_folder_without_a_run(tmp_path, capsys):
 # --------------------------------------------------------------------------- show, overrides
 
 
-def test_show_lists_static_and_traced_keys(capsys):
+def test_show_lists_static_and_traced_keys(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "100")
     assert main(["show", "toy"]) == 0
-    lines = capsys.readouterr().out.splitlines()
-    rows = {ln.split()[0]: ln.split() for ln in lines[2:]}
-    assert rows["n_arms"][:4] == ["n_arms", "static", "int", "3"]
-    assert rows["sleep_s"][:4] == ["sleep_s", "static", "float", "0.0"]
-    assert rows["lr"][:4] == ["lr", "traced", "float32", "0.2"]
+    text = capsys.readouterr().out
+    static, traced = text.split("traced keys")
+    assert static.index("static keys") < static.index("n_arms")  # grouped: static first
+    rows = {ln.split()[0]: ln.split() for ln in text.splitlines() if ln and ln[0] != " "}
+    assert rows["n_arms"][:3] == ["n_arms", "int", "3"]  # one line per key: its value
+    assert rows["sleep_s"][:3] == ["sleep_s", "float", "0.0"]
+    assert rows["lr"][:3] == ["lr", "float32", "0.2"] and "lr " in traced
     assert set(rows) >= {"n_chunks", "iterations_per_chunk", "reward", "eps"}
+    assert all(len(ln) <= 100 for ln in text.splitlines())  # help cut to the width
+
+
+def test_show_gives_the_values_a_preset_runs_with(capsys):
+    # dqn_room8_table1 sets obs, network and max_steps through **kwargs: their real values
+    assert main(["show", "dqn_room8_table1"]) == 0
+    rows = {ln.split()[0]: ln.split() for ln in capsys.readouterr().out.splitlines() if ln}
+    assert rows["obs"][2] == "'camera_lidar'" and rows["network"][2] == "'nature_cnn'"
+    assert rows["max_steps"][2] == "60" and rows["stack"][2] == "4"
+    assert "[inert:" in " ".join(rows["learner.lr"])  # adaptive_lr: refused as an override
 
 
 def test_show_reads_help_from_attributes():

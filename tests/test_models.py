@@ -7,7 +7,7 @@ import jax
 import pytest
 
 from homing_jax.engine.loop import as_arrays
-from homing_jax.launch import presets
+from homing_jax.launch import overrides
 
 MODEL = Path(__file__).resolve().parent.parent / "train" / "models"
 
@@ -15,13 +15,13 @@ MODEL = Path(__file__).resolve().parent.parent / "train" / "models"
 def test_partitions_pose_model_reaches_90_percent():
     # the final test of the GPU run that trained it (same key, 100 episodes of 100 moves): it
     # measured 0.97 there, and the same test on CPU gives 0.97 too
-    overrides = {
+    ov = {
         "scene": "room10_partitions", "obs": "lidar_pose", "network": "mlp", "stack": 1,
         "n_envs": 1, "replay_size": 1000, "network_kwargs": {"hidden_sizes": [256, 256]},
         "init_params_path": str(MODEL / "partitions_lidar_pose_mlp256.msgpack"),
         "eval_episodes": 100,
     }  # fmt: skip
-    trainer, hyper, _, _ = presets.resolve("dqn_fast", overrides)
+    trainer, hyper, _, _ = overrides.resolve("dqn_fast", ov)
     assert trainer.task.static.max_steps == 100
     hyper = as_arrays(hyper)
     learner = jax.jit(trainer.init_learner)(jax.random.PRNGKey(0), hyper)  # the loaded model

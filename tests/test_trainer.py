@@ -23,7 +23,7 @@ from sensor_helpers import jit_quick
 import homing_jax as hj
 from homing_jax.engine.loop import as_arrays
 from homing_jax.engine.trainer import TrainStatic, make_trainer
-from homing_jax.launch import presets, sweep
+from homing_jax.launch import overrides, presets, sweep
 from homing_jax.launch.runs import learner_of_run
 from homing_jax.learners import exploration as ex
 from homing_jax.registry import (
@@ -107,6 +107,8 @@ class Corridor:
     truncated after ``max_steps`` moves, reset in the same call (``same_step``)."""
 
     num_actions = 2
+    capabilities = frozenset({"evaluate"})  # the task contract: its own test protocol
+    success_metric = "success"
 
     def __init__(self, static: CorridorStatic = CorridorStatic()):
         self.static = static
@@ -302,7 +304,7 @@ def test_eval_of_a_facing_sweep(tmp_path):
     assert rows[0]["success"] == pytest.approx(np.mean(per_seed))
     # and it is trainer.evaluate recomputed on the saved learner, with any key
     tr, state, (c, s) = learner_of_run(tmp_path / "f", config=0, seed=1)
-    hyper = as_arrays(presets.resolve("facing", FACING_SPEC["overrides"])[1])
+    hyper = as_arrays(overrides.resolve("facing", FACING_SPEC["overrides"])[1])
     again = jit_quick(tr.evaluate)(state, hyper, jax.random.PRNGKey(123))
     assert (c, s) == (0, 1) and float(again["success"]) == per_seed[1]
 
@@ -311,7 +313,7 @@ def test_eval_of_a_dqn_sweep(tmp_path):
     res = sweep.run_sweep(DQN_SPEC, tmp_path / "d", quiet=True)
     assert res.complete and res.metrics[0]["eval/success"].shape == (2, 4)
     rows = hj.evaluate(tmp_path / "d")
-    trainer, hyper, _, _ = presets.resolve("dqn_facing", DQN_SPEC["overrides"])
+    trainer, hyper, _, _ = overrides.resolve("dqn_facing", DQN_SPEC["overrides"])
     hyper = as_arrays(hyper)
     evaluate = jit_quick(trainer.evaluate)
     for s, row in enumerate(rows[0]["per_seed"]):

@@ -46,6 +46,22 @@ class Trainer(Protocol):
     def learner_state(self, carry: Any) -> Any:
         """The part of ``carry`` worth keeping as a model checkpoint."""
 
+    # optional: ``inert_hyper(hyper) -> {dotted key: reason}``, the hyper keys this program
+    # never reads (the launcher refuses overrides of them; engine/inert.py)
+
+
+def _key_name(k: Any) -> str:
+    for attr in ("name", "key", "idx"):
+        if hasattr(k, attr):
+            return str(getattr(k, attr))
+    return str(k)
+
+
+def hyper_leaves(hyper: Any) -> dict[str, Any]:
+    """Dotted key -> leaf of a hyper pytree (``{"learner.lr": 0.001, ...}``)."""
+    flat, _ = jax.tree_util.tree_flatten_with_path(hyper)
+    return {".".join(_key_name(k) for k in path): leaf for path, leaf in flat}
+
 
 def as_arrays(tree: Any, on_host: bool = False) -> Any:
     """Turn every leaf of a hyper pytree into a float32/int32 array (needed before vmap).

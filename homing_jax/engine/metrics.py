@@ -31,17 +31,21 @@ _TOTALS = ("env_steps", "episodes", "successes", "updates")
 _EPISODE = ("success", "collision", "timeout", "return", "length")
 
 
-def _metric(ts, name: str) -> Array:
-    return ts.metrics.get(name, jnp.zeros_like(ts.reward))
+def _metric(ts, name: str | None) -> Array:
+    # a metric the task reports, else zeros (``name`` None: the task declares no such metric)
+    return ts.metrics.get(name, jnp.zeros_like(ts.reward)) if name else jnp.zeros_like(ts.reward)
 
 
-def schedule_step(st: ex.ExplorationStatic, hyper: ex.ExplorationHyper, carry, ts) -> tuple:
+def schedule_step(
+    st: ex.ExplorationStatic, hyper: ex.ExplorationHyper, carry, ts,
+    success_metric: str | None = "success",
+) -> tuple:
     """Advance the global episodic epsilon schedule and each robot's per-action decay.
 
-    Reset calls (no action taken) leave a robot's schedule state unchanged. Returns
-    ``(explore, counted)``.
+    ``success_metric`` is the task's declared success metric (None: no successes). Reset calls
+    (no action taken) leave a robot's schedule state unchanged. Returns ``(explore, counted)``.
     """
-    success = _metric(ts, "success") > 0
+    success = _metric(ts, success_metric) > 0
     collided = _metric(ts, "collision") > 0
     done = ts.terminated | ts.truncated
     counted_now = done & success if st.count_only_successes else done
@@ -60,14 +64,16 @@ def schedule_step(st: ex.ExplorationStatic, hyper: ex.ExplorationHyper, carry, t
     return jax.tree.map(lambda a, b: jnp.where(moved, a, b), explore, kept), counted
 
 
-def step_metrics(ts, done, moved, eps_mean, lm: dict[str, Array]) -> dict[str, Array]:
+def step_metrics(
+    ts, done, moved, eps_mean, lm: dict[str, Array], success_metric: str | None = "success"
+) -> dict[str, Array]:
     """Per-move sums over robots (and the update metrics) that ``chunk_metrics`` reduces."""
     n_moves = jnp.maximum(jnp.sum(moved), 1)
     applied = lm.pop("_applied")
     n_applied = jnp.sum(applied)
     out = {
         "done": jnp.sum(done),
-        "success": jnp.sum(_metric(ts, "success") * done),
+        "success": jnp.sum(_metric(ts, success_metric) * done),
         "collision": jnp.sum(_metric(ts, "collision") * ts.terminated),
         "timeout": jnp.sum(ts.truncated),
         "return": jnp.sum(_metric(ts, "episode_return")),
@@ -106,7 +112,8 @@ def chunk_metrics(static: Any, carry, sm: dict[str, Array]) -> dict[str, Array]:
     n_applied = jnp.maximum(jnp.sum(sm["applied"]), 1.0)
     out.update({k[2:]: jnp.sum(v) / n_applied for k, v in sm.items() if k.startswith("u/")})
     out["train/reward"] = jnp.sum(sm["reward_sum"]) / jnp.maximum(jnp.sum(sm["moves"]), 1.0)
-    out["lr"] = carry.lr
+    if carry.lr is not None:  # a learner with no learning rate reports none
+        out["lr"] = carry.lr
     if "done" not in sm:  # fixed data set: no episodes
         return out
     eps_done = jnp.sum(sm["done"])

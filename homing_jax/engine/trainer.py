@@ -15,17 +15,16 @@ hyper)`` re-judges each drawn transition's reward by its current hyper-parameter
     act (epsilon from the exploration schedule, or the learner's own) -> vmapped task.step
     -> replay add / fresh transitions -> frame stacks -> schedule -> learner updates
 
-The parts are composed, not copied: frame stacking (``stack``) and the replay ring
-(``learners/replay.py``) for learners whose ``update_mode`` is ``"replay"``; the report's
-epsilon strategies and adaptive learning rate (``learners/exploration.py``) when
-``exploration`` is set; per-robot procedural layouts when ``layouts`` is set (the task must
-offer ``layout_models``; ``renew_layouts`` with ``resample_layouts``). An online learner
+The task and learner are checked against the contract (``homing_jax/contract.py``) here; the
+trainer uses only their declared capabilities and names. The parts are composed, not copied:
+frame stacking and the replay ring for ``update_mode = "replay"``; the report's epsilon
+strategies and adaptive learning rate when ``exploration`` is set; per-robot procedural
+layouts (task capability ``layouts``) when ``layouts`` is set. An online learner
 (``update_mode = "online"``) is updated on every robot's fresh transition, in robot order; reset
 calls of a ``next_step`` autoreset (no transition) are skipped. Evaluation is the task's:
 ``task.evaluate(key, policy, hyper, model)`` (or an ``evaluator`` passed in) runs the greedy
 :class:`~homing_jax.types.EvalPolicy` the trainer builds from the learner and its frame stack;
 with ``eval_in_chunk`` every chunk ends with one evaluation, logged as ``eval/<name>``.
-
 Metrics leave a chunk with a leading axis of length 1 (see :mod:`homing_jax.engine.metrics`).
 """
 
@@ -36,8 +35,10 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from homing_jax.contract import ContractError, check_evaluator, check_learner, check_task
 from homing_jax.engine import metrics as tm
 from homing_jax.engine.datasets import sorted_dataset
+from homing_jax.engine.inert import inert_hyper
 from homing_jax.engine.trainer_types import (
     DataHyper,
     TrainCarry,
@@ -46,6 +47,7 @@ from homing_jax.engine.trainer_types import (
     replay_static_for,
     stacked_obs_spec,
 )
+from homing_jax.engine.updates import scalars, scan_updates
 from homing_jax.learners import exploration as ex
 from homing_jax.learners import replay as rp
 from homing_jax.learners.base import UPDATE_MODES
@@ -59,15 +61,13 @@ class Trainer:
     """A task and a learner bound into one chunked program (see the module docstring).
 
     Args:
-        task: follows the env protocol; also ``default_hyper()`` and, for ``evaluate``,
-            ``evaluate(key, policy, hyper, model)`` unless ``evaluator`` is given.
-        learner: follows the learner protocol, built for ``stacked_obs_spec(task, stack)``.
+        task, learner: follow the contract (``homing_jax/contract.py``); the learner is built
+            for ``stacked_obs_spec(task, stack)``.
         static: the program's static config.
         dataset: the fixed transition set (``data="dataset"``), leading axis ``[N]``, or a
             list of such sets of equal size (the traced ``hyper.data.index`` picks one, so a
             sweep over independently collected sets needs one compile).
-        evaluator: an object with ``evaluate(key, policy, hyper, model)`` (and optionally
-            ``default_hyper()``) used instead of the task's.
+        evaluator: a protocol used instead of the task's (``contract.check_evaluator``).
         init_params: bytes of learner params to start from (``learner.load_params``).
         name: run name (default ``static.name``).
         primary_metric: the metric sweep summaries rank by.
@@ -78,6 +78,8 @@ class Trainer:
         evaluator: Any = None, init_params: bytes | None = None, name: str | None = None,
         primary_metric: str = "success_rate",
     ):  # fmt: skip
+        self.task_contract = check_task(task)
+        self.learner_contract = lc = check_learner(learner)
         if learner.update_mode not in UPDATE_MODES:
             raise ValueError(f"learner update_mode must be one of {UPDATE_MODES}")
         if learner.num_actions != task.num_actions:
@@ -86,21 +88,30 @@ class Trainer:
             )
         if static.data == "dataset" and dataset is None:
             raise ValueError("data='dataset' needs a dataset of transitions")
-        if init_params is not None and not hasattr(learner, "load_params"):
+        if init_params is not None and "load_params" not in lc.capabilities:
             raise ValueError(f"{type(learner).__name__} cannot load params (no load_params)")
+        if static.adaptive_lr and lc.names.lr is None:
+            raise ValueError(f"adaptive_lr needs a learning rate; {type(learner).__name__} "
+                             "declares none (hyper_names.lr is None)")  # fmt: skip
+        if learner.update_mode == "replay" and lc.names.gamma is None:
+            raise ValueError(f"replay learner {type(learner).__name__} declares no discount "
+                             "(hyper_names.gamma), which replay returns need")  # fmt: skip
         self.task, self.learner, self.static = task, learner, static
-        self._evaluator = evaluator
+        self._evaluator = None if evaluator is None else check_evaluator(evaluator)
         self.name = name or static.name
         self.primary_metric = primary_metric
+        self._success = self.task_contract.success_metric  # the declared success metric
+        lr_name = lc.names.lr
+        self._lr = None if lr_name is None else (lambda h: getattr(h, lr_name))
         self.n_chunks = static.n_chunks
         self.iterations_per_chunk = static.steps_per_chunk
         self._init_params = init_params
         self.replay_static = None
         if learner.update_mode == "replay" and static.data == "env":
-            self.replay_static = replay_static_for(task, static)
+            self.replay_static = replay_static_for(task, static, self.task_contract)
         self.dataset = None if dataset is None else sorted_dataset(dataset, task.num_actions)
         self.n_datasets = 0 if dataset is None else int(self.dataset.counts.shape[0])
-        self.model = getattr(task, "scene", None) and task.scene.mjx_model
+        self.model = task.scene.mjx_model if "scene" in self.task_contract.capabilities else None
         if static.layouts is not None:
             self.model = task.layout_base_model(static.layouts)
 
@@ -108,16 +119,20 @@ class Trainer:
 
     def default_hyper(self) -> TrainHyper:
         """Defaults of every part (the learner's, the schedule's, the task's, the evaluator's)."""
-        # only an evaluator given (or the task itself) can have traced parameters: building
-        # the task's own one here would precompute its test geometry at every plan
-        ev = getattr(self._evaluator or self.task, "eval_hyper", None)
+        # only an evaluator given can have traced parameters: building the task's own one
+        # here would precompute its test geometry at every plan
+        ev = self._evaluator
         return TrainHyper(
             learner=self.learner.default_hyper(),
             exploration=None if self.static.exploration is None else ex.ExplorationHyper(),
             task=self.task.default_hyper(),
-            eval=ev() if callable(ev) else None,
+            eval=ev.obj.eval_hyper() if ev is not None and ev.eval_hyper else None,
             data=DataHyper() if self.dataset is not None else None,
         )
+
+    def inert_hyper(self, hyper: TrainHyper | None = None) -> dict[str, str]:
+        """Dotted hyper keys this trainer never reads -> why (``engine/inert.py``)."""
+        return inert_hyper(self, hyper)
 
     def learner_state(self, carry: TrainCarry) -> Any:
         """The learner state of ``carry`` (what model checkpoints keep)."""
@@ -139,7 +154,7 @@ class Trainer:
             learner=self.init_learner(k_net, hyper),
             iteration=jnp.int32(0),
             totals=jnp.zeros((4,), jnp.float32),
-            lr=jnp.asarray(getattr(hyper.learner, "lr", 0.0), jnp.float32),
+            lr=None if self._lr is None else jnp.asarray(self._lr(hyper.learner), jnp.float32),
         )
         if st.data == "dataset":
             return carry
@@ -187,20 +202,24 @@ class Trainer:
     @property
     def evaluator(self) -> Any:
         """The evaluation protocol: the one passed in, ``task.evaluator(eval_episodes)``
-        (built on first use: it may precompute on the host; it has no traced parameters of its
-        own), or the task itself."""
+        (capability ``evaluator``; built on first use: it may precompute on the host; it has no
+        traced parameters of its own), or the task itself (capability ``evaluate``)."""
         if self._evaluator is None:
-            make = getattr(self.task, "evaluator", None)
-            self._evaluator = make(self.static.eval_episodes) if callable(make) else self.task
-        return self._evaluator
+            caps = self.task_contract.capabilities
+            if "evaluator" in caps:
+                self._evaluator = check_evaluator(self.task.evaluator(self.static.eval_episodes))
+            elif "evaluate" in caps:
+                self._evaluator = check_evaluator(self.task)
+            else:
+                raise ContractError(f"task {type(self.task).__name__} declares neither "
+                                    "'evaluator' nor 'evaluate' and no evaluator was given")
+        return self._evaluator.obj
 
     def evaluate(self, learner_state: Any, hyper: TrainHyper, key: Array) -> dict[str, Array]:
         """Greedy test of ``learner_state`` by the task's protocol (jittable, vmappable).
 
         The one evaluation signature of every trainer: learner state, hyper, key.
         """
-        if not hasattr(self.evaluator, "evaluate"):
-            raise TypeError(f"{type(self.evaluator).__name__} offers no evaluate()")
         policy = self.policy(learner_state, hyper)
         if hyper.eval is None:
             return self.evaluator.evaluate(key, policy, hyper.task, self.model)
@@ -234,12 +253,14 @@ class Trainer:
         obs = self._stack_push(carry.obs, ts.obs, ts.first)
         explore, counted = carry.explore, carry.counted
         if st.exploration is not None:
-            explore, counted = tm.schedule_step(st.exploration, hyper.exploration, carry, ts)
+            explore, counted = tm.schedule_step(
+                st.exploration, hyper.exploration, carry, ts, self._success
+            )
         lhyper = hyper.learner
         lr = carry.lr
         if st.adaptive_lr:
             lr = ex.exploration_learning_rate(hyper.exploration, explore).astype(jnp.float32)
-            lhyper = lhyper.replace(lr=lr)
+            lhyper = lhyper.replace(**{self.learner_contract.names.lr: lr})
         replay = carry.replay
         if self.replay_static is not None:
             replay = rp.replay_add(
@@ -255,7 +276,7 @@ class Trainer:
             active = self._budget_left(carry)
             learner, lm = self._learn_online(carry.learner, tr, moved & active, lhyper, k_learn)
         n_up = jnp.sum(lm["_applied"])
-        succ = ts.metrics.get("success", jnp.zeros_like(ts.reward)) * done
+        succ = tm._metric(ts, self._success) * done
         totals = carry.totals + jnp.stack(
             [jnp.float32(st.n_envs), jnp.sum(done), jnp.sum(succ), n_up]
         )
@@ -265,7 +286,7 @@ class Trainer:
             replay=replay, layout=layout,
         )  # fmt: skip
         eps_mean = None if eps is None else jnp.mean(eps)
-        return new, tm.step_metrics(ts, done, moved, eps_mean, lm)
+        return new, tm.step_metrics(ts, done, moved, eps_mean, lm, self._success)
 
     def _budget_left(self, carry: TrainCarry) -> Array:
         st = self.static
@@ -286,14 +307,15 @@ class Trainer:
 
         def one(ls, k):
             k_sample, k_update = jax.random.split(k)
-            batch = rp.replay_sample(self.replay_static, replay, k_sample, hyper.gamma)
+            gamma = getattr(hyper, self.learner_contract.names.gamma)  # the declared discount
+            batch = rp.replay_sample(self.replay_static, replay, k_sample, gamma)
             if squeeze:  # the ring stores a one-frame stack; the learner reads raw obs
                 batch = batch.replace(obs=batch.obs[..., 0], next_obs=batch.next_obs[..., 0])
             new, m = self.learner.update(k_update, ls, batch, hyper)
             new = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, ls)
-            return new, {**_scalars(m), "_applied": active.astype(jnp.float32)}
+            return new, {**scalars(m), "_applied": active.astype(jnp.float32)}
 
-        return _scan_updates(one, learner, key, n)
+        return scan_updates(one, learner, key, n)
 
     def _learn_online(self, learner, tr: Transition, valid, hyper, key):
         """One update per robot's fresh transition, in robot order, skipping non-transitions."""
@@ -303,21 +325,21 @@ class Trainer:
             k, t, ok = xs
             new, m = self.learner.update(k, ls, t, hyper)
             new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, ls)
-            return new, {**_scalars(m), "_applied": ok.astype(jnp.float32)}
+            return new, {**scalars(m), "_applied": ok.astype(jnp.float32)}
 
         def sweep_robots(ls, k):
             keys = jax.random.split(k, self.static.n_envs)
             return jax.lax.scan(one, ls, (keys, tr, valid))
 
-        learner, m = _scan_updates(sweep_robots, learner, key, n_up)
+        learner, m = scan_updates(sweep_robots, learner, key, n_up)
         return learner, jax.tree.map(lambda x: x.reshape(-1), m)
 
     def _dataset_iteration(self, carry: TrainCarry, hyper: TrainHyper):
         st = self.static
         key, k_draw = jax.random.split(carry.key)
-        mask_fn = getattr(self.learner, "action_mask", None)
-        relabel = getattr(self.task, "relabel", None)
-        allowed = None if mask_fn is None else mask_fn(carry.learner)
+        lcaps, tcaps = self.learner_contract.capabilities, self.task_contract.capabilities
+        allowed = self.learner.action_mask(carry.learner) if "action_mask" in lcaps else None
+        relabel = self.task.relabel if "relabel" in tcaps else None
         replay_mode = self.learner.update_mode == "replay"
         per_update = st.batch_size if replay_mode else st.n_envs
 
@@ -325,22 +347,22 @@ class Trainer:
             k_d, k_u = jax.random.split(k)
             index = 0 if hyper.data is None else jnp.clip(hyper.data.index, 0, self.n_datasets - 1)
             batch = self.dataset.draw(k_d, per_update, None if replay_mode else allowed, index)
-            if callable(relabel):  # the task judges recorded transitions by its current hyper
+            if relabel is not None:  # the task judges recorded transitions by its current hyper
                 batch = relabel(batch, hyper.task)
             if replay_mode:
                 new, m = self.learner.update(k_u, ls, batch, hyper.learner)
-                return new, {**_scalars(m), "_applied": jnp.float32(1.0), "_r": batch.reward}
+                return new, {**scalars(m), "_applied": jnp.float32(1.0), "_r": batch.reward}
 
             def each(s, xs):
                 kk, t = xs
                 s2, m2 = self.learner.update(kk, s, t, hyper.learner)
-                return s2, _scalars(m2)
+                return s2, scalars(m2)
 
             new, m = jax.lax.scan(each, ls, (jax.random.split(k_u, per_update), batch))
             m = jax.tree.map(jnp.mean, m)
             return new, {**m, "_applied": jnp.float32(per_update), "_r": batch.reward}
 
-        learner, lm = _scan_updates(one, carry.learner, k_draw, st.updates_per_step)
+        learner, lm = scan_updates(one, carry.learner, k_draw, st.updates_per_step)
         reward = lm.pop("_r")
         totals = carry.totals.at[3].add(jnp.sum(lm["_applied"]))
         new = carry.replace(key=key, learner=learner, iteration=carry.iteration + 1,
@@ -367,20 +389,6 @@ class Trainer:
             ev = self.evaluate(carry.learner, hyper, k_eval)
             out.update({f"eval/{k}": v for k, v in ev.items() if jnp.ndim(v) == 0})
         return carry, {k: jnp.asarray(v, jnp.float32)[None] for k, v in out.items()}
-
-
-def _scalars(m: dict) -> dict[str, Array]:
-    """The learner's scalar metrics as float32 (its own ``lr`` is the carry's)."""
-    return {k: jnp.asarray(v, jnp.float32) for k, v in m.items() if jnp.ndim(v) == 0 and k != "lr"}
-
-
-def _scan_updates(one, learner, key, n: int):
-    """``n`` applications of ``one`` (a scan body); with ``n == 0`` zero-length metrics of the
-    same names, found by tracing one abstract update."""
-    if n == 0:
-        _, shapes = jax.eval_shape(one, learner, key)
-        return learner, jax.tree.map(lambda s: jnp.zeros((0, *s.shape), s.dtype), shapes)
-    return jax.lax.scan(one, learner, jax.random.split(key, n))
 
 
 def make_trainer(task, learner, static: TrainStatic, **kwargs: Any) -> Trainer:

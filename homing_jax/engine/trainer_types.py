@@ -149,14 +149,14 @@ def stacked_obs_spec(task, stack: int) -> ObsSpec:
     return ObsSpec(shape=(*tuple(spec.shape), stack), dtype=spec.dtype)
 
 
-def replay_static_for(task, st: TrainStatic) -> rp.ReplayStatic:
-    """The replay ring of ``task``'s frames under ``st`` (capacity split over the robots)."""
+def replay_static_for(task, st: TrainStatic, contract: Any) -> rp.ReplayStatic:
+    """The replay ring of ``task``'s frames under ``st`` (capacity split over the robots);
+    ``contract`` is the task's checked :class:`~homing_jax.contract.TaskContract`."""
     spec = task.obs_spec
     stack = max(st.stack, 1)
     cap = max(st.replay_size // st.n_envs, stack + st.n_step + 1)
-    task_static = getattr(task, "static", None)
-    same_step = getattr(task_static, "autoreset", "next_step") == "same_step"
-    max_steps = getattr(task_static, "max_steps", 1)
+    same_step = contract.autoreset == "same_step"
+    max_steps = contract.max_steps
     # next_step: a truncated move's last frame is the next (autoreset) slot's frame
     return rp.ReplayStatic(
         capacity=cap, n_streams=st.n_envs, frame_shape=tuple(spec.shape),

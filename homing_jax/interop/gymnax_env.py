@@ -219,6 +219,8 @@ class GymnaxTask:
             None: no ``success`` metric.
     """
 
+    capabilities = frozenset({"evaluate"})  # the task contract (homing_jax/contract.py)
+
     def __init__(self, env: Any, params: Any = None, solved_return: float | None = None):
         self.env = env
         self.params = env.default_params if params is None else params
@@ -228,6 +230,7 @@ class GymnaxTask:
         self.obs_spec = ObsSpec(shape=tuple(obs_space.shape), dtype=jnp.float32)
         self.static = GymnaxTaskStatic(max_steps=int(self.params.max_steps_in_episode))
         self.solved_return = solved_return
+        self.success_metric = None if solved_return is None else "success"
 
     def default_hyper(self) -> Any:
         """The env's ``EnvParams``."""

@@ -15,7 +15,8 @@ from typing import Any
 import jax
 import numpy as np
 
-from homing_jax.launch import presets
+from homing_jax.engine.loop import hyper_leaves
+from homing_jax.launch import overrides, presets
 
 _SECTION = re.compile(r"^(Attributes|Args|Arguments):\s*$")
 _ENTRY = re.compile(r"^([\w\s,/*]+?)(?:\s*\([^)]*\))?:\s*(.*)$")
@@ -71,23 +72,33 @@ def _short(value: Any) -> str:
     if hasattr(value, "dtype") and hasattr(value, "shape"):
         value = np.asarray(value).tolist()
     text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
+    return text if len(text) <= 28 else text[:25] + "..."
+
+
+def _fields(obj: Any) -> set[str]:
+    return {f.name for f in dataclasses.fields(obj)} if dataclasses.is_dataclass(obj) else set()
 
 
 def _static_rows(preset: presets.Preset, trainer: Any) -> list[dict[str, str]]:
-    keys, _ = presets.static_keys(preset, trainer)
+    keys, _ = overrides.static_keys(preset, trainer)
+    # the value the preset runs with: the built flat config's field (DQN homing), the preset's
+    # keyword default, the builder's declared default (facing), the trainer's static field
+    config = getattr(trainer, "config", None)
     static = getattr(trainer, "static", None)
-    fields = (
-        {f.name for f in dataclasses.fields(static)} if dataclasses.is_dataclass(static) else set()
-    )
+    built_defaults = getattr(trainer, "static_defaults", {})
     params = inspect.signature(preset.fn).parameters
-    helps = {**(docstring_fields(type(static)) if fields else {}), **docstring_fields(preset.fn)}
+    helps = {**docstring_fields(type(static)), **docstring_fields(type(config)),
+             **docstring_fields(getattr(trainer, "builder", None)), **docstring_fields(preset.fn)}
     rows = []
     for key in sorted(keys):
         p = params.get(key)
-        if p is not None and p.default is not inspect.Parameter.empty:
+        if key in _fields(config):
+            default = getattr(config, key)
+        elif p is not None and p.default is not inspect.Parameter.empty:
             default = p.default
-        elif key in fields:
+        elif key in built_defaults:
+            default = built_defaults[key]
+        elif key in _fields(static):
             default = getattr(static, key)
         else:
             default = None
@@ -96,14 +107,16 @@ def _static_rows(preset: presets.Preset, trainer: Any) -> list[dict[str, str]]:
     return rows
 
 
-def _hyper_rows(hyper: Any) -> list[dict[str, str]]:
+def _hyper_rows(hyper: Any, inert: dict[str, str]) -> list[dict[str, str]]:
     rows = []
-    for key, leaf in presets.hyper_leaves(hyper).items():
+    for key, leaf in hyper_leaves(hyper).items():
         *parents, last = key.split(".")
         node = hyper
         for part in parents:  # the object declaring the leaf holds its help
             node = node[part] if isinstance(node, dict) else getattr(node, part, None)
         help_ = docstring_fields(type(node)).get(last, "") if node is not None else ""
+        if key in inert:  # refused as an override: say why first
+            help_ = f"[inert: {inert[key].split(key, 1)[-1].strip()}] {help_}"
         rows.append({"key": key, "kind": "traced", "default": _short(leaf),
                      "type": _traced_type(leaf), "help": help_})  # fmt: skip
     return rows
@@ -119,25 +132,43 @@ def describe_preset(name: str) -> list[dict[str, str]]:
     """
     preset = presets.get_preset(name)
     trainer, preset_hyper = preset.build()
-    hyper = presets.apply_hyper(trainer.default_hyper(), preset_hyper)
-    return _static_rows(preset, trainer) + _hyper_rows(hyper)
+    hyper = overrides.apply_hyper(trainer.default_hyper(), preset_hyper)
+    declared = getattr(trainer, "inert_hyper", None)
+    inert = declared(hyper) if callable(declared) else {}
+    return _static_rows(preset, trainer) + _hyper_rows(hyper, inert)
 
 
-def format_rows(rows: list[dict[str, str]], width: int = 100) -> str:
-    """The rows as aligned text: ``key  kind  type  default  help`` (help wrapped)."""
+def format_rows(rows: list[dict[str, str]], width: int | None = None, long: bool = False) -> str:
+    """The rows as aligned text, grouped static then traced: ``key  type  value  help``, one
+    line per key (help cut to the width); ``long`` wraps the whole help instead."""
+    import shutil
     import textwrap
 
-    cols = ("key", "kind", "type", "default")
+    width = width or max(100, shutil.get_terminal_size((100, 24)).columns)
+
+    cols = ("key", "type", "default")
     w = {c: max([len(c), *(len(r[c]) for r in rows)]) for c in cols}
-    head = "  ".join(c.ljust(w[c]) for c in cols) + "  help"
     indent = sum(w.values()) + 2 * len(cols)
-    lines = [head, "-" * min(width, len(head) + 20)]
-    for r in rows:
-        left = "  ".join(r[c].ljust(w[c]) for c in cols) + "  "
-        wrapped = textwrap.wrap(r["help"], max(30, width - indent)) or [""]
-        lines.append(left + wrapped[0])
-        lines += [" " * indent + more for more in wrapped[1:]]
-    return "\n".join(lines)
+    head = "  ".join(("value" if c == "default" else c).ljust(w[c]) for c in cols) + "  help"
+    lines = []
+    titles = {"static": "static keys (one compile per distinct value)",
+              "traced": "traced keys (vmapped: any number of values, one compile)"}  # fmt: skip
+    for kind, title in titles.items():
+        group = [r for r in rows if r["kind"] == kind]
+        if not group:
+            continue
+        lines += ["", title, head, "-" * min(width, len(head) + 20)]
+        for r in group:
+            left = "  ".join(r[c].ljust(w[c]) for c in cols) + "  "
+            room = max(30, width - indent)
+            if long:
+                wrapped = textwrap.wrap(r["help"], room) or [""]
+                lines.append(left + wrapped[0])
+                lines += [" " * indent + more for more in wrapped[1:]]
+            else:
+                text = r["help"]
+                lines.append(left + (text if len(text) <= room else text[: room - 3] + "..."))
+    return "\n".join(lines[1:])
 
 
 __all__ = ["describe_preset", "docstring_fields", "format_rows"]

@@ -1,11 +1,21 @@
-"""Overrides checked against a preset before anything is built: types, counts, user code.
+"""Override classification, the one place it happens: static, traced, or refused.
 
-A sweep's configs (:mod:`homing_jax.launch.sweep_spec`) are split into static and traced
-(hyper) overrides by the preset (:func:`~homing_jax.launch.presets.split_overrides`); here a
-static key must keep its default's type (an integral float becomes the int), count keys
-(``n_*``, ``*_every``, ``*_size``, ``*_per_chunk``, ``max_steps``) must be >= 1, and every
-config gets the key of its static group. The user code a spec or ``--import`` names is imported
-here too, its failures reported as :class:`~homing_jax.errors.UserError`.
+Every ``key = value`` of ``train``, ``sweep`` and the Python API is classified here against the
+preset's trainer, before anything compiles:
+
+* a key naming a leaf of ``trainer.default_hyper()`` (dotted through dataclass fields and dict
+  keys, e.g. ``learner.lr``) is *traced*: vmapped in one program (:func:`split_overrides`);
+* a keyword of the preset function (or, for presets taking ``**kwargs``, a declared static key
+  of its trainer) is *static*: one compile per distinct value; it must keep its default's type
+  (an integral float becomes the int) and count keys (``n_*``, ``*_every``, ``*_size``,
+  ``*_per_chunk``, ``max_steps``) must be >= 1 (:func:`check_static`);
+* a traced key the built trainer declares inert (``trainer.inert_hyper(hyper)``, see
+  ``engine/inert.py``: e.g. ``learner.lr`` under ``adaptive_lr``) is *refused*, with the reason
+  naming both keys (:func:`check_acting`); so is anything unknown, listing the known keys.
+
+Values are checked and cast per leaf (:func:`apply_hyper`); the user code a spec or
+``--import`` names is imported here too, its failures reported as
+:class:`~homing_jax.errors.UserError`.
 """
 
 from __future__ import annotations
@@ -13,13 +23,19 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import json
+import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from homing_jax.engine.loop import Trainer
+import jax
+import numpy as np
+
+from homing_jax.engine.loop import Trainer, hyper_leaves
 from homing_jax.errors import UserError, user_code
 from homing_jax.launch import presets
+from homing_jax.launch.presets import Preset, get_preset
 
 # Static keys that count something: an integer >= 1 (0 or less would make an empty run).
 _COUNT_KEY = re.compile(r"(^|\.)n_|_every$|_size$|_per_chunk$|^max_steps$")
@@ -78,7 +94,7 @@ def check_static(
 
     A key whose default is an int must be an integer (an integral float such as TOML's ``2e4``
     becomes the int); count keys (``n_*``, ``*_every``, ``*_size``, ``*_per_chunk``,
-    ``max_steps``) must be >= 1; rate-like keys >= 0 (:func:`presets.check_static_value`).
+    ``max_steps``) must be >= 1; rate-like keys >= 0 (:func:`check_static_value`).
 
     Returns:
         ``static`` with integral floats of int keys made ints.
@@ -88,7 +104,7 @@ def check_static(
     """
     out = dict(static)
     for key, value in static.items():
-        presets.check_static_value(key, value)
+        check_static_value(key, value)
         default = _default_of(key, preset, trainer)
         int_default = isinstance(default, int) and not isinstance(default, bool)
         count = bool(_COUNT_KEY.search(key))
@@ -142,7 +158,7 @@ def classify(
     for cid, overrides in enumerate(configs):
         try:
             applied = {k: v for k, v in overrides.items() if k != "case"}  # a case's label
-            static, hyper_ov = presets.split_overrides(applied, preset, base_trainer)
+            static, hyper_ov = split_overrides(applied, preset, base_trainer)
             static = check_static(static, preset, base_trainer)
         except (KeyError, ValueError) as e:
             msg = e.args[0] if e.args else str(e)
@@ -151,3 +167,222 @@ def classify(
         keys.setdefault(gkey, static)
         items.append((cid, overrides, static, hyper_ov, gkey))
     return items, keys
+
+
+_SELECTORS = ("name", "scene")
+
+
+def settle(
+    overrides: Mapping[str, Any], preset: Preset, static: dict[str, Any], build
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Re-split a config's overrides against the trainer its static keys build (``build(static)
+    -> trainer``) until the split is stable: a preset whose traced keys depend on a static
+    choice (``generic``: ``task.name`` picks the task, hence its hyper) is classified against
+    the trainer it will run, not the preset's default one.
+
+    Raises:
+        KeyError: the split does not settle (a key flips between static and traced).
+    """
+    applied = {k: v for k, v in overrides.items() if k != "case"}
+    # a table's entries are judged against the trainer its selectors (name, scene) build
+    static = {k: {n: v[n] for n in _SELECTORS if n in v} if isinstance(v, dict) else v
+              for k, v in static.items()}  # fmt: skip
+    for _ in range(4):
+        trainer = build(static)
+        new, hyper = split_overrides(applied, preset, trainer)
+        new = check_static(new, preset, trainer)
+        if new == static:
+            return static, hyper
+        static = new
+    raise KeyError(f"overrides {dict(overrides)} split differently on every build: {static}")
+
+
+def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
+    """Known static keys, and whether the preset takes ``**kwargs`` (then any plain name).
+
+    The known keys are the preset's named parameters plus, when it takes ``**kwargs``, the
+    fields of ``trainer.static`` (a dataclass). Other plain names are passed on to a
+    ``**kwargs`` preset, which is the judge: it raises on a bad one, before any compile.
+    """
+    params = inspect.signature(preset.fn).parameters.values()
+    keys = {p.name for p in params if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
+    var_kw = any(p.kind == p.VAR_KEYWORD for p in params)
+    static = getattr(trainer, "config", None) or getattr(trainer, "static", None)
+    if var_kw and getattr(trainer, "static_keys", None):
+        keys |= set(trainer.static_keys)
+    elif var_kw and dataclasses.is_dataclass(static):
+        keys |= {f.name for f in dataclasses.fields(static)}
+    return keys, var_kw
+
+
+def split_overrides(
+    overrides: Mapping[str, Any], preset: Preset, trainer: Trainer
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split dotted overrides into ``(static, hyper)`` for the built ``trainer``.
+
+    Raises:
+        KeyError: a key is neither a hyper leaf nor a static key; lists both.
+    """
+    hyper_known = hyper_leaves(trainer.default_hyper())
+    static_known, open_ended = static_keys(preset, trainer)
+    static, hyper = {}, {}
+    for key, value in overrides.items():
+        head, _, rest = key.partition(".")
+        if key in hyper_known:
+            hyper[key] = value
+        elif key in static_known or (open_ended and "." not in key):
+            static[key] = value
+        elif rest and key not in hyper_known and (head in static_known or open_ended):
+            # a TOML table value of a static key (network_kwargs = {hidden_sizes = [..]}),
+            # flattened by the spec reader: nest it back
+            node = static.setdefault(head, {})
+            if not isinstance(node, dict):
+                raise KeyError(f"override '{key}': '{head}' is set both as a value and a table")
+            *parents, leaf = rest.split(".")
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = value
+        else:
+            raise KeyError(
+                f"unknown override key '{key}' for preset '{preset.name}'; "
+                f"hyper keys: {', '.join(sorted(hyper_known)) or '-'}; "
+                f"static keys: {', '.join(sorted(static_known)) or '-'}"
+            )
+    return static, hyper
+
+
+# ----------------------------------------------------------------------------- values
+
+
+def _must_be_non_negative(key: str) -> bool:
+    # Learning rates and epsilons (exploration, Adam) are never negative. Match whole
+    # "_"-separated tokens so that e.g. "world_size" is not taken for a rate.
+    for part in key.lower().replace("-", "_").split("."):
+        tokens = part.split("_")
+        if "lr" in tokens or any(t.startswith("eps") for t in tokens) or "learning" in tokens:
+            return True
+    return False
+
+
+def check_static_value(key: str, value: Any) -> None:
+    """Generic checks on a static override (rate-like keys must be >= 0)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"override '{key}' must be finite, got {value}")
+    if _must_be_non_negative(key) and value < 0:
+        raise ValueError(f"override '{key}' must be >= 0, got {value}")
+
+
+def coerce_hyper_value(key: str, value: Any, default: Any) -> np.ndarray:
+    """Check a hyper override against its default leaf and cast it to the leaf's dtype.
+
+    Raises:
+        ValueError: not numeric, not finite, wrong shape, fractional for an integer leaf, or
+            negative for a rate-like key; the message names the key.
+    """
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "biuf":
+        raise ValueError(f"override '{key}' must be numeric, got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"override '{key}' must be finite, got {value!r}")
+    if _must_be_non_negative(key) and np.any(arr < 0):
+        raise ValueError(f"override '{key}' must be >= 0, got {value!r}")
+    ref = np.asarray(jax.device_get(default))
+    try:
+        arr = np.broadcast_to(arr, ref.shape)
+    except ValueError:
+        raise ValueError(f"override '{key}' has shape {arr.shape}, expected {ref.shape}") from None
+    if ref.dtype.kind in "iu" and np.any(arr != np.round(arr)):
+        raise ValueError(f"override '{key}' must be an integer, got {value!r}")
+    return arr.astype(ref.dtype)
+
+
+def _set_path(node: Any, parts: list[str], value: Any) -> Any:
+    if not parts:
+        return value
+    head, rest = parts[0], parts[1:]
+    if dataclasses.is_dataclass(node):
+        return dataclasses.replace(node, **{head: _set_path(getattr(node, head), rest, value)})
+    if isinstance(node, Mapping):
+        key = next(k for k in node if str(k) == head)
+        return {**node, key: _set_path(node[key], rest, value)}
+    if isinstance(node, tuple) and hasattr(node, "_replace"):
+        return node._replace(**{head: _set_path(getattr(node, head), rest, value)})
+    if isinstance(node, list | tuple):
+        items = list(node)
+        items[int(head)] = _set_path(items[int(head)], rest, value)
+        return type(node)(items)
+    raise TypeError(f"cannot set '{head}' inside {type(node).__name__}")
+
+
+def apply_hyper(hyper: Any, overrides: Mapping[str, Any]) -> Any:
+    """Return ``hyper`` with dotted ``overrides`` applied (checked and cast per leaf)."""
+    leaves = hyper_leaves(hyper)
+    for key, value in overrides.items():
+        if key not in leaves:
+            known = ", ".join(sorted(leaves))
+            raise KeyError(f"unknown hyper key '{key}'; known: {known}")
+        hyper = _set_path(hyper, key.split("."), coerce_hyper_value(key, value, leaves[key]))
+    return hyper
+
+
+def check_acting(
+    trainer: Trainer, hyper: Any, hyper_overrides: Mapping[str, Any], axes: Any = ()
+) -> None:
+    """Refuse a traced override that ``trainer`` never reads (the inert-key rule).
+
+    Any override the static config makes inert (``trainer.inert_hyper(None)``) is refused; one
+    that the config's other values make inert (``trainer.inert_hyper(hyper)``, e.g. DSOM-Q's
+    ``eps_l`` when ``n_b <= 0``) is refused when it is a swept axis (``axes``: the keys of a
+    spec's grid and random axes), where it would repeat one result under several values; a
+    fixed override or a case's setting of it stays allowed. A trainer without
+    ``inert_hyper`` (a user's own program) declares nothing.
+
+    Raises:
+        UserError: ``override 'learner.lr' does not act: learner.lr is set every move by
+            adaptive_lr=true; set adaptive_lr=false to sweep it``.
+    """
+    declared = getattr(trainer, "inert_hyper", None)
+    if not hyper_overrides or not callable(declared):
+        return
+    by_static = declared(None)
+    by_value = declared(hyper) if set(axes) & set(hyper_overrides) else {}
+    for key in hyper_overrides:
+        if key in by_static:
+            raise UserError(f"override '{key}' does not act: {by_static[key]}")
+        if key in axes and key in by_value:
+            raise UserError(f"swept key '{key}' does not act in this config: {by_value[key]}")
+
+
+def resolve(
+    preset: str | Preset, overrides: Mapping[str, Any] | None = None
+) -> tuple[Trainer, Any, dict[str, Any], dict[str, Any]]:
+    """Build a preset with overrides: ``(trainer, hyper, static_overrides, hyper_overrides)``.
+
+    Everything is checked here, before anything is compiled: unknown keys, value types and
+    signs, inert keys (:func:`check_acting`), then the trainer's own ``validate(hyper)`` hook
+    when it has one.
+    """
+    preset = get_preset(preset) if isinstance(preset, str) else preset
+    overrides = dict(overrides or {})
+    trainer, preset_hyper = preset.build()
+    static, hyper_ov = split_overrides(overrides, preset, trainer)
+    for k, v in static.items():
+        check_static_value(k, v)
+    if static:
+        built = {}
+
+        def build(st):
+            key = json.dumps(st, sort_keys=True, default=str)
+            built[key] = built.get(key) or preset.build(**st)
+            return built[key][0]
+
+        static, hyper_ov = settle(overrides, preset, static, build)
+        trainer, preset_hyper = built[json.dumps(static, sort_keys=True, default=str)]
+    hyper = apply_hyper(apply_hyper(trainer.default_hyper(), preset_hyper), hyper_ov)
+    check_acting(trainer, hyper, hyper_ov)
+    validate = getattr(trainer, "validate", None)
+    if callable(validate):
+        validate(hyper)
+    return trainer, hyper, static, hyper_ov

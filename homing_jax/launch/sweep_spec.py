@@ -34,9 +34,9 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     count = 8
     "learner.tau" = { log_uniform = [1e-3, 1e-1] }
 
-Every key is classified against the preset's trainer (see :mod:`homing_jax.launch.presets`;
-the value checks are in :mod:`homing_jax.launch.overrides`): hyper leaves are traced, static
-keys split configs into *groups* (:func:`plan`), each of which
+Every key is classified against the preset's trainer by :mod:`homing_jax.launch.overrides`:
+hyper leaves are traced, inert ones refused, static keys split configs into *groups*
+(:func:`plan`), each of which
 :mod:`homing_jax.launch.sweep` compiles once. Nothing here compiles: a bad spec or override
 fails before any device work, with a :class:`~homing_jax.errors.UserError` (a ``ValueError``)
 or a ``KeyError`` naming the file, key and what is expected. Static counts (``n_*``,
@@ -58,15 +58,18 @@ from typing import Any
 import numpy as np
 
 from homing_jax import resources
-from homing_jax.engine.loop import Trainer
+from homing_jax.engine.loop import Trainer, hyper_leaves
 from homing_jax.errors import UserError
 from homing_jax.launch import presets
 from homing_jax.launch.overrides import (
+    apply_hyper,
+    check_acting,
     check_static,
     check_trainer,
     classify,
     import_user_code,
     resolve_preset,
+    settle,
 )
 
 _SPEC_KEYS = {
@@ -361,17 +364,23 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
         )
     groups: dict[str, Group] = {}
     records = []
+    axes = {*spec.grid, *spec.random}
+    def build(static):
+        gkey = json.dumps(static, sort_keys=True, default=str)
+        return _cached(_TRAINERS, (preset.fn, gkey), lambda: preset.build(**static))[0]
+
     for cid, overrides, static, hyper_ov, gkey in items:
         try:
+            static, hyper_ov = settle(overrides, preset, static, build)  # keys of its trainer
+            gkey = json.dumps(static, sort_keys=True, default=str)
             if gkey not in groups:
-                trainer, preset_hyper = _cached(
-                    _TRAINERS, (preset.fn, gkey), lambda static=static: preset.build(**static)
-                )
+                trainer, preset_hyper = _TRAINERS[(preset.fn, gkey)]  # built by settle
                 check_trainer(trainer, preset, static)
                 groups[gkey] = Group(len(groups), static, trainer, [], [], preset_hyper)
             g = groups[gkey]
-            hyper = presets.apply_hyper(g.trainer.default_hyper(), g.preset_hyper)
-            hyper = presets.apply_hyper(hyper, hyper_ov)
+            hyper = apply_hyper(g.trainer.default_hyper(), g.preset_hyper)
+            hyper = apply_hyper(hyper, hyper_ov)
+            check_acting(g.trainer, hyper, hyper_ov, axes)  # every overridden key must act
             if callable(getattr(g.trainer, "validate", None)):
                 g.trainer.validate(hyper)
         except (KeyError, ValueError) as e:
@@ -379,7 +388,7 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
             raise type(e)(f"config {cid} {overrides}: {msg}") from e
         g.config_ids.append(cid)
         g.hypers.append(hyper)
-        leaves = {k: np.asarray(v).tolist() for k, v in presets.hyper_leaves(hyper).items()}
+        leaves = {k: np.asarray(v).tolist() for k, v in hyper_leaves(hyper).items()}
         records.append(
             {"config_id": cid, "group": g.index, "overrides": overrides, "static": static,
              "hyper": leaves}
@@ -387,14 +396,5 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
     return list(groups.values()), records
 
 
-__all__ = [
-    "MAX_GROUPS",
-    "Group",
-    "SweepSpec",
-    "check_static",
-    "count_groups",
-    "expand",
-    "import_user_code",
-    "parse_spec",
-    "plan",
-]
+__all__ = ["MAX_GROUPS", "Group", "SweepSpec", "check_static", "count_groups", "expand",
+           "import_user_code", "parse_spec", "plan"]  # fmt: skip

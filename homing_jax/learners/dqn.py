@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import optax
 from flax import serialization, struct
 
+from homing_jax.contract import HyperNames
 from homing_jax.learners.networks import make_network
 from homing_jax.types import Transition
 
@@ -226,6 +227,25 @@ class DQN:
     static: DQNStatic
 
     update_mode = "replay"  # learns from minibatches sampled from a replay ring
+    # the learner contract (homing_jax/contract.py)
+    capabilities = frozenset({"load_params", "q_values", "inert_hyper"})
+    hyper_names = HyperNames(lr="lr", gamma="gamma", epsilon="epsilon")
+
+    def inert_hyper(self, hyper: DQNHyper | None = None) -> dict[str, str]:
+        """The hyper fields this static config never reads, each with the setting to change."""
+        st = self.static
+        out = {}
+        if st.target_update == "hard":
+            out["tau"] = ("learner.tau is read only by Polyak target updates and "
+                          "target_update='hard'; set target_update='polyak' to sweep it")
+        else:
+            out["target_period"] = ("learner.target_period is read only by hard target "
+                                    "copies and target_update='polyak' updates every step; "
+                                    "set target_update='hard' to sweep it")
+        if st.loss != "huber":
+            out["huber_delta"] = (f"learner.huber_delta is read only by the huber loss and "
+                                  f"loss='{st.loss}'; set loss='huber' to sweep it")
+        return out
 
     @property
     def num_actions(self) -> int:
@@ -348,8 +368,10 @@ def build_dqn(obs_spec: Any, num_actions: int, **static: Any) -> DQN:
         obs_spec: the observation the network reads (stacked frames included).
         num_actions: discrete actions of the task.
         **static: other :class:`DQNStatic` fields (``network``, ``network_kwargs``, ``loss``,
-            ``double_dqn``, ``target_update``, ``max_grad_norm``, Adam moments).
+            ``double_dqn``, ``target_update``, ``max_grad_norm``, Adam moments); without a
+            ``network``, ``nature_cnn`` for an image ``[H, W, C]`` and ``mlp`` otherwise.
     """
+    static.setdefault("network", "nature_cnn" if len(obs_spec.shape) == 3 else "mlp")
     return DQN(
         DQNStatic(
             obs_shape=tuple(obs_spec.shape),

@@ -45,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from homing_jax.contract import HyperNames
 from homing_jax.learners.base import Transition
 from homing_jax.learners.dsom import (
     DSOMHyper,
@@ -120,6 +121,9 @@ class DSOMQStatic:
         return np.isin(np.arange(self.num_actions), sorted(allowed))
 
 
+NEVER_GROWS = 1e29  # an n_b this large is never reached (the counters stop at 2**24 updates)
+
+
 @struct.dataclass
 class DSOMQHyper:
     """Traced DSOM-Q hyper-parameters (paper values as defaults; vmappable).
@@ -154,15 +158,9 @@ class DSOMQHyper:
 
 @struct.dataclass
 class DSOMQState:
-    """Learner state.
-
-    Attributes:
-        dsom: map weights.
-        q: linear Q layer over the map's activity.
-        step: number of updates done (int32).
-        mask: [num_actions] bool, currently allowed actions.
-        grown: whether the motor growth has happened.
-    """
+    """Learner state: ``dsom`` map weights, ``q`` linear Q layer over the map's activity,
+    ``step`` updates done (int32), ``mask`` [num_actions] allowed actions, ``grown`` whether the
+    motor growth has happened."""
 
     dsom: DSOMState
     q: LinearQState
@@ -228,6 +226,24 @@ class DSOMQ:
 
     static: DSOMQStatic = DSOMQStatic()
     num_actions: int = dataclasses.field(init=False)
+    # the learner contract (homing_jax/contract.py): no learning rate the trainer may set
+    capabilities = frozenset({"action_mask", "q_values", "inert_hyper"})
+    hyper_names = HyperNames(lr=None, gamma="gamma", epsilon="eps_pi")
+
+    def inert_hyper(self, hyper: DSOMQHyper | None = None) -> dict[str, str]:
+        """Fields this static config (and, for the growth step, ``hyper.n_b``) never reads."""
+        out = {}
+        if not self.static.dim_growth:
+            out["n_p"] = ("learner.n_p is read only with perceptual growth (dim_growth); "
+                          "use perception='grow' to sweep it")
+        n_b = float(np.asarray(hyper.n_b)) if hyper is not None else 1.0  # None: static only
+        if n_b <= 0:
+            out["eps_l"] = ("learner.eps_l is the rate before motor growth and n_b <= 0 "
+                            "grows at init; sweep eps_l_after (or set n_b > 0)")
+        elif n_b >= NEVER_GROWS:
+            out["eps_l_after"] = (f"learner.eps_l_after is the rate after motor growth and "
+                                  f"n_b = {n_b:g} is never reached; sweep eps_l (or lower n_b)")
+        return out
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "num_actions", self.static.num_actions)

@@ -61,10 +61,31 @@ class ExplorationStatic:
         if self.n_episodes < 1:
             raise ValueError(f"n_episodes must be >= 1, got {self.n_episodes}")
 
+    def inert_hyper(self) -> dict[str, str]:
+        """``ExplorationHyper`` fields this strategy never reads -> why (the inert-key rule)."""
+        if self.strategy == "episodic_action":
+            return {}
+        return {
+            f: f"exploration.{f} is the per-action decay, which strategy='{self.strategy}' "
+            "does not apply; use strategy='episodic_action' to sweep it"
+            for f in ("decay_lo", "decay_hi", "decay_half")
+        }
+
 
 @struct.dataclass
 class ExplorationHyper:
-    """Traced schedule parameters (report defaults)."""
+    """Traced schedule parameters (report defaults).
+
+    Attributes:
+        eps_start: epsilon of the first counted episode (linear schedule start).
+        eps_end: epsilon of the last counted episode, and the floor of the decays.
+        decay_lo: per-action epsilon factor with no collisions (episodic_action).
+        decay_hi: per-action factor approached with many collisions (episodic_action).
+        decay_half: collisions at which the factor is half-way from decay_lo to decay_hi.
+        lr_lo: adaptive learning rate with successes only (adaptive_lr).
+        lr_hi: adaptive learning rate with collisions only (adaptive_lr).
+        count_decay: per-episode forgetting of the collision/success counts (adaptive_lr).
+    """
 
     eps_start: float = 1.0
     eps_end: float = 0.05

@@ -9,6 +9,8 @@ from homing_jax.rewards.registry import (
     get_reward,
     list_rewards,
     register_reward,
+    reward_reads,
+    unread_reward_fields,
 )
 
 __all__ = [
@@ -19,4 +21,6 @@ __all__ = [
     "get_reward",
     "list_rewards",
     "register_reward",
+    "reward_reads",
+    "unread_reward_fields",
 ]

@@ -63,21 +63,24 @@ def _combine(x, h, shaping, terms):
     return reward.astype(jnp.float32), {k: v.astype(jnp.float32) for k, v in terms.items()}
 
 
-@register_reward("simple")
+@register_reward("simple", reads=("found", "collision", "step"))
 def simple(x: RewardInputs, h: RewardHyper):
     """-1 per move (``h.step``); +100 found, -100 collision."""
     s = jnp.asarray(h.step, jnp.float32) + 0.0 * x.target_distance_m
     return _combine(x, h, s, {"step": s})
 
 
-@register_reward("dynamic")
+_DYNAMIC = ("max_distance_m", "max_angle_rad", "distance_weight")
+
+
+@register_reward("dynamic", reads=("found", "collision", *_DYNAMIC))
 def dynamic(x: RewardInputs, h: RewardHyper):
     """Distance and angle to the target mapped to [-1, 0], whether or not it is seen."""
     s = dynamic_shaping(x, h)
     return _combine(x, h, s, {"dynamic": s})
 
 
-@register_reward("in_sight")
+@register_reward("in_sight", reads=("found", "collision", "step", *_DYNAMIC))
 def in_sight(x: RewardInputs, h: RewardHyper):
     """The dynamic reward while the target is in view, else ``h.step`` (-1)."""
     dyn = dynamic_shaping(x, h)
@@ -97,7 +100,11 @@ def front_is_longest(lidar: Array) -> Array:
     return lidar[0] >= jnp.max(lidar)
 
 
-@register_reward("max_distance")
+@register_reward(
+    "max_distance",
+    reads=("found", "collision", "step", *_DYNAMIC, "in_sight_scale", "free_ahead"),
+    lidar_reads=("free_ahead",),
+)
 def max_distance(x: RewardInputs, h: RewardHyper):
     """Report's final system: in sight -0.5..0 (dynamic, scaled); free space ahead -0.75;
     other -1; +100 found; -100 collision."""

@@ -4,6 +4,11 @@ A reward system is ``fn(inputs: RewardInputs, hyper: RewardHyper) -> (reward, te
 ``terms`` is a dict of named float32 scalars (logged as ``reward/<name>``) and ``reward`` their
 sum or the system's own combination. Register one with ``@register_reward("name")``; the
 registry is a plain dict that rejects duplicates and lists the known names on a miss.
+
+A reward declares the hyper fields it reads (``reads=("found", "collision", "step")``) and
+those it reads only through the lidar (``lidar_reads``): a task asked to sweep a weight its
+reward never reads refuses (the inert-key rule, ``homing_jax/contract.py``). ``reads=None``
+(the default for a user reward) means "may read any field": nothing is refused.
 """
 
 from __future__ import annotations
@@ -20,26 +25,44 @@ from homing_jax.rewards.inputs import RewardInputs
 
 RewardFn = Callable[[RewardInputs, Any], tuple[jax.Array, dict[str, jax.Array]]]
 _REWARDS: dict[str, RewardFn] = {}
+# name -> (fields read, fields read only through the lidar); None: undeclared (any field)
+_READS: dict[str, tuple[tuple[str, ...], tuple[str, ...]] | None] = {}
 
 
-def register_reward(name: str, *, overwrite: bool = False) -> Callable[[RewardFn], RewardFn]:
+def register_reward(
+    name: str, *, overwrite: bool = False, reads: tuple[str, ...] | None = None,
+    lidar_reads: tuple[str, ...] = (),
+) -> Callable[[RewardFn], RewardFn]:  # fmt: skip
     """Decorator registering ``fn`` under ``name``.
 
     Args:
         name: the name used in configs (``reward=name``).
         overwrite: replace an existing entry (for interactive re-definition) instead of raising.
+        reads: the hyper fields the reward reads (None: undeclared, any field may act).
+        lidar_reads: those of ``reads`` that act only through the lidar ranges (inert in an
+            observation mode without a lidar).
 
     Raises:
-        ValueError: ``name`` is already registered and ``overwrite`` is False.
+        ValueError: ``name`` is already registered and ``overwrite`` is False, or
+            ``lidar_reads`` names a field not in ``reads``.
     """
+    if reads is not None and set(lidar_reads) - set(reads):
+        raise ValueError(f"reward '{name}': lidar_reads {lidar_reads} must be among reads")
 
     def deco(fn: RewardFn) -> RewardFn:
         if name in _REWARDS and not overwrite:
             raise ValueError(f"reward '{name}' is already registered")
         _REWARDS[name] = fn
+        _READS[name] = None if reads is None else (tuple(reads), tuple(lidar_reads))
         return fn
 
     return deco
+
+
+def reward_reads(name: str) -> tuple[tuple[str, ...], tuple[str, ...]] | None:
+    """``(reads, lidar_reads)`` that reward ``name`` declared, or None (undeclared)."""
+    get_reward(name)
+    return _READS.get(name)
 
 
 def get_reward(name: str) -> RewardFn:
@@ -52,6 +75,25 @@ def get_reward(name: str) -> RewardFn:
         return _REWARDS[name]
     except KeyError:
         raise KeyError(f"unknown reward '{name}'; known: {', '.join(sorted(_REWARDS))}") from None
+
+
+def unread_reward_fields(name: str, hyper_cls: Any, has_lidar: bool) -> dict[str, str]:
+    """Fields of the dataclass ``hyper_cls`` that reward ``name`` never reads -> the reason
+    (``{obs}`` in a reason stands for the task's observation mode); ``{}`` when undeclared."""
+    declared = _READS.get(name) if name in _REWARDS else None
+    if declared is None:
+        return {}
+    reads, lidar_reads = declared
+    out = {
+        f: f"task.reward.{f} is not read by reward '{name}'; choose a reward that reads it"
+        for f in hyper_cls.__dataclass_fields__
+        if f not in reads
+    }
+    if not has_lidar:
+        for f in lidar_reads:
+            out[f] = (f"task.reward.{f} is read by reward '{name}' only from the lidar and "
+                      "obs='{obs}' has none; use a lidar observation (obs='lidar') to sweep it")
+    return out
 
 
 def _describe(x: Any) -> str:

@@ -188,6 +188,9 @@ class RobotTask:
 
     num_actions: int
     obs_spec: ObsSpec
+    # the task contract (homing_jax/contract.py): declared capabilities and metric names
+    capabilities: frozenset[str] = frozenset({"scene"})
+    success_metric: str | None = "success"
 
     def __init__(self, scene: Scene, static: RobotTaskStatic):
         self.scene = scene

@@ -58,6 +58,10 @@ class FacingTableEnv:
 
     num_actions = 5
     obs_spec = ObsSpec(shape=(3,), dtype=jnp.float32)
+    # the task contract (homing_jax/contract.py)
+    capabilities = frozenset({"relabel", "inert_hyper"})
+    success_metric = "success"
+    relabel_reads = ("threshold",)
 
     def __init__(self, table: PerceptionTable, static: FacingTableStatic = FacingTableStatic()):
         self.table = table
@@ -68,6 +72,15 @@ class FacingTableEnv:
     def default_hyper(self) -> FacingHyper:
         """The facing task's traced parameters (turn noise, reward threshold)."""
         return FacingHyper()
+
+    def inert_hyper(self, hyper: FacingHyper | None = None) -> dict[str, str]:
+        """Fields of :class:`FacingHyper` the table never reads (it turns in place, has no
+        position)."""
+        why = "the perception table turns in place and has no position"
+        return {
+            "drive.noise_v": f"task.drive.noise_v is never read: {why} (no linear motion)",
+            "spawn_jitter_m": f"task.spawn_jitter_m is never read: {why}",
+        }
 
     def relabel(self, transition, hyper: FacingHyper):
         """A recorded transition's reward and termination judged by ``hyper`` (the reward of

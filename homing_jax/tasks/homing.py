@@ -51,6 +51,7 @@ from mujoco import mjx
 
 from homing_jax.registry import Registry
 from homing_jax.rewards import RewardHyper, RewardInputs, checked_reward, get_reward
+from homing_jax.rewards.registry import unread_reward_fields
 from homing_jax.sensors.camera import CameraStatic
 from homing_jax.sensors.lidar import LidarStatic, make_lidar, scan
 from homing_jax.sensors.observation import DqnObsStatic, make_dqn_observer, observe_parts
@@ -264,6 +265,8 @@ register_observation(  # PRIVILEGED: target pixels from the target geom's identi
 class HomingTask(RobotTask):
     """MJX homing env. Build with :func:`make_homing` or ``HomingTask(scene, static)``."""
 
+    capabilities = frozenset({"scene", "evaluator", "layouts", "inert_hyper"})
+
     def __init__(self, scene: Scene, static: HomingStatic):
         if scene.info.spawn_xy.shape[0] < 2:
             raise ValueError(f"{scene.info.path}: homing needs >= 2 spawn sites")
@@ -296,6 +299,11 @@ class HomingTask(RobotTask):
     def default_hyper(self) -> HomingHyper:
         """The report's values."""
         return HomingHyper()
+
+    def inert_hyper(self, hyper: Any = None) -> dict[str, str]:
+        """The reward weights this task's reward never reads (contract: ``inert_hyper``)."""
+        out = unread_reward_fields(self.static.reward, RewardHyper, self.lidar is not None)
+        return {f"reward.{f}": why.replace("{obs}", self.static.obs) for f, why in out.items()}
 
     def command(self, action, hyper):
         a = self.actions[action]

@@ -43,7 +43,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from homing_jax.engine.trainer import Trainer, TrainStatic, stacked_obs_spec
+from homing_jax.engine.trainer import Trainer, TrainStatic, make_trainer, stacked_obs_spec
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dqn import build_dqn
 from homing_jax.tasks import layouts as lay
@@ -174,6 +174,6 @@ def build_dqn_homing(
         resample_layouts=static.resample_layouts, resample_pool=static.resample_pool,
         eval_episodes=static.eval_episodes, eval_in_chunk=static.eval_in_chunk, name=name,
     )  # fmt: skip
-    trainer = Trainer(env, learner, train, init_params=init_params, name=name)
+    trainer = make_trainer(env, learner, train, init_params=init_params, name=name)
     trainer.config = static  # the flat config: what presets and `show` expose
     return trainer

@@ -36,7 +36,13 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from homing_jax.engine.trainer import Trainer, TrainHyper, TrainStatic, stacked_obs_spec
+from homing_jax.engine.trainer import (
+    Trainer,
+    TrainHyper,
+    TrainStatic,
+    make_trainer,
+    stacked_obs_spec,
+)
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dsom_q import DSOMQHyper
 from homing_jax.registry import make_learner
@@ -68,6 +74,9 @@ class FacingPaperEval:
         max_moves: moves per test episode (paper: 12).
         noise_w: default evaluation turn noise (the calibration's).
     """
+
+    # the task hyper fields the protocol reads: its turn noise is eval.noise_w, not task.drive
+    task_reads = ("threshold",)
 
     def __init__(self, table, repeats: int = 1, max_moves: int = 12, noise_w: float = 0.0):
         self.table, self.repeats, self.max_moves = table, repeats, max_moves
@@ -204,12 +213,15 @@ def build_facing(
         seeds = range(sample_seed, sample_seed + max(n_sample_sets, 1))
         dataset = [cached_samples(samples, n_samples, s, stripes=stripes) for s in seeds]
     evaluator = FacingPaperEval(table, eval_repeats, max_moves, cal.eval_noise_w)
-    trainer = Trainer(
+    trainer = make_trainer(
         task, agent, static, dataset=dataset, evaluator=evaluator, primary_metric="eval/success"
     )
     trainer.calibration = cal
     # the static keys a preset built on this function takes (`homing-jax show`, overrides)
-    trainer.static_keys = set(inspect.signature(build_facing).parameters) - {"learner_static"}
+    params = inspect.signature(build_facing).parameters
+    trainer.static_keys = set(params) - {"learner_static"}
+    trainer.static_defaults = {k: p.default for k, p in params.items() if k != "learner_static"}
+    trainer.builder = build_facing  # its Args: document the keys (`homing-jax show`)
     return trainer
 
 

@@ -1,0 +1,85 @@
+"""The inert-key rule: which hyper keys a trainer never reads, each with the setting to change.
+
+A key is *inert* when a static setting (or, where a value decides, another hyper value) makes
+the program ignore it; sweeping it would repeat one result under several names. Each component
+declares what it causes (``homing_jax/contract.py``):
+
+* the learner (capability ``inert_hyper``): e.g. DQN's ``tau`` under hard target copies;
+* the task (capability ``inert_hyper``): e.g. the reward weights its reward does not read;
+* the exploration schedule (``ExplorationStatic.inert_hyper``): the per-action decay under
+  the ``episodic`` strategy;
+* the trainer itself, gathered here: ``adaptive_lr`` writes the learner's learning rate every
+  move (and without it the schedule's ``lr_*`` fields are unread); an exploration schedule
+  replaces the learner's own epsilon; a fixed data set never acts (the learner's epsilon) and
+  reads of the task hyper only what ``relabel`` and the evaluator read; one data set makes
+  ``data.index`` moot.
+
+:func:`inert_hyper` returns dotted key -> reason for a built trainer; the launcher
+(``launch/overrides.py``) refuses an override of any such key before compiling.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from homing_jax.engine.loop import hyper_leaves
+
+
+def _prefixed(prefix: str, d: dict[str, str]) -> dict[str, str]:
+    return {f"{prefix}.{k}": v for k, v in d.items()}
+
+
+def inert_hyper(trainer: Any, hyper: Any | None) -> dict[str, str]:
+    """Dotted hyper keys ``trainer`` (an :class:`~homing_jax.engine.trainer.Trainer`) never
+    reads -> the reason, naming the setting to change. With ``hyper`` None only what the
+    static config causes; with a hyper also what its values cause (DSOM-Q: ``n_b <= 0`` grows
+    at init, so ``eps_l`` is unread)."""
+    st = trainer.static
+    parts = trainer.default_hyper() if hyper is None else hyper
+    lc, tc = trainer.learner_contract, trainer.task_contract
+    names = lc.names
+    out: dict[str, str] = {}
+    if "inert_hyper" in lc.capabilities:
+        out.update(_prefixed("learner", trainer.learner.inert_hyper(hyper and hyper.learner)))
+    if "inert_hyper" in tc.capabilities:
+        out.update(_prefixed("task", trainer.task.inert_hyper(hyper and hyper.task)))
+    if st.adaptive_lr and names.lr is not None:
+        key = f"learner.{names.lr}"
+        out[key] = f"{key} is set every move by adaptive_lr=true; set adaptive_lr=false to sweep it"
+    if st.exploration is not None:
+        out.update(_prefixed("exploration", st.exploration.inert_hyper()))
+        if not st.adaptive_lr:
+            for f in ("lr_lo", "lr_hi", "count_decay"):
+                out[f"exploration.{f}"] = (
+                    f"exploration.{f} feeds only the adaptive learning rate and adaptive_lr="
+                    "false; set adaptive_lr=true to sweep it"
+                )
+        if names.epsilon is not None and st.data == "env":
+            key = f"learner.{names.epsilon}"
+            out[key] = (
+                f"{key} is replaced every move by the exploration schedule's epsilon "
+                f"(strategy='{st.exploration.strategy}'); sweep exploration.eps_start or "
+                "exploration.eps_end instead"
+            )
+    if st.data == "dataset":
+        if names.epsilon is not None:
+            key = f"learner.{names.epsilon}"
+            out[key] = (f"{key} is never used: data='dataset' trains on a fixed set (no acting) "
+                        "and the evaluation is greedy")  # fmt: skip
+        ev = trainer._evaluator
+        ev_reads = None if ev is None else ev.task_reads
+        if ev_reads is not None:  # the evaluator declares what it reads; else it may read any
+            read = set(tc.relabel_reads) | set(ev_reads)
+            for key in hyper_leaves(parts.task):
+                if key.split(".")[0] not in read and f"task.{key}" not in out:
+                    out[f"task.{key}"] = (
+                        f"task.{key} is read only when the task steps, and data='dataset' "
+                        f"never steps it (relabel reads {sorted(tc.relabel_reads)}, the "
+                        f"evaluator {sorted(ev_reads)}); use the online regime to sweep it"
+                    )
+        if trainer.n_datasets == 1:
+            out["data.index"] = (
+                "data.index picks one of several fixed data sets and this trainer holds one; "
+                "hold more (n_sample_sets) to sweep it"
+            )
+    return out

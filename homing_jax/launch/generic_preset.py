@@ -1,0 +1,73 @@
+"""The generic preset: any registered task x any registered learner, built by ``make_trainer``.
+
+Its static keys are three tables, set with dotted keys (``task.name = "homing"``) or TOML
+tables::
+
+    preset = "generic"
+    [overrides]
+    task = { name = "my_corridor", length = 8 }        # a registered task + its factory's keywords
+    learner = { name = "dqn", network = "mlp" }        # a registered learner + its builder's
+    train = { n_envs = 4, steps_per_chunk = 200 }      # fields of TrainStatic
+    "learner.lr" = 1e-3                                # traced keys as for any preset
+
+Defaults live in one place each: the task factory's, the learner builder's, and
+:class:`~homing_jax.engine.trainer_types.TrainStatic`'s. ``train.exploration`` is a table of
+:class:`~homing_jax.learners.exploration.ExplorationStatic` fields (absent: the learner's own
+exploration), ``train.layouts`` one of ``LayoutStatic`` fields. A task or learner registered in
+a user's file (``imports = ["my_task.py"]``) is sweepable with no package edit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from homing_jax.engine.trainer import Trainer, TrainStatic, make_trainer, stacked_obs_spec
+from homing_jax.learners.exploration import ExplorationStatic
+from homing_jax.registry import make_learner, make_task
+
+
+def _frozen(d: Mapping[str, Any]) -> dict[str, Any]:
+    # TOML gives lists; static configs must stay hashable
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
+def train_static(train: Mapping[str, Any] | None, name: str = "generic") -> TrainStatic:
+    """A :class:`TrainStatic` from a table of its fields (nested tables for ``exploration`` and
+    ``layouts``)."""
+    fields = {"name": name, **dict(train or {})}
+    if isinstance(fields.get("exploration"), Mapping):
+        fields["exploration"] = ExplorationStatic(**fields["exploration"])
+    layouts = fields.get("layouts")
+    if layouts is True or isinstance(layouts, Mapping):
+        from homing_jax.tasks.layouts import LayoutStatic
+
+        fields["layouts"] = LayoutStatic(**_frozen(layouts)) if layouts is not True else (
+            LayoutStatic())  # fmt: skip
+    return TrainStatic(**fields)
+
+
+def generic(
+    task: Mapping[str, Any] | None = None,
+    learner: Mapping[str, Any] | None = None,
+    train: Mapping[str, Any] | None = None,
+) -> Trainer:
+    """Any registered task x learner (keys task.*, learner.*, train.*), by make_trainer.
+
+    Args:
+        task: ``name`` (a registered task; default ``"homing"``), ``scene`` and the task
+            factory's static keywords (``obs``, ``reward``, ``max_steps``, ...).
+        learner: ``name`` (a registered learner; default ``"dqn"``) and its builder's static
+            keywords (DQN: ``network``, ``network_kwargs``, ``loss``, ``target_update``, ...).
+        train: fields of ``TrainStatic`` (``n_envs``, ``steps_per_chunk``, ``n_chunks``,
+            ``batch_size``, ``learning_starts``, ``exploration``, ``adaptive_lr``, ...).
+    """
+    t = _frozen(task or {})
+    env = make_task(t.pop("name", "homing"), t.pop("scene", None), **t)
+    static = train_static(train)
+    lk = dict(learner or {})
+    lname = lk.pop("name", "dqn")
+    if isinstance(lk.get("network_kwargs"), Mapping):
+        lk["network_kwargs"] = _frozen(lk["network_kwargs"])
+    agent = make_learner(lname, stacked_obs_spec(env, static.stack), env.num_actions, **lk)
+    return make_trainer(env, agent, static, name=static.name)

@@ -1,0 +1,38 @@
+"""The generic preset: a task defined in a user's file trains through a TOML spec.
+
+The user file and the spec are the README's own blocks ("A task of your own, swept from a
+TOML spec"), so the README's example is what runs here.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+import homing_jax as hj
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _block(lang: str, first_line: str) -> str:
+    for body in re.findall(rf"```{lang}\n(.*?)```", README.read_text(), re.S):
+        if body.startswith(first_line):
+            return body
+    raise AssertionError(f"README has no {lang} block starting with {first_line!r}")
+
+
+def test_a_user_file_task_sweeps_from_a_toml_spec(tmp_path):
+    (tmp_path / "my_corridor.py").write_text(_block("python", "# my_corridor.py"))
+    spec = tmp_path / "corridor.toml"
+    spec.write_text(_block("toml", "# corridor.toml"))
+    res = hj.sweep(spec, tmp_path / "run", quiet=True)
+    assert len(res.summary) == 4  # 2 learning rates x 2 step rewards, one compile
+    loss = [res.metrics[c]["loss"] for c in range(4)]  # [seeds, chunks] each
+    assert all(x.shape == (2, 3) for x in loss)
+    # every config differs: both axes act
+    assert len({np.round(x, 6).tobytes() for x in loss}) == 4
+    # the learner walks right: DQN learns the corridor within 450 moves of 4 robots
+    success = np.stack([res.metrics[c]["success_rate"][:, -1] for c in range(4)])
+    assert success.min() > 0.5, success
