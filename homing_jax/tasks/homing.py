@@ -60,7 +60,7 @@ from homing_jax.sim.robot import DriveHyper
 from homing_jax.sim.scene import Scene, load_scene
 from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed
-from homing_jax.tasks.homing_eval import make_evaluator
+from homing_jax.tasks.homing_eval import HomingEvaluator, make_evaluator
 from homing_jax.types import ObsSpec
 
 Array = jax.Array
@@ -387,18 +387,6 @@ class HomingTask(RobotTask):
         metrics["success"] = x.reached.astype(jnp.float32)
         metrics["target_distance_m"] = x.target_distance_m
         return task.replace(prev_distance_m=x.target_distance_m), reward, terminated, metrics
-
-
-class HomingEvaluator:
-    """Greedy test episodes in the task's scene (see ``tasks/homing_eval.py``)."""
-
-    def __init__(self, fn):
-        self._fn = fn
-
-    def evaluate(self, key: Array, policy: Any, hyper: HomingHyper, model: Any) -> dict:
-        """success_rate, collision_rate, timeout_rate, mean_steps, mean_steps_success,
-        mean_shortest_m, spl, episodes of ``policy`` (jittable)."""
-        return self._fn(key, policy, hyper, model)
 
 
 def make_homing(scene: str = "room8", contact: str = "pairs", **static_kwargs) -> HomingTask:

@@ -275,3 +275,15 @@ def make_evaluator(env: Any, n_episodes: int = 100, grid_res_m: float = 0.05):
         return summarize(out, short)
 
     return evaluator
+
+
+class HomingEvaluator:
+    """Greedy test episodes in the task's scene (see ``tasks/homing_eval.py``)."""
+
+    def __init__(self, fn):
+        self._fn = fn
+
+    def evaluate(self, key: Array, policy: Any, hyper: Any, model: Any) -> dict:
+        """success_rate, collision_rate, timeout_rate, mean_steps, mean_steps_success,
+        mean_shortest_m, spl, episodes of ``policy`` (jittable)."""
+        return self._fn(key, policy, hyper, model)
