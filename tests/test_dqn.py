@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import chex
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -127,11 +128,11 @@ def test_double_dqn_target_matches_hand_computation():
 
 
 def test_traced_lr_no_recompile_and_target_updates():
-    update = jax.jit(PROBE.update)
+    update = jax.jit(chex.assert_max_traces(PROBE.update, n=1))  # new lr, target_period: no trace
     batch = _batch([S0, S1], [0, 1], [1.0, 0.0], [S1, S1], [True, True])
     s0 = PROBE.init(jax.random.key(6), _hyper())
     s_frozen, m = update(jax.random.key(0), s0, batch, _hyper(lr=0.0, huber_delta=1.0))
-    assert jax.tree.all(jax.tree.map(jnp.array_equal, s_frozen.params, s0.params))
+    chex.assert_trees_all_equal(s_frozen.params, s0.params)
     q = q_values(PROBE.static, s0.params, batch.obs)[jnp.arange(2), batch.action]
     td = np.asarray(q) - np.asarray(batch.reward)
     huber = np.where(np.abs(td) <= 1, 0.5 * td**2, np.abs(td) - 0.5)
@@ -140,9 +141,9 @@ def test_traced_lr_no_recompile_and_target_updates():
     step = jax.tree.map(lambda a, b: jnp.max(jnp.abs(a - b)), s1.params, s0.params)
     assert max(jax.tree.leaves(step)) == pytest.approx(1e-3, rel=1e-3)  # Adam's first step
     assert update._cache_size() == 1, "a new learning rate must not recompile"
-    assert jax.tree.all(jax.tree.map(jnp.array_equal, s1.target_params, s0.params))
+    chex.assert_trees_all_equal(s1.target_params, s0.params)
     s2, _ = update(jax.random.key(0), s1, batch, _hyper(lr=1e-3, target_period=2))
-    assert jax.tree.all(jax.tree.map(jnp.array_equal, s2.target_params, s2.params))
+    chex.assert_trees_all_equal(s2.target_params, s2.params)
     reset = PROBE.reset_optimizer(s2)
     moments = (reset.opt_state.count, reset.opt_state.inner_state)
     assert all(float(jnp.abs(x).sum()) == 0 for x in jax.tree.leaves(moments))
@@ -246,9 +247,9 @@ def test_uniform_init_and_save_restore():
     assert isinstance(data, bytes)
     template = learner.init(jax.random.key(11), _hyper()).params
     restored = load_params_bytes(template, data)
-    assert jax.tree.all(jax.tree.map(jnp.array_equal, restored, params))
+    chex.assert_trees_all_equal(restored, params)
     state = learner.init(jax.random.key(12), _hyper(), params=restored)
-    assert jax.tree.all(jax.tree.map(jnp.array_equal, state.target_params, params))
+    chex.assert_trees_all_equal(state.target_params, params)
     wrong = PROBE.init(jax.random.key(0), _hyper()).params  # hidden 16, not 8
     with pytest.raises(ValueError, match="shape"):
         load_params_bytes(wrong, data)

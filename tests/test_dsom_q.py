@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -217,10 +218,8 @@ def test_vmapped_seeds_give_different_trajectories():
 
 
 def test_update_compiles_once_per_static_config():
-    traces = []
-
+    @chex.assert_max_traces(n=1)  # a second trace (equal learners, new hyper) fails here
     def counted(learner, key, state, tr, hyper):
-        traces.append(learner)
         return learner.update(key, state, tr, hyper)
 
     update = jax.jit(counted, static_argnums=0)
@@ -230,7 +229,7 @@ def test_update_compiles_once_per_static_config():
         hyper = DSOMQHyper(eps_l=0.1 * (i + 1), n_b=float(i))
         state = learner.init(jax.random.key(i), hyper)
         update(learner, jax.random.key(i), state, jax.tree.map(lambda a, i=i: a[i], trs), hyper)
-    assert len(traces) == 1
+    assert update._cache_size() == 1
 
 
 def test_dsom_q_learns_a_contextual_probe():
