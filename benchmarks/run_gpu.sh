@@ -68,7 +68,7 @@ case $part in
     timeout -s INT 480 python3 -m homing_jax.cli sweep train/sweeps/dqn_batch_size_gpu.toml \
       --out "$out/dqn_batch_size_gpu" > "$out/batch.log" 2>&1
     tail -n 12 "$out/batch.log"
-    python3 train/plot_batch_size.py "$out/dqn_batch_size_gpu" --out "$out" \
+    python3 train/scripts/plot_batch_size.py "$out/dqn_batch_size_gpu" --out "$out" \
       --device "1x $(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)"
     ;;
   round3|round3-cpu)  # 4 steps, 8 files back (json + log each); most wanted first

@@ -50,3 +50,11 @@ def test_pyproject_ships_every_code_package_and_data_folder():
     for kind, folder in resources.SOURCES.items():
         assert cfg["package-dir"][f"homing_jax.data.{kind}"] == folder
         assert f"homing_jax.data.{kind}" in cfg["package-data"]
+
+
+def test_the_wheel_ships_no_scripts_as_modules():
+    # setuptools ships every .py of a mapped data folder as a module: specs folders hold none
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    for pkg, folder in cfg["package-dir"].items():
+        if pkg.startswith("homing_jax.data."):
+            assert not list((ROOT / folder).glob("*.py")), f"{folder} holds .py files"

@@ -4,7 +4,7 @@
 # rerun the script after a kill and every step continues where it stopped (a finished sweep
 # or an eval file already written is skipped). Runs on whatever JAX finds (CPU or GPU):
 #   sh train/report_cpu.sh            # HJ="python -m homing_jax.cli" to use a checkout
-# then: python train/report_runs.py --out docs/figures (summary CSV/JSON + figures).
+# then: python train/scripts/report_runs.py --out docs/figures (summary CSV/JSON + figures).
 set -e
 HJ=${HJ:-homing-jax}
 R=${RUNS:-runs}

@@ -7,7 +7,8 @@ dispatched: mean over seeds, min-max band) and ``<name>_table.json`` / ``.md`` (
 success and SPL with mean, min and max over seeds; seconds to reach 0.95 and 0.99 mean greedy
 success, chunk compile included, and with the launcher's set-up and init compile too)::
 
-    python train/plot_runs.py runs/dqn_room8_camera runs/dqn_partitions_camera --out docs/figures
+    python train/scripts/plot_runs.py runs/dqn_room8_camera runs/dqn_partitions_camera \
+        --out docs/figures
 
 Any ``eval*.json`` written by ``homing-jax eval RUN key=value --out RUN/eval_<room>.json``
 (cross-room tests) is added to the table as extra rows.

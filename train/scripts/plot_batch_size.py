@@ -7,9 +7,10 @@ the run's ``summary.csv`` and ``curves.png`` are copied there as ``<name>_summar
 ``<name>_curves.png``::
 
     homing-jax sweep train/sweeps/dqn_batch_size_cpu.toml --out runs/dqn_batch_size_cpu
-    python train/plot_batch_size.py runs/dqn_batch_size_cpu --out docs/figures
+    python train/scripts/plot_batch_size.py runs/dqn_batch_size_cpu --out docs/figures
     homing-jax sweep train/sweeps/dqn_batch_size_gpu.toml --out runs/dqn_batch_size_gpu
-    python train/plot_batch_size.py runs/dqn_batch_size_gpu --out docs/figures --device "1x H100"
+    python train/scripts/plot_batch_size.py runs/dqn_batch_size_gpu --out docs/figures \
+        --device "1x H100"
 
 Per run, the training success fraction is successes / episodes at the end of the training
 budget (the first chunk with ``training_done``; the report counted successful : unsuccessful

@@ -15,7 +15,7 @@ Reads a finished sweep of ``[[axes.cases]]`` (one case per paper setting) and wr
   (stability over late evaluations, and of the level over runs)::
 
     homing-jax sweep train/facing_study.toml --out runs/facing_study
-    python train/plot_facing.py runs/facing_study --out docs/figures
+    python train/scripts/plot_facing.py runs/facing_study --out docs/figures
 """
 
 from __future__ import annotations

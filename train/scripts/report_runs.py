@@ -9,7 +9,7 @@ figure, moves and counted episodes per seed, training seconds, status) and
 ``<stem>_curves.png`` (training success of the epsilon-greedy robot per chunk against counted
 episodes and against wall time, one line per seed)::
 
-    python train/report_runs.py --runs runs --out docs/figures --stem dqn_report_cpu
+    python train/scripts/report_runs.py --runs runs --out docs/figures --stem dqn_report_cpu
 """
 
 from __future__ import annotations
