@@ -15,7 +15,8 @@ from homing_jax.tasks.facing_data import CACHE_DIR, collect_samples_table
 from homing_jax.training import facing as T
 from homing_jax.training import facing_eval as E
 
-NOISE_FREE = F.FacingHyper(drive=DriveHyper())
+PAPER2 = F.calibration("paper2")  # this file checks the facing_arena geometry and its zone
+NOISE_FREE = F.FacingHyper(threshold=PAPER2.threshold, drive=DriveHyper())
 # The table-based protocol compiled, not run op by op (the policy is a static argument)
 evaluate = jit_quick(E.evaluate, static_argnums=1)
 episode_from = jit_quick(E.episode_from, static_argnums=1)
@@ -63,7 +64,7 @@ def test_table_geometry(table):
 
 def test_rule3_scores_deterministic_and_by_hand(table):
     key = jax.random.PRNGKey(0)
-    policy = E.rule_policy(3)
+    policy = E.rule_policy(3, threshold=PAPER2.threshold)
     m1 = evaluate(key, policy, table, NOISE_FREE)
     m2 = evaluate(jax.random.PRNGKey(5), policy, table, NOISE_FREE)
     np.testing.assert_array_equal(np.asarray(m1["per_start"]), np.asarray(m2["per_start"]))
@@ -84,7 +85,7 @@ def test_rule3_scores_deterministic_and_by_hand(table):
 def mjx_episodes(task):
     """Noise-free rule-5 episodes in MJX from two start yaws: yaws, obs, actions, rewards."""
     model = task.scene.mjx_model
-    policy = E.rule_policy(5, slow_below=0.7)
+    policy = E.rule_policy(5, slow_below=0.7, threshold=PAPER2.threshold)
 
     def episode(yaw0):
         state, ts = task.reset(jax.random.PRNGKey(0), NOISE_FREE, model)
@@ -122,7 +123,7 @@ def test_table_matches_mjx(table, mjx_episodes):
     starts, (yaws, obs, actions, rewards) = mjx_episodes
     from_table = np.asarray(jax.vmap(jax.vmap(lambda y: F.table_retina(table, y)))(yaws))
     np.testing.assert_allclose(from_table, obs, atol=0.03)
-    policy = E.rule_policy(5, slow_below=0.7)
+    policy = E.rule_policy(5, slow_below=0.7, threshold=PAPER2.threshold)
     for i, y0 in enumerate(np.asarray(starts)):
         r, moves = episode_from(jax.random.PRNGKey(0), policy, table, NOISE_FREE, y0)
         first = np.flatnonzero(rewards[i] > 0)
@@ -137,8 +138,10 @@ DEV = dict(scenario="dev", eps_l=0.1, eps_l_after=0.01, n_b=20.0)
 
 @pytest.fixture(scope="module")
 def tiny_trainers():
-    # 200 table samples of seed 0: collect_samples_table(PRNGKey(0), table, FacingHyper(), 200)
-    fixed = dict(regime="fixed", samples="table", n_samples=200, sample_seed=0)
+    # 200 table samples of seed 0 (paper2's facing_arena sets):
+    # collect_samples_table(PRNGKey(0), table, task_hyper("paper2"), 200)
+    fixed = dict(regime="fixed", samples="table", n_samples=200, sample_seed=0,
+                 calibration="paper2")
     return {
         "fixed": T.build_facing(**fixed, **TINY),
         "online": T.build_facing(regime="online", sim="table", **TINY),
@@ -146,7 +149,7 @@ def tiny_trainers():
 
 
 def test_fixed_trainer_uses_the_table_samples(tiny_trainers, table):
-    ref = collect_samples_table(jax.random.PRNGKey(0), table, F.FacingHyper(), 200)
+    ref = collect_samples_table(jax.random.PRNGKey(0), table, F.task_hyper("paper2"), 200)
     data = tiny_trainers["fixed"].dataset.data
     order = np.argsort(np.asarray(ref.action), kind="stable")  # the trainer sorts by action
     np.testing.assert_allclose(
@@ -180,7 +183,8 @@ def test_scan_unroll_keeps_the_updates(tiny_trainers):
     """Unrolling the chunk's scan (for GPUs) trains the same learner: same weights and Q."""
     base = tiny_trainers["fixed"]
     tr4 = T.build_facing(
-        regime="fixed", samples="table", n_samples=200, sample_seed=0, scan_unroll=2, **TINY
+        regime="fixed", samples="table", n_samples=200, sample_seed=0, scan_unroll=2,
+        calibration="paper2", **TINY,
     )
     assert tr4.static == dataclasses.replace(base.static, scan_unroll=2)
     hyper = as_arrays(T.facing_hyper(base, **DEV))

@@ -115,7 +115,10 @@ def test_pick_rule():
 
 
 def test_calibrations_selectable():
-    assert set(F.CALIBRATIONS) == {"paper2", "legacy_noise_free"}
+    assert set(F.CALIBRATIONS) == {"paper_rule", "paper2", "legacy_noise_free"}
+    rule = F.calibration("paper_rule")  # the paper's threshold, one noise for data and test
+    assert rule.threshold == 1.4 and rule.eval_noise_w == rule.train_noise_w
+    assert float(F.task_hyper("paper_rule").drive.noise_w) == rule.train_noise_w
     assert F.FacingHyper().threshold == F.calibration().threshold
     h = E.eval_hyper("legacy_noise_free")
     assert float(h.threshold) == 1.4 and float(h.drive.noise_w) == 0.0

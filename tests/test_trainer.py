@@ -48,7 +48,7 @@ def dqn_facing_run():
     tr = build_facing(
         regime="online", learner="dqn", network="mlp", network_kwargs={"hidden_sizes": (32, 32)},
         n_envs=4, n_episodes=600, n_iterations=12_000, eval_every=1000, batch_size=32,
-        learning_starts=128, replay_size=4000,
+        learning_starts=128, replay_size=4000, calibration="paper2",
     )  # fmt: skip
     h = facing_hyper(tr)
     hyper = as_arrays(h.replace(learner=h.learner.replace(gamma=0.9, target_period=100, lr=1e-3)))

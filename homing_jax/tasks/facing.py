@@ -70,30 +70,39 @@ REST_Z_M = -0.00136
 
 @dataclasses.dataclass(frozen=True)
 class Calibration:
-    """How the arena is scored: the rewarded zone and the evaluation's turn noise.
-
-    The paper's arena is not ours, so its threshold (1.4) does not give its rewarded zone here;
-    the threshold and the evaluation noise are fitted jointly to the paper's two hand-made
-    scores (``training/facing_calibration.py``, docs/facing.md).
+    """How the arena is built and scored: scene, rewarded zone and the robot's turn noise.
 
     Attributes:
-        threshold: reward threshold on ``0.7 B1 + B2 + 0.7 B3`` (sets the rewarded zone).
+        threshold: reward threshold on ``0.7 B1 + B2 + 0.7 B3`` (the paper's: 1.4).
         eval_noise_w: relative std of a turn during evaluation (0: deterministic).
+        scene: the arena (its diamond's size sets the stripe values, hence the zone).
+        train_noise_w: relative std of a turn when the sample sets are recorded and in the
+            online simulator; the paper's robot has one noise, so ``paper_rule`` uses one
+            value for both (the older calibrations keep 10 % for training).
     """
 
     threshold: float
     eval_noise_w: float
+    scene: str = "facing_arena"
+    train_noise_w: float = 0.1
 
 
 CALIBRATIONS = {
-    # fitted to both hand-made scores (0.138, 0.39; docs/facing.md): zone [-1.30, +1.53] deg,
-    # 2 % turn noise (0.68 deg on a fast turn) in evaluation
+    # the paper's reward rule as written (threshold 1.4, weights 0.7 / 1 / 0.7); fitted: the
+    # diamond's size (facing_arena_paper, 0.948 x) and ONE turn noise (9 %, samples and test),
+    # so that the computed optimal 3- and 5-action policies score 0.138 / 0.39
+    # (benchmarks/results/facing_optimum.json, docs/facing.md)
+    "paper_rule": Calibration(threshold=1.4, eval_noise_w=0.09, scene="facing_arena_paper",
+                              train_noise_w=0.09),  # fmt: skip
+    # fitted to both hand-made scores with hand-written rule families (0.138, 0.39;
+    # docs/facing.md): threshold moved to 1.48, zone [-1.30, +1.53] deg, 2 % turn noise in
+    # evaluation, 10 % in the sample sets
     "paper2": Calibration(threshold=1.48, eval_noise_w=0.02),
     # the first calibration: the paper's threshold (zone [-3.23, +3.49] deg), noise-free
     # evaluation; it fits the 3-action score only
     "legacy_noise_free": Calibration(threshold=1.4, eval_noise_w=0.0),
 }
-DEFAULT_CALIBRATION = "paper2"
+DEFAULT_CALIBRATION = "paper_rule"
 
 
 def calibration(name: str = DEFAULT_CALIBRATION) -> Calibration:
@@ -103,9 +112,12 @@ def calibration(name: str = DEFAULT_CALIBRATION) -> Calibration:
     return CALIBRATIONS[name]
 
 
-def task_hyper(name: str = DEFAULT_CALIBRATION, noise_w: float = 0.1) -> FacingHyper:
-    """Task parameters of a calibration (``noise_w``: the training turn noise)."""
-    return FacingHyper(threshold=calibration(name).threshold, drive=DriveHyper(noise_w=noise_w))
+def task_hyper(name: str = DEFAULT_CALIBRATION, noise_w: float | None = None) -> FacingHyper:
+    """Task parameters of a calibration (``noise_w``: the training turn noise; None: the
+    calibration's ``train_noise_w``)."""
+    cal = calibration(name)
+    noise = cal.train_noise_w if noise_w is None else noise_w
+    return FacingHyper(threshold=cal.threshold, drive=DriveHyper(noise_w=noise))
 
 
 def start_angles_deg(unique: bool = False) -> np.ndarray:
@@ -171,12 +183,15 @@ class FacingHyper:
             default calibration's, see :data:`CALIBRATIONS`).
         spawn_jitter_m: half-side of the uniform position jitter of a new episode (0: the
             perception table is exact; > 0 only for the MJX regime).
-        drive: actuation noise (``noise_w``: relative std of the turn; default 0.1).
+        drive: actuation noise (``noise_w``: relative std of the turn; default the default
+            calibration's ``train_noise_w``).
     """
 
     threshold: float | Array = CALIBRATIONS[DEFAULT_CALIBRATION].threshold
     spawn_jitter_m: float | Array = 0.0
-    drive: DriveHyper = DriveHyper(noise_v=0.0, noise_w=0.1)
+    drive: DriveHyper = DriveHyper(
+        noise_v=0.0, noise_w=CALIBRATIONS[DEFAULT_CALIBRATION].train_noise_w
+    )
 
 
 @struct.dataclass
@@ -367,9 +382,10 @@ CACHE_DIR = resources.data_dir("facing_cache")  # packaged, read only: see resou
 
 
 def cached_table(
-    step_deg: float = 0.25, cache_dir: Path = CACHE_DIR, stripes: int = 3
-) -> PerceptionTable:
-    """The perception table of the default facing task, rendered once and cached.
+    step_deg: float = 0.25, cache_dir: Path = CACHE_DIR, stripes: int = 3,
+    scene: str = "facing_arena",
+) -> PerceptionTable:  # fmt: skip
+    """The perception table of a facing arena, rendered once and cached.
 
     Args:
         step_deg: yaw step of the grid.
@@ -377,18 +393,21 @@ def cached_table(
         stripes: 3 (the paper's retina, ``table_<step>deg.npz``) or 5 (:data:`RETINA5`,
             ``table5_<step>deg.npz``). The 5-stripe table's dims 0-2 *are* the 3-stripe
             table's (only the outer stripes are rendered anew), so every score is unchanged.
+        scene: the arena (``facing_arena``; others, e.g. ``facing_arena_paper``, are cached
+            as ``table[5]_<scene>_<step>deg.npz``).
     """
     if stripes not in (3, 5):
         raise ValueError(f"stripes must be 3 or 5, got {stripes}")
     stem = "table" if stripes == 3 else "table5"
-    path = resources.cache_file(f"{stem}_{step_deg:g}deg.npz", cache_dir)
+    tag = "" if scene == "facing_arena" else f"{scene}_"
+    path = resources.cache_file(f"{stem}_{tag}{step_deg:g}deg.npz", cache_dir)
     if path.is_file():
         return load_table(str(path))
     if stripes == 3:
-        table = perception_table(make_facing(), step_deg)
+        table = perception_table(make_facing(scene), step_deg)
     else:
-        five = perception_table(make_facing(retina=RETINA5), step_deg)
-        three = cached_table(step_deg, cache_dir, 3).retina
+        five = perception_table(make_facing(scene, retina=RETINA5), step_deg)
+        three = cached_table(step_deg, cache_dir, 3, scene).retina
         table = five.replace(retina=jnp.concatenate([three, five.retina[:, 3:]], axis=1))
     path.parent.mkdir(parents=True, exist_ok=True)
     save_table(str(path), table)

@@ -14,6 +14,7 @@ import dataclasses
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from homing_jax import resources
@@ -25,7 +26,9 @@ from homing_jax.tasks.facing import (
     FacingTask,
     PerceptionTable,
     cached_table,
+    calibration,
     make_facing,
+    task_hyper,
 )
 from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
 from homing_jax.types import Transition
@@ -60,10 +63,13 @@ def collect_samples_mjx(
     """``n`` transitions of a uniform random policy in MJX (``n_envs`` robots in parallel).
 
     Host-side helper (jit inside); the set is made once and reused, as the paper's 2,000 samples
-    recorded on the robot.
+    recorded on the robot. ``key`` may be a stack of keys ``[sets, 2]``: then one compiled call
+    records every set (leading axis ``sets``), each as a single key would.
     """
     model = task.scene.mjx_model
     n_moves = -(-n // n_envs)
+    keys = jnp.asarray(key)
+    single = keys.ndim == 1
 
     def robot_run(k):
         k0, k_run = jax.random.split(k)
@@ -79,39 +85,94 @@ def collect_samples_mjx(
 
         return jax.lax.scan(random_move, (env0, ts0.obs), jax.random.split(k_run, n_moves))[1]
 
-    out = jax.jit(jax.vmap(robot_run))(jax.random.split(key, n_envs))
-    flat = jax.tree.map(lambda x: np.asarray(x).reshape((-1,) + x.shape[2:])[:n], out)
-    return Transition(**{f.name: getattr(flat, f.name) for f in dataclasses.fields(Transition)})
+    def one_set(k):
+        return jax.vmap(robot_run)(jax.random.split(k, n_envs))
+
+    out = jax.jit(jax.vmap(one_set))(keys[None] if single else keys)
+    flat = jax.tree.map(lambda x: np.asarray(x).reshape((x.shape[0], -1) + x.shape[3:])[:, :n], out)
+    sets = [Transition(**{f.name: getattr(flat, f.name)[i] for f in dataclasses.fields(Transition)})
+            for i in range(keys.shape[0] if not single else 1)]  # fmt: skip
+    return sets[0] if single else sets
+
+
+def collect_mjx_sets(seeds, calibration_name: str, n: int = 2000, cache_dir: Path = CACHE_DIR):
+    """Record the MJX sets of ``seeds`` for a calibration in one compiled call and cache them
+    under the names :func:`cached_samples` reads (5 stripes, and dims 0-2 as the 3-stripe
+    set), as :func:`cached_samples` would one by one."""
+    seeds = list(seeds)
+    cal = calibration(calibration_name)
+    keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+    sets = collect_samples_mjx(keys, make_facing(cal.scene, retina=RETINA5),
+                               task_hyper(calibration_name), n)  # fmt: skip
+    for seed, out in zip(seeds, sets, strict=True):
+        _save(resources.cache_file(_sample_file("mjx", n, seed, 5, calibration_name),
+                                   cache_dir), out)  # fmt: skip
+        three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
+        _save(resources.cache_file(_sample_file("mjx", n, seed, 3, calibration_name),
+                                   cache_dir), three)  # fmt: skip
+    return sets
+
+
+def _sample_file(source: str, n: int, seed: int, stripes: int, cal_name: str | None) -> str:
+    stem = "samples" if stripes == 3 else "samples5"
+    if cal_name is None:  # the sets of the earlier calibrations (facing_arena, 10 % noise)
+        return f"{stem}_{source}_{n}_seed{seed}.npz"
+    cal = calibration(cal_name)
+    tag = f"{cal.scene}_w{cal.train_noise_w:g}_t{cal.threshold:g}"
+    return f"{stem}_{tag}_{source}_{n}_seed{seed}.npz"
 
 
 def cached_samples(
     source: str = "mjx", n: int = 2000, seed: int = 0, cache_dir: Path = CACHE_DIR,
-    stripes: int = 3,
+    stripes: int = 3, calibration_name: str | None = None,
 ) -> Transition:  # fmt: skip
     """The fixed sample set (``source`` ``"mjx"`` or ``"table"``), collected once and cached.
 
     ``stripes=5`` records the 5-stripe retina (``tasks.facing.RETINA5``; files
     ``samples5_...``) with the same seed, hence the same random actions: its dims 0-2 are the
     3-stripe set's observations (bit for bit on the table; in MJX as far as the renders agree).
+
+    ``calibration_name``: None -- the sets of the earlier calibrations (``facing_arena``,
+    10 % turn noise, files ``samples[5]_<source>_<n>_seed<k>.npz``); a name -- sets recorded as
+    that calibration's robot makes them (its scene, threshold and ``train_noise_w``: random
+    actions, a new random yaw after a reward or ``max_steps`` moves), files
+    ``samples[5]_<scene>_w<noise>_t<threshold>_...``. Such an MJX set is always recorded with
+    5 stripes and its 3-stripe file is dims 0-2 of it (the same robot, one collection).
     """
     if source not in ("mjx", "table"):
         raise ValueError(f"source must be 'mjx' or 'table', got {source!r}")
     if stripes not in (3, 5):
         raise ValueError(f"stripes must be 3 or 5, got {stripes}")
-    stem = "samples" if stripes == 3 else "samples5"
-    path = resources.cache_file(f"{stem}_{source}_{n}_seed{seed}.npz", cache_dir)
+    path = resources.cache_file(_sample_file(source, n, seed, stripes, calibration_name),
+                                cache_dir)  # fmt: skip
     if path.is_file():
         with np.load(path) as z:
             return Transition(**{k: z[k] for k in z.files})
     key = jax.random.PRNGKey(seed)
-    hyper = FacingHyper()
+    if calibration_name is None:
+        scene, hyper = "facing_arena", task_hyper("paper2")
+    else:
+        scene, hyper = calibration(calibration_name).scene, task_hyper(calibration_name)
+    if source == "mjx" and calibration_name is not None:
+        out = collect_samples_mjx(key, make_facing(scene, retina=RETINA5), hyper, n)
+        out = jax.tree.map(np.asarray, out)
+        _save(resources.cache_file(_sample_file(source, n, seed, 5, calibration_name),
+                                   cache_dir), out)  # fmt: skip
+        three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
+        _save(resources.cache_file(_sample_file(source, n, seed, 3, calibration_name),
+                                   cache_dir), three)  # fmt: skip
+        return out if stripes == 5 else three
     if source == "mjx":
-        task = make_facing() if stripes == 3 else make_facing(retina=RETINA5)
+        task = make_facing(scene) if stripes == 3 else make_facing(scene, retina=RETINA5)
         out = collect_samples_mjx(key, task, hyper, n)
     else:
-        table = cached_table(cache_dir=cache_dir, stripes=stripes)
+        table = cached_table(cache_dir=cache_dir, stripes=stripes, scene=scene)
         out = collect_samples_table(key, table, hyper, n)
     out = jax.tree.map(np.asarray, out)
+    _save(path, out)
+    return out
+
+
+def _save(path: Path, out: Transition) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     savez_atomic(path, **{f.name: getattr(out, f.name) for f in dataclasses.fields(Transition)})
-    return out

@@ -195,11 +195,11 @@ def build_facing(
         stripes = 5
         learner_static = {"dim_growth": fc.OUTER_CLONES, **learner_static}
     cal = fc.calibration(calibration)
-    table = fc.cached_table(table_step_deg, stripes=stripes)
+    table = fc.cached_table(table_step_deg, stripes=stripes, scene=cal.scene)
     env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves))
     retina = fc.RETINA3 if stripes == 3 else fc.RETINA5
     online_mjx = regime == "online" and sim == "mjx"
-    task = fc.make_facing(max_steps=max_moves, retina=retina) if online_mjx else env
+    task = fc.make_facing(cal.scene, max_steps=max_moves, retina=retina) if online_mjx else env
     agent = make_learner(learner, stacked_obs_spec(task, stack), task.num_actions, **learner_static)
     explore = ex.ExplorationStatic("episodic", n_episodes, False) if n_episodes > 0 else None
     static = TrainStatic(
@@ -211,7 +211,11 @@ def build_facing(
     dataset = None
     if regime == "fixed":
         seeds = range(sample_seed, sample_seed + max(n_sample_sets, 1))
-        dataset = [cached_samples(samples, n_samples, s, stripes=stripes) for s in seeds]
+        # the earlier calibrations share the facing_arena sets (10 % noise); others have sets
+        # recorded by their own robot (scene, threshold, turn noise)
+        own = None if cal.scene == "facing_arena" else calibration
+        dataset = [cached_samples(samples, n_samples, s, stripes=stripes, calibration_name=own)
+                   for s in seeds]  # fmt: skip
     evaluator = FacingPaperEval(table, eval_repeats, max_moves, cal.eval_noise_w)
     trainer = make_trainer(
         task, agent, static, dataset=dataset, evaluator=evaluator, primary_metric="eval/success"
@@ -226,8 +230,11 @@ def build_facing(
 
 
 def facing_hyper(trainer: Trainer, **scenario: Any) -> TrainHyper:
-    """The trainer's defaults with the calibration's threshold and a paper scenario."""
+    """The trainer's defaults with the calibration's threshold and turn noise and a paper
+    scenario."""
     hyper = trainer.default_hyper()
-    task = hyper.task.replace(threshold=trainer.calibration.threshold)
+    cal = trainer.calibration
+    drive = hyper.task.drive.replace(noise_w=cal.train_noise_w)  # the robot's turn noise
+    task = hyper.task.replace(threshold=cal.threshold, drive=drive)
     learner = scenario_hyper(**scenario) if scenario else hyper.learner
     return hyper.replace(task=task, learner=learner)

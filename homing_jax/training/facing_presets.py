@@ -26,7 +26,9 @@ PAPER_SETTINGS: dict[str, dict] = {
 
 
 def _calibrated(trainer: Trainer, extra: dict[str, Any]) -> tuple[Trainer, dict[str, Any]]:
-    return trainer, {"task.threshold": trainer.calibration.threshold, **extra}
+    cal = trainer.calibration  # its threshold, and its robot's turn noise (online regimes)
+    return trainer, {"task.threshold": cal.threshold, "task.drive.noise_w": cal.train_noise_w,
+                     **extra}  # fmt: skip
 
 
 def scenario_overrides(setting: str) -> dict[str, float]:

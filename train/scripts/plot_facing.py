@@ -5,7 +5,8 @@ Reads a finished sweep of ``[[axes.cases]]`` (one case per paper setting) and wr
 
 * ``<name>_fig4.png`` -- greedy success against iterations, one curve per case (mean over all
   runs of the case: its seeds x sample sets; band: mean +- std over those runs), with the
-  best hand-made scores of the default calibration as lines;
+  computed best hand-made (optimal) scores of the default calibration as lines
+  (``benchmarks/results/facing_optimum.json``);
 * ``<name>_table.json`` and ``<name>_table.md`` -- per case: ``level`` (mean of the last 25 %
   of evaluations, mean and std over runs), ``speed_abs`` (median iterations until a run's
   smoothed curve first reaches ``--fraction`` of the best 5-action hand-made score: one
@@ -29,7 +30,14 @@ import numpy as np
 from homing_jax.io.results import SweepResults
 from homing_jax.training.facing_eval import summarise
 
-HAND_MADE = {"3 actions (rule3)": 0.130, "5 actions (overshoot5)": 0.385}  # docs/facing.md
+OPTIMUM = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "facing_optimum.json"
+
+
+def hand_made(path: Path = OPTIMUM) -> dict[str, float]:
+    """The computed best hand-made (optimal reactive) scores of the default calibration, read
+    from the committed search (``benchmarks/facing_optimum.py``)."""
+    chosen = json.loads(Path(path).read_text())["chosen"]
+    return {"3 actions (optimum)": chosen["opt3"], "5 actions (optimum)": chosen["opt5"]}
 
 
 def _smooth(y: np.ndarray) -> np.ndarray:
@@ -46,7 +54,7 @@ def case_rows(res: SweepResults, metric: str, fraction: float) -> list[dict]:
         case = cfg["overrides"].get("case", f"config {cfg['config_id']}")
         by_case.setdefault(case, []).append(np.asarray(m[metric], np.float64))
         iters = np.asarray(m["iteration"], np.float64)[0]
-    threshold = fraction * max(HAND_MADE.values())
+    threshold = fraction * max(hand_made().values())
     rows = []
     for case, parts in by_case.items():
         y = np.concatenate(parts)  # [runs, n_evals]
@@ -91,7 +99,7 @@ def _plot(path: Path, rows: list[dict], title: str) -> None:
         ax.plot(x, m, label=r["case"])
         ax.fill_between(x, m - s, m + s, alpha=0.12)
     x_end = max(r["iterations"][-1] for r in rows)
-    for label, v in HAND_MADE.items():
+    for label, v in hand_made().items():
         ax.axhline(v, ls="--", lw=0.8, color="grey")
         ax.text(x_end, v, f"hand-made {label}: {v} ", fontsize=7, va="bottom", ha="right")
     ax.set_xlabel("iterations (DSOM-Q updates)")
@@ -124,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     dev = timing.get("device", "?")
     n = sum(r["runs"] for r in rows)
     _plot(out / f"{name}_fig4.png", rows, f"{n} runs, band: mean +- std over runs ({dev})")
-    threshold = args.fraction * max(HAND_MADE.values())
+    threshold = args.fraction * max(hand_made().values())
     (out / f"{name}_table.md").write_text(_markdown(rows, threshold))
     slim = [{k: v for k, v in r.items() if not k.startswith("curve") and k != "iterations"}
             for r in rows]  # fmt: skip
