@@ -14,7 +14,8 @@ the two protocol scores against the paper's. At the chosen row the simple rules 
 rows (``rule3``, the best ``rule5`` and ``overshoot5`` members, the earlier VI ``planned``).
 
 Writes JSON (``--out``; default stdout): every row, the chosen one, its optimal policies (one
-action per table row) and the reference rows. ``train/plot_facing.py`` and docs/facing.md read
+action per table row) and the reference rows. ``train/scripts/plot_facing.py``,
+``train/scripts/facing_paper.py`` and docs/facing.md read
 ``benchmarks/results/facing_optimum.json``.
 
     .venv/bin/python benchmarks/facing_optimum.py --out benchmarks/results/facing_optimum.json

@@ -56,7 +56,14 @@ def summarize(
     * ``speed``: iterations until the seed-mean curve first gets 90% of the way from its first
       value to ``level`` (works for rising and falling metrics);
     * ``stability_within``: mean over seeds of the std of the late evaluations;
-    * ``stability_across``: std over seeds of the per-seed levels.
+    * ``stability_across``: std over seeds of the per-seed levels;
+    * ``overall``: one number for speed, level and stability (the DSOM paper's "automated
+      procedure for comparing the overall performance"), for metrics where higher is better:
+      ``auc - jitter``, where ``auc`` is the mean over seeds of the run's mean over *all* its
+      evaluations (a run that reaches a level sooner, or a higher one, has a larger area) and
+      ``jitter`` the mean over seeds of the mean absolute change between consecutive
+      evaluations (at the sweep's evaluation interval; an unstable run pays what it swings).
+      Both are in the metric's units; ``auc`` and ``jitter`` are reported too.
 
     Diverged seeds (NaN/inf anywhere) are left out and counted.
     """
@@ -68,7 +75,8 @@ def summarize(
     row["diverged"] = bool(div.all())
     if y.shape[0] == 0:
         return {**row, "level": math.nan, "speed": math.nan, "stability_within": math.nan,
-                "stability_across": math.nan}  # fmt: skip
+                "stability_across": math.nan, "auc": math.nan, "jitter": math.nan,
+                "overall": math.nan}  # fmt: skip
     late = y[:, -max(1, math.ceil(y.shape[1] * LATE_FRACTION)) :]
     per_seed = late.mean(1)
     level = float(per_seed.mean())
@@ -79,7 +87,16 @@ def summarize(
     speed = float(x[int(np.argmax(reached))]) if reached.any() else math.nan
     return {**row, "level": level, "speed": speed,
             "stability_within": float(late.std(1).mean()),
-            "stability_across": float(per_seed.std())}  # fmt: skip
+            "stability_across": float(per_seed.std()), **overall_measure(y)}  # fmt: skip
+
+
+def overall_measure(y: np.ndarray) -> dict[str, float]:
+    """``auc``, ``jitter`` and ``overall = auc - jitter`` of curves ``y [seeds, T]`` (see
+    :func:`summarize`)."""
+    y = np.asarray(y, np.float64)
+    auc = float(y.mean(1).mean())
+    jitter = float(np.abs(np.diff(y, axis=1)).mean(1).mean()) if y.shape[1] > 1 else 0.0
+    return {"auc": auc, "jitter": jitter, "overall": auc - jitter}
 
 
 def format_table(rows: list[dict[str, Any]], keys: list[str]) -> str:
@@ -151,5 +168,6 @@ TABLE_LEGEND = (
     "level: mean over seeds of the last 25 % of the primary metric; speed: iterations until the "
     "seed-mean curve is 90 % of the way to its level; stability_within: mean over seeds of the "
     "std of those late values; stability_across: std over seeds of the per-seed levels; "
-    "diverged_seeds: seeds left out for NaN/inf."
+    "overall: auc (mean over all evaluations) minus jitter (mean absolute change between "
+    "consecutive evaluations), seed means; diverged_seeds: seeds left out for NaN/inf."
 )

@@ -30,7 +30,7 @@ import numpy as np
 from homing_jax.io.results import SweepResults
 from homing_jax.training.facing_eval import summarise
 
-OPTIMUM = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "facing_optimum.json"
+OPTIMUM = Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "facing_optimum.json"
 
 
 def hand_made(path: Path = OPTIMUM) -> dict[str, float]:
