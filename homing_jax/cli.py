@@ -116,6 +116,8 @@ def _confirm_groups(spec, yes: bool):
 def _run(spec, out: Path, args) -> int:
     from homing_jax.launch.sweep import run_sweep
 
+    if args.max_chunks is not None and args.max_chunks < 1:
+        raise UserError(f"--max-chunks must be >= 1, got {args.max_chunks}")
     res = run_sweep(spec, out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks)
     return _finish(res)
 
@@ -142,7 +144,8 @@ def _cmd_sweep(args) -> int:
 
     spec = parse_spec(args.spec)
     overrides = parse_assignments(args.overrides)
-    on_axes = sorted(set(overrides) & (set(spec.grid) | set(spec.random)))
+    axis_keys = set(spec.grid) | set(spec.random) | {k for c in spec.cases for k in c}
+    on_axes = sorted(set(overrides) & axis_keys)
     if on_axes:
         raise UserError(
             f"{args.spec}: {', '.join(on_axes)} vary on the spec's axes; an override would be "
@@ -176,6 +179,7 @@ def _cmd_eval(args) -> int:
     if not (run_dir / "spec.toml").is_file():
         raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
     overrides = parse_assignments(args.overrides)
+    SweepResults(run_dir, complete=False)  # a damaged spec.toml / configs.json: named now
 
     def progress(line: str) -> None:
         if not args.quiet:

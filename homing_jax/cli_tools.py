@@ -92,6 +92,13 @@ def cmd_rollout(args) -> int:
     from homing_jax.io.plots import plot_trajectories
     from homing_jax.tasks.homing import make_homing
 
+    for flag, v in (
+        ("--n-envs", args.n_envs),
+        ("--steps", args.steps),
+        ("--max-steps", args.max_steps),
+    ):
+        if v < 1:
+            raise UserError(f"{flag} must be >= 1, got {v}")
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise UserError(f"--out {args.out} is a file; expected a folder for the rollout's files")
     env = make_homing(args.scene, reward=args.reward, max_steps=args.max_steps)
@@ -145,11 +152,16 @@ def cmd_render(args) -> int:
 
     from homing_jax.io.images import write_view_png
     from homing_jax.sensors.views import robot_view
+    from homing_jax.sim.scene import load_scene
 
-    pose = None
+    sc, pose = load_scene(args.scene), None
     if args.pose is not None:
+        x0, x1, y0, y1 = sc.info.extent_xy
+        if not (x0 <= args.pose[0] <= x1 and y0 <= args.pose[1] <= y1):
+            raise UserError(f"--pose {args.pose[0]:g} {args.pose[1]:g} is outside {args.scene}'s "
+                            f"floor: x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] m")  # fmt: skip
         pose = (args.pose[0], args.pose[1], math.radians(args.pose[2]))
-    view = robot_view(args.scene, width=args.width, height=args.height, pose=pose)
+    view = robot_view(sc, width=args.width, height=args.height, pose=pose)
     print(f"wrote {write_view_png(view, args.out)}")
     return 0
 
@@ -159,6 +171,8 @@ def cmd_video(args) -> int:
     from homing_jax.launch.episode_gif import write_episode_gif
 
     run_dir = Path(args.run_dir)
+    if args.episodes < 1:
+        raise UserError(f"--episodes must be >= 1, got {args.episodes}")
     if not (run_dir / "spec.toml").is_file():
         raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
     out = write_episode_gif(

@@ -222,9 +222,9 @@ def test_bad_counts_fail_before_anything_is_written(override, message, tmp_path,
     assert main(["sweep", spec, "--out", str(out)]) == 2
     key = override.split(" = ")[0]
     value = override.split(" = ")[1]
-    assert _error(capsys) == (
-        f"config 0 {{'{key}': {parse_value(value)!r}}}: static key '{key}' of preset 'toy' "
-        + message
+    assert _error(capsys) == (  # the point first, then the config it is in
+        f"static key '{key}' of preset 'toy' {message} "
+        f"(config 0: {{'{key}': {parse_value(value)!r}}})"
     )
     assert not out.exists()  # nothing written: a rerun into the same folder works
     fixed = _spec(tmp_path, 'preset = "toy"\n[overrides]\nn_chunks = 1\n')

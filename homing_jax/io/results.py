@@ -85,6 +85,7 @@ def check_run_dir(out: str | Path, resume: bool, cli: bool = False) -> Path:
     """
     out = Path(out)
     flag, res, other = ("--out ", "--resume", "--out") if cli else ("", "resume=True", "out")
+    check_names(out, flag)
     if out.exists() and not out.is_dir():
         raise UserError(f"{flag}{out} is a file; expected a run directory (new, or to {res})")
     check_writable_dir(out, flag)
@@ -96,12 +97,17 @@ def check_run_dir(out: str | Path, resume: bool, cli: bool = False) -> Path:
     return out
 
 
-def check_writable_dir(out: Path, flag: str = "") -> None:
-    """Raise a :class:`UserError` unless directory ``out`` exists writable or can be created."""
+def check_names(out: Path, flag: str = "") -> None:
+    """Raise a :class:`UserError` when a component of ``out`` is too long for a file system."""
     for part in out.parts:
         if len(os.fsencode(part)) > 255:
-            raise UserError(f"{flag}{out}: the name {part[:40]}... is {len(part)} characters "
-                            "long; a file system allows at most 255")  # fmt: skip
+            raise UserError(f"{flag}{str(out)[:60]}...: the name {part[:40]}... is {len(part)} "
+                            "characters long; a file system allows at most 255")  # fmt: skip
+
+
+def check_writable_dir(out: Path, flag: str = "") -> None:
+    """Raise a :class:`UserError` unless directory ``out`` exists writable or can be created."""
+    check_names(out, flag)
     parent = out
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent

@@ -16,9 +16,11 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from homing_jax.errors import UserError
 from homing_jax.io.checkpoint import atomic_write_bytes
 
 
@@ -67,3 +69,22 @@ def progress_line(g, b: int, k: int, n: int, m: dict, n_real: int, quiet: bool,
     if spent:
         parts.append("budget spent by every run" + (": stopping" if k < n else ""))
     print(f"[{time.strftime('%H:%M:%S')}] " + "; ".join(parts), flush=True)
+
+
+def check_learning_starts(trainer: Any) -> None:
+    """Refuse a replay trainer whose ``learning_starts`` its run's transitions never reach.
+
+    Raises:
+        UserError: more than ``min(n_envs x steps_per_chunk x n_chunks, replay_size)``.
+    """
+    st = getattr(trainer, "static", None)
+    if getattr(trainer, "replay_static", None) is None or not getattr(st, "updates_per_step", 0):
+        return
+    most = min(st.n_envs * st.steps_per_chunk * trainer.n_chunks, st.replay_size)
+    if st.learning_starts > most:
+        raise UserError(
+            f"learning_starts = {st.learning_starts} is never reached: the run stores at most "
+            f"{most} transitions (n_envs x steps_per_chunk x n_chunks = {st.n_envs} x "
+            f"{st.steps_per_chunk} x {trainer.n_chunks}, replay_size = {st.replay_size}), "
+            "so no update would run"
+        )

@@ -35,6 +35,7 @@ import numpy as np
 from homing_jax.engine.loop import Trainer, hyper_leaves
 from homing_jax.errors import UserError, user_code
 from homing_jax.launch import presets
+from homing_jax.launch.budget import check_learning_starts
 from homing_jax.launch.presets import Preset, get_preset
 
 # Static keys that count something: an integer >= 1 (0 or less would make an empty run).
@@ -135,6 +136,7 @@ def check_trainer(trainer: Trainer, preset: presets.Preset, static: dict[str, An
                 f"preset '{preset.name}' with static overrides {static} gives {attr} = {n!r}; "
                 "a run needs at least one chunk of at least one iteration"
             )
+    check_learning_starts(trainer)
 
 
 def classify(
@@ -162,7 +164,7 @@ def classify(
             static = check_static(static, preset, base_trainer)
         except (KeyError, ValueError) as e:
             msg = e.args[0] if e.args else str(e)
-            raise type(e)(f"config {cid} {overrides}: {msg}") from e
+            raise type(e)(f"{msg} (config {cid}: {str(overrides)[:200]})") from e
         gkey = json.dumps(static, sort_keys=True, default=str)
         keys.setdefault(gkey, static)
         items.append((cid, overrides, static, hyper_ov, gkey))
@@ -232,6 +234,9 @@ def split_overrides(
             hyper[key] = value
         elif key in static_known or (open_ended and "." not in key):
             static[key] = value
+        elif rest and any(k.startswith(head + ".") for k in hyper_known):  # a typo of a leaf
+            known = ", ".join(k for k in sorted(hyper_known) if k.startswith(head + "."))
+            raise KeyError(f"unknown override key '{key}'; known {head}.* keys: {known}")
         elif rest and key not in hyper_known and (head in static_known or open_ended):
             # a TOML table value of a static key (network_kwargs = {hidden_sizes = [..]}),
             # flattened by the spec reader: nest it back
@@ -264,12 +269,17 @@ def _must_be_non_negative(key: str) -> bool:
     return False
 
 
+_UNIT_KEYS = ("gamma", "eps_start", "eps_end")  # a discount, exploration epsilons: [0, 1]
+
+
 def check_static_value(key: str, value: Any) -> None:
     """Generic checks on a static override (rate-like keys must be >= 0)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         return
     if isinstance(value, float) and not math.isfinite(value):
         raise ValueError(f"override '{key}' must be finite, got {value}")
+    if key.rsplit(".", 1)[-1] in _UNIT_KEYS and not 0 <= value <= 1:
+        raise ValueError(f"override '{key}' must be in [0, 1], got {value}")
     if _must_be_non_negative(key) and value < 0:
         raise ValueError(f"override '{key}' must be >= 0, got {value}")
 
@@ -286,6 +296,8 @@ def coerce_hyper_value(key: str, value: Any, default: Any) -> np.ndarray:
         raise ValueError(f"override '{key}' must be numeric, got {value!r}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"override '{key}' must be finite, got {value!r}")
+    if key.rsplit(".", 1)[-1] in _UNIT_KEYS and np.any((arr < 0) | (arr > 1)):
+        raise ValueError(f"override '{key}' must be in [0, 1], got {value!r}")
     if _must_be_non_negative(key) and np.any(arr < 0):
         raise ValueError(f"override '{key}' must be >= 0, got {value!r}")
     ref = np.asarray(jax.device_get(default))

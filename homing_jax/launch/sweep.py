@@ -53,7 +53,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from homing_jax.engine.batching import stack_inputs
 from homing_jax.engine.loop import Trainer, as_arrays
-from homing_jax.errors import ProcessLostError
+from homing_jax.errors import ProcessLostError, UserError
 from homing_jax.io import results
 from homing_jax.io.console import compiling
 from homing_jax.io.progress import ProgressBar
@@ -156,6 +156,10 @@ def run_sweep(
     t_start = time.perf_counter()
     quiet = quiet or jax.process_index() != 0  # multi-host: process 0 reports for all
     spec = parse_spec(spec)
+    on_axes = set(spec.grid) | set(spec.random) | {k for c in spec.cases for k in c}
+    if clash := sorted(set(spec.overrides) & on_axes):
+        raise UserError(f"{', '.join(clash)}: set in [overrides] and varied on the spec's axes "
+                        "(the axis would win); keep one of them")  # fmt: skip
     run_dir = results.check_run_dir(
         Path(out) if out else results.default_run_dir(spec.name), resume
     )

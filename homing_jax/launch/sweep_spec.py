@@ -385,7 +385,7 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
                 g.trainer.validate(hyper)
         except (KeyError, ValueError) as e:
             msg = e.args[0] if e.args else str(e)
-            raise type(e)(f"config {cid} {overrides}: {msg}") from e
+            raise type(e)(f"{msg} (config {cid}: {str(overrides)[:200]})") from e
         g.config_ids.append(cid)
         g.hypers.append(hyper)
         leaves = {k: np.asarray(v).tolist() for k, v in hyper_leaves(hyper).items()}
