@@ -66,6 +66,7 @@ batch_size = 2
 replay_size = 16
 max_steps = 5
 eval_episodes = 300
+adaptive_lr = false
 
 [axes.grid]
 "learner.lr" = [1e-3, 3e-3]

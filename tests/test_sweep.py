@@ -243,6 +243,23 @@ def test_divergent_config_is_masked(tmp_path):
     assert not ok["diverged"] and np.isfinite(ok["level"])
     assert bad["diverged"] and bad["diverged_seeds"] == 2 and np.isnan(bad["level"])
     assert len(res.index["groups"][0]["diverged"]) == 2
+    # the summary names what went NaN/inf; the finite config has no such entry
+    named = bad["nonfinite"].split(", ")
+    assert named and set(named) <= set(res.metrics[1]) and "nonfinite" not in ok
+    assert all(not np.isfinite(res.metrics[1][k]).all() for k in named)
+
+
+def test_curves_of_nothing_finite_plot_without_warnings(tmp_path):
+    import warnings
+
+    from homing_jax.io.summary import plot_curves
+
+    x = np.arange(3.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a matplotlib warning would fail here
+        plot_curves(tmp_path / "c.png", [("a", x, np.zeros((0, 3))),
+                                         ("b", x, np.full((2, 3), np.nan))], "score")  # fmt: skip
+    assert (tmp_path / "c.png").stat().st_size > 1000
 
 
 def test_random_axes_are_reproducible():

@@ -65,7 +65,8 @@ def summarize(
       evaluations (at the sweep's evaluation interval; an unstable run pays what it swings).
       Both are in the metric's units; ``auc`` and ``jitter`` are reported too.
 
-    Diverged seeds (NaN/inf anywhere) are left out and counted.
+    Diverged seeds (NaN/inf anywhere) are left out and counted; ``nonfinite`` then names the
+    metrics that were not finite.
     """
     if metric not in m:
         raise KeyError(f"primary metric '{metric}' not in metrics; known: {', '.join(sorted(m))}")
@@ -73,6 +74,9 @@ def summarize(
     y = m[metric].reshape(m[metric].shape[0], m[metric].shape[1], -1).mean(-1)[~div]
     row: dict[str, Any] = {"seeds": int(div.size), "diverged_seeds": int(div.sum())}
     row["diverged"] = bool(div.all())
+    bad = sorted(k for k, v in m.items() if v.dtype.kind == "f" and not np.isfinite(v).all())
+    if bad:  # which metrics (reward terms: reward/<term>) went NaN/inf, by name
+        row["nonfinite"] = ", ".join(bad)
     if y.shape[0] == 0:
         return {**row, "level": math.nan, "speed": math.nan, "stability_within": math.nan,
                 "stability_across": math.nan, "auc": math.nan, "jitter": math.nan,
@@ -123,9 +127,11 @@ def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], me
 
     fig = Figure(figsize=(7, 4.5))
     ax = fig.add_subplot()
+    drawn = 0
     for i, (label, x, y) in enumerate(curves):
-        if y.shape[0] == 0:
+        if y.shape[0] == 0 or not np.isfinite(y).any():  # every seed diverged: nothing to draw
             continue
+        drawn += 1
         mu, sd = y.mean(0), y.std(0)
         line = ax.plot(x, mu, lw=1.5, label=label if i < 12 else None)[0]
         # the band never leaves the values seen (a rate's band stays within [0, 1])
@@ -136,8 +142,10 @@ def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], me
     n_seeds = max((y.shape[0] for _, _, y in curves), default=0)
     ax.set_title(f"line: mean over {n_seeds} seeds; band: mean +- 1 std over seeds", fontsize=9)
     ax.grid(alpha=0.3)
-    if curves:
+    if drawn:
         ax.legend(fontsize=7, loc="best")
+    else:
+        ax.text(0.5, 0.5, "no finite values to draw", ha="center", transform=ax.transAxes)
     fig.tight_layout()
     buf = io.BytesIO()  # rendered in memory, then written atomically like every result file
     fig.savefig(buf, format="png", dpi=120)

@@ -144,6 +144,7 @@ def evaluate_sweep(
     seed: int = 1,
     overrides: Mapping[str, Any] | None = None,
     progress: Callable[[str], None] | None = None,
+    runs_per_call: int | None = None,
 ) -> list[dict[str, Any]] | None:
     """Re-run ``trainer.evaluate(learner_state, hyper, key)`` on each run's final learner.
 
@@ -158,6 +159,8 @@ def evaluate_sweep(
         overrides: spec overrides for the test (e.g. ``{"scene": "room10_partitions",
             "max_steps": 100}``: the trained models in a room they never saw).
         progress: called with a line after every call (``tested 12/36 runs in 41 s``).
+        runs_per_call: runs per vmapped call instead of the safe size (``benchmarks/
+            eval_chunks.py`` compares them; above the safe size a CPU run may hang).
 
     Returns:
         One row per config: metrics averaged over seeds, their per-seed values under
@@ -186,7 +189,8 @@ def evaluate_sweep(
         if g.index not in programs:
             fn = jax.vmap(g.trainer.evaluate)
             one = jax.tree.map(lambda x: x[:1], (state, hyper, ekeys))
-            programs[g.index] = (jax.jit(fn), safe_runs_per_call(fn, *one) or len(runs))
+            size = min(runs_per_call or safe_runs_per_call(fn, *one) or len(runs), len(runs))
+            programs[g.index] = (jax.jit(fn), size)
         fn, size = programs[g.index]
         for lo in range(0, len(runs), size):
             idx = np.minimum(np.arange(lo, lo + size), len(runs) - 1)  # pad with the last run
