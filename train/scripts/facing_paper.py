@@ -269,8 +269,12 @@ def last_step_check(x: np.ndarray, cases: dict) -> dict:
     """Mean change at the last evaluation against the mean change at every other step."""
     y = np.concatenate([v.reshape(-1, v.shape[-1]) for v in cases.values()])
     d = np.diff(y, axis=1).mean(0)
-    return {"last_step_mean_change": float(d[-1]), "other_steps_mean_change": float(d[:-1].mean()),
-            "other_steps_std_of_mean_change": float(d[:-1].std())}  # fmt: skip
+    out = {"last_step_mean_change": float(d[-1]), "other_steps_mean_change": float(d[:-1].mean()),
+           "other_steps_std_of_mean_change": float(d[:-1].std())}  # fmt: skip
+    at = np.flatnonzero(x[1:] == 20000.0)
+    if at.size and at[0] + 1 < len(x) - 1:  # 20,000 is not the last evaluation here
+        out["step_to_20000_mean_change"] = float(d[at[0]])
+    return out
 
 
 def claims_markdown(rows: list[dict]) -> str:
