@@ -136,7 +136,7 @@ def markdown(rows: list[dict]) -> str:
     head = (
         "| setting | runs | level by 15k (+- se) | of optimum | "
         + ("data ceiling | of ceiling | " if ceil else "")
-        + "late level | jitter (100-it lag) | overall | rank (sets 0-4 / 5-9) |"
+        + "late level | jitter (consecutive tests) | overall | rank (sets 0-4 / 5-9) |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
