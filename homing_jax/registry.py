@@ -9,8 +9,9 @@ A :class:`Registry` is a plain mapping from names to objects that
   (no import cycles). Built-ins count as registered from the start: a user entry with a
   built-in's name is refused like any duplicate, whatever the import order.
 
-The other registries use the same class: observation modes (``tasks/homing.py``), rewards
-(``rewards/registry.py``) and networks (``learners/networks.py``).
+All six kinds use this class: tasks and learners (here), presets (``launch/presets.py``),
+observation modes (``tasks/homing.py``), rewards (``rewards/registry.py``) and networks
+(``learners/networks.py``).
 """
 
 from __future__ import annotations
@@ -85,6 +86,11 @@ class Registry:
     def describe(self) -> dict[str, str]:
         """Every name mapped to its one-line description (imports the built-ins)."""
         return {name: self.describe_one(name) for name in sorted(self._items)}
+
+    def pop(self, name: str, default: Any = None) -> Any:
+        """Remove ``name`` (a user entry being withdrawn, e.g. by a test); return it."""
+        self._descriptions.pop(name, None)
+        return self._items.pop(name, default)
 
     def names(self) -> list[str]:
         """Registered names, sorted (imports nothing)."""

@@ -264,7 +264,7 @@ def test_nature_cnn_shapes_and_size_errors():
     assert q.shape == (3, 5) and q.dtype == jnp.float32
     with pytest.raises(ValueError, match="16x16 is too small"):
         DQNStatic(obs_shape=(16, 16, 4), num_actions=5)
-    with pytest.raises(KeyError, match="known: \\['mlp', 'nature_cnn'"):
+    with pytest.raises(KeyError, match="unknown network 'resnet'; known: .*mlp, nature_cnn"):
         make_network("resnet", (84, 84, 4), 5)
     with pytest.raises(ValueError, match="already registered"):
         register_network("mlp", lambda shape, n: nn.Dense(n))

@@ -23,6 +23,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from homing_jax.registry import Registry
+
 Initializer = Callable[..., jax.Array]
 NetworkBuilder = Callable[..., nn.Module]
 
@@ -147,26 +149,23 @@ def _build_mlp(obs_shape: tuple[int, ...], num_actions: int, **kwargs: Any) -> n
     return MLP(num_actions=num_actions, obs_ndim=len(obs_shape), **kwargs)
 
 
-_NETWORKS: dict[str, NetworkBuilder] = {
-    "nature_cnn": _build_nature_cnn,
-    "mlp": _build_mlp,
-}
+_NETWORKS = Registry("network")  # the one registry mechanism (homing_jax/registry.py)
+_NETWORKS.register("nature_cnn", _build_nature_cnn)
+_NETWORKS.register("mlp", _build_mlp)
 
 
-def register_network(name: str, builder: NetworkBuilder) -> None:
+def register_network(name: str, builder: NetworkBuilder, *, replace: bool = False) -> None:
     """Add ``builder(obs_shape, num_actions, **kwargs) -> nn.Module`` under ``name``.
 
     Raises:
-        ValueError: if ``name`` is already registered.
+        ValueError: if ``name`` is already registered and ``replace`` is False.
     """
-    if name in _NETWORKS:
-        raise ValueError(f"network {name!r} is already registered; known: {sorted(_NETWORKS)}")
-    _NETWORKS[name] = builder
+    _NETWORKS.register(name, builder, replace=replace)
 
 
 def network_names() -> list[str]:
     """Return the registered network names."""
-    return sorted(_NETWORKS)
+    return _NETWORKS.names()
 
 
 def make_network(name: str, obs_shape: Sequence[int], num_actions: int, **kwargs: Any) -> nn.Module:
@@ -185,11 +184,10 @@ def make_network(name: str, obs_shape: Sequence[int], num_actions: int, **kwargs
     Returns:
         A flax linen module mapping ``[..., *obs_shape] -> [..., num_actions]``.
     """
-    if name not in _NETWORKS:
-        raise KeyError(f"unknown network {name!r}; known: {sorted(_NETWORKS)}")
+    builder = _NETWORKS.get(name)  # KeyError listing the known names
     if num_actions < 1:
         raise ValueError(f"num_actions must be >= 1, got {num_actions}")
     weight_init = kwargs.get("weight_init", "flax")
     if weight_init not in INIT_NAMES:
         raise ValueError(f"unknown weight_init {weight_init!r}; known: {list(INIT_NAMES)}")
-    return _NETWORKS[name](tuple(int(d) for d in obs_shape), num_actions, **kwargs)
+    return builder(tuple(int(d) for d in obs_shape), num_actions, **kwargs)

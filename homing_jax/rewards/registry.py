@@ -21,23 +21,25 @@ import jax
 import jax.numpy as jnp
 
 from homing_jax.errors import UserError
+from homing_jax.registry import Registry
 from homing_jax.rewards.inputs import RewardInputs
 
 RewardFn = Callable[[RewardInputs, Any], tuple[jax.Array, dict[str, jax.Array]]]
-_REWARDS: dict[str, RewardFn] = {}
+_REWARDS = Registry("reward")  # the one registry mechanism (homing_jax/registry.py)
 # name -> (fields read, fields read only through the lidar); None: undeclared (any field)
 _READS: dict[str, tuple[tuple[str, ...], tuple[str, ...]] | None] = {}
 
 
 def register_reward(
-    name: str, *, overwrite: bool = False, reads: tuple[str, ...] | None = None,
-    lidar_reads: tuple[str, ...] = (),
+    name: str, *, overwrite: bool = False, replace: bool = False,
+    reads: tuple[str, ...] | None = None, lidar_reads: tuple[str, ...] = (),
 ) -> Callable[[RewardFn], RewardFn]:  # fmt: skip
     """Decorator registering ``fn`` under ``name``.
 
     Args:
         name: the name used in configs (``reward=name``).
-        overwrite: replace an existing entry (for interactive re-definition) instead of raising.
+        overwrite, replace: replace an existing entry (for interactive re-definition) instead
+            of raising (``replace`` as in every other registry; ``overwrite`` kept).
         reads: the hyper fields the reward reads (None: undeclared, any field may act).
         lidar_reads: those of ``reads`` that act only through the lidar ranges (inert in an
             observation mode without a lidar).
@@ -50,9 +52,7 @@ def register_reward(
         raise ValueError(f"reward '{name}': lidar_reads {lidar_reads} must be among reads")
 
     def deco(fn: RewardFn) -> RewardFn:
-        if name in _REWARDS and not overwrite:
-            raise ValueError(f"reward '{name}' is already registered")
-        _REWARDS[name] = fn
+        _REWARDS.register(name, fn, replace=overwrite or replace)
         _READS[name] = None if reads is None else (tuple(reads), tuple(lidar_reads))
         return fn
 
@@ -71,10 +71,7 @@ def get_reward(name: str) -> RewardFn:
     Raises:
         KeyError: unknown name; the message lists the known ones.
     """
-    try:
-        return _REWARDS[name]
-    except KeyError:
-        raise KeyError(f"unknown reward '{name}'; known: {', '.join(sorted(_REWARDS))}") from None
+    return _REWARDS.get(name)
 
 
 def unread_reward_fields(name: str, hyper_cls: Any, has_lidar: bool) -> dict[str, str]:
@@ -175,4 +172,4 @@ def checked_reward(name: str) -> RewardFn:
 
 def list_rewards() -> list[str]:
     """Names of the registered reward systems."""
-    return sorted(_REWARDS)
+    return _REWARDS.names()
