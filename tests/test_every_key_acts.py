@@ -23,6 +23,8 @@ presets' own camera-lidar it acts).
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -79,10 +81,17 @@ def _evaluation_acts(trainer, base, key: str) -> bool:
     return any(any(not np.array_equal(r[m], runs[0][m]) for m in r) for r in runs[1:])
 
 
+# the generic preset with the DQN homing presets' settings: the same program, one compile
+# (its own default, no exploration schedule, differs from them only by the learner's epsilon
+# acting, which the inert declarations cover: tests/test_contract.py)
 GENERIC_SMALL = dict(
-    task={"obs": "state", "max_steps": 6},
-    train=dict(n_envs=2, steps_per_chunk=32, learning_starts=4, batch_size=4, replay_size=64),
-)
+    task={"obs": "state", "max_steps": 6, "scene": "room8"},
+    learner={"network": "mlp", "double_dqn": False, "max_grad_norm": None},
+    train=dict(n_envs=2, steps_per_chunk=32, n_chunks=1, learning_starts=4, batch_size=4,
+               replay_size=64, adaptive_lr=True, stack=1,
+               exploration={"strategy": "episodic_action", "n_episodes": 3,
+                            "count_only_successes": False}),
+)  # fmt: skip
 
 
 def _small(preset: presets.Preset) -> dict:
@@ -106,7 +115,8 @@ def _perturbed(value) -> list:
 
 def _program_key(trainer) -> str:
     # presets whose small builds are the same program share one compile
-    parts = (trainer.static, getattr(trainer.task, "static", None), type(trainer.task),
+    static = dataclasses.replace(trainer.static, name="")  # the run name compiles nothing
+    parts = (static, getattr(trainer.task, "static", None), type(trainer.task),
              type(trainer.learner), getattr(trainer.learner, "static", None), trainer.n_datasets)
     return repr(parts)
 

@@ -67,7 +67,7 @@ def _episode_task(trainer: Any) -> tuple[Any, Any]:
     scene (the facing perception table), the MJX task it tabulates (same observation, actions
     and hyper), so that there is a map and a camera to draw."""
     task = trainer.task
-    if getattr(task, "scene", None) is not None:
+    if "scene" in trainer.task_contract.capabilities:
         return _next_step_task(task), trainer.model
     if hasattr(task, "table"):  # FacingTableEnv: its MJX original
         from homing_jax.tasks.facing import make_facing
@@ -77,10 +77,11 @@ def _episode_task(trainer: Any) -> tuple[Any, Any]:
     raise ValueError(f"{type(task).__name__} has no scene to draw an episode in")
 
 
-def _q_fn(learner: Any, learner_state: Any, lhyper: Any):
-    q = getattr(learner, "q_values", None)
-    if q is None:
+def _q_fn(trainer: Any, learner_state: Any, lhyper: Any):
+    # the learner's declared capability (homing_jax/contract.py), else no Q-values to draw
+    if "q_values" not in trainer.learner_contract.capabilities:
         return None
+    q = trainer.learner.q_values
     return jax.vmap(lambda o: q(learner_state, o, lhyper))
 
 
@@ -120,7 +121,7 @@ def _program(trainer: Any, n_episodes: int, T: int):
     @jax.jit
     def run(key, learner_state, hyper):
         policy = trainer.policy(learner_state, hyper)
-        q_fn = _q_fn(trainer.learner, learner_state, hyper.learner)
+        q_fn = _q_fn(trainer, learner_state, hyper.learner)
 
         def q_of(pstate, obs):
             # the policy state is what the learner acted on (the frame stack, or obs itself)

@@ -30,6 +30,7 @@ Metrics leave a chunk with a leading axis of length 1 (see :mod:`homing_jax.engi
 
 from __future__ import annotations
 
+import operator
 from typing import Any
 
 import jax
@@ -100,9 +101,9 @@ class Trainer:
         self._evaluator = None if evaluator is None else check_evaluator(evaluator)
         self.name = name or static.name
         self.primary_metric = primary_metric
-        self._success = self.task_contract.success_metric  # the declared success metric
-        lr_name = lc.names.lr
-        self._lr = None if lr_name is None else (lambda h: getattr(h, lr_name))
+        self._success = self.task_contract.success_metric  # the declared names: metric,
+        self._gamma = operator.attrgetter(lc.names.gamma or "gamma")  # hyper fields
+        self._lr = None if lc.names.lr is None else operator.attrgetter(lc.names.lr)
         self.n_chunks = static.n_chunks
         self.iterations_per_chunk = static.steps_per_chunk
         self._init_params = init_params
@@ -216,10 +217,8 @@ class Trainer:
         return self._evaluator.obj
 
     def evaluate(self, learner_state: Any, hyper: TrainHyper, key: Array) -> dict[str, Array]:
-        """Greedy test of ``learner_state`` by the task's protocol (jittable, vmappable).
-
-        The one evaluation signature of every trainer: learner state, hyper, key.
-        """
+        """Greedy test of ``learner_state`` by the task's protocol (jittable, vmappable): the
+        one evaluation signature of every trainer (learner state, hyper, key)."""
         policy = self.policy(learner_state, hyper)
         if hyper.eval is None:
             return self.evaluator.evaluate(key, policy, hyper.task, self.model)
@@ -307,7 +306,7 @@ class Trainer:
 
         def one(ls, k):
             k_sample, k_update = jax.random.split(k)
-            gamma = getattr(hyper, self.learner_contract.names.gamma)  # the declared discount
+            gamma = self._gamma(hyper)  # the learner's declared discount field
             batch = rp.replay_sample(self.replay_static, replay, k_sample, gamma)
             if squeeze:  # the ring stores a one-frame stack; the learner reads raw obs
                 batch = batch.replace(obs=batch.obs[..., 0], next_obs=batch.next_obs[..., 0])
