@@ -125,3 +125,15 @@ def test_a_learner_without_lr_reports_none():
     assert trainer.learner_contract.names.lr is None
     carry = trainer.init(jnp.zeros(2, jnp.uint32), trainer.default_hyper())
     assert carry.lr is None
+
+
+def test_a_static_key_the_trainer_never_reads_is_refused():
+    # DSOM-Q learns online from a fixed set: no replay ring, no minibatch
+    with pytest.raises(UserError, match="static key 'batch_size' does not act: batch_size is "
+                                        "read only with a replay ring"):  # fmt: skip
+        overrides.resolve("facing", {"batch_size": 64})
+    with pytest.raises(UserError, match="static key 'resample_pool' does not act"):
+        plan(parse_spec({"preset": "dqn_homing", "overrides": {"resample_pool": 1}}))
+    with pytest.raises(UserError, match="static key 'train.learning_starts' does not act"):
+        overrides.resolve("generic", {"learner.name": "dsom_q", "task.name": "facing_table",
+                                      "train.learning_starts": 10})  # fmt: skip

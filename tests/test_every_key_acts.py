@@ -73,8 +73,9 @@ def _evaluation_acts(trainer, base, key: str) -> bool:
     rule = jax.vmap(rule_policy(trainer.task.num_actions))
     policy = EvalPolicy(init=lambda obs: obs, act=lambda p, obs, first: (rule(obs), p))
     runs = []
+    value = hyper_leaves(base)[key]
     for h in [base] + [overrides.apply_hyper(base, {key: v}) for v in
-                       _perturbed(hyper_leaves(base)[key])]:  # fmt: skip
+                       (*_perturbed(value)[:1], 0.5 * float(value))]:  # fmt: skip
         h = as_arrays(h)
         out = trainer.evaluator.evaluate(jax.random.PRNGKey(1), policy, h.task, None, h.eval)
         runs.append(jax.device_get(out))
@@ -152,7 +153,11 @@ def test_every_traced_key_acts_or_is_declared_inert(group):
             owners.append((name, point, None))
             for key, value in hyper_leaves(base).items():
                 for v in _perturbed(value):
-                    hypers.append(overrides.apply_hyper(base, {key: v}))
+                    try:  # a value out of the key's range (a discount of 2) falls back to half
+                        h = overrides.apply_hyper(base, {key: v})
+                    except ValueError:
+                        h = overrides.apply_hyper(base, {key: 0.5 * float(value)})
+                    hypers.append(h)
                     owners.append((name, point, key))
     stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *[as_arrays(h, on_host=True) for h in hypers])
 

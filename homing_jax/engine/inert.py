@@ -83,3 +83,23 @@ def inert_hyper(trainer: Any, hyper: Any | None) -> dict[str, str]:
                 "hold more (n_sample_sets) to sweep it"
             )
     return out
+
+
+def inert_static(trainer: Any) -> dict[str, str]:
+    """``TrainStatic`` fields this trainer never reads -> the reason (the inert-key rule for
+    static keys: a preset key of the same name, or ``train.<field>``, is refused)."""
+    st, name = trainer.static, type(trainer.learner).__name__
+    out: dict[str, str] = {}
+    if trainer.replay_static is None:
+        why = (f"is read only with a replay ring, and {name} (update_mode="
+               f"'{trainer.learner.update_mode}', data='{st.data}') has none")
+        for f in ("replay_size", "learning_starts", "n_step"):
+            out[f] = f"{f} {why}"
+        if trainer.learner.update_mode == "online":
+            out["batch_size"] = f"batch_size {why}"
+    if not st.resample_layouts:
+        out["resample_pool"] = "resample_pool is read only with resample_layouts=true"
+    if trainer._evaluator is not None:
+        ev = type(trainer._evaluator.obj).__name__
+        out["eval_episodes"] = f"eval_episodes is read only by the task's own test, not by {ev}"
+    return out

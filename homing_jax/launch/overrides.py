@@ -23,20 +23,19 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import json
-import math
 import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import jax
-import numpy as np
-
+from homing_jax.engine.inert import inert_static
 from homing_jax.engine.loop import Trainer, hyper_leaves
+from homing_jax.engine.trainer import Trainer as EngineTrainer
 from homing_jax.errors import UserError, user_code
 from homing_jax.launch import presets
 from homing_jax.launch.budget import check_learning_starts
 from homing_jax.launch.presets import Preset, get_preset
+from homing_jax.launch.values import apply_hyper, check_static_value
 
 # Static keys that count something: an integer >= 1 (0 or less would make an empty run).
 _COUNT_KEY = re.compile(r"(^|\.)n_|_every$|_size$|_per_chunk$|^max_steps$")
@@ -129,6 +128,7 @@ def check_trainer(trainer: Trainer, preset: presets.Preset, static: dict[str, An
     Raises:
         UserError: ``n_chunks`` or ``iterations_per_chunk`` of the built trainer is below 1.
     """
+    check_static_acting(trainer, static)
     for attr in ("n_chunks", "iterations_per_chunk"):
         n = getattr(trainer, attr, 1)
         if not isinstance(n, int) or n < 1:
@@ -234,7 +234,8 @@ def split_overrides(
             hyper[key] = value
         elif key in static_known or (open_ended and "." not in key):
             static[key] = value
-        elif rest and any(k.startswith(head + ".") for k in hyper_known):  # a typo of a leaf
+        elif (rest and head not in static_known  # a typo of a leaf (not a static table's entry)
+              and any(k.startswith(head + ".") for k in hyper_known)):  # fmt: skip
             known = ", ".join(k for k in sorted(hyper_known) if k.startswith(head + "."))
             raise KeyError(f"unknown override key '{key}'; known {head}.* keys: {known}")
         elif rest and key not in hyper_known and (head in static_known or open_ended):
@@ -257,86 +258,6 @@ def split_overrides(
 
 
 # ----------------------------------------------------------------------------- values
-
-
-def _must_be_non_negative(key: str) -> bool:
-    # Learning rates and epsilons (exploration, Adam) are never negative. Match whole
-    # "_"-separated tokens so that e.g. "world_size" is not taken for a rate.
-    for part in key.lower().replace("-", "_").split("."):
-        tokens = part.split("_")
-        if "lr" in tokens or any(t.startswith("eps") for t in tokens) or "learning" in tokens:
-            return True
-    return False
-
-
-_UNIT_KEYS = ("gamma", "eps_start", "eps_end")  # a discount, exploration epsilons: [0, 1]
-
-
-def check_static_value(key: str, value: Any) -> None:
-    """Generic checks on a static override (rate-like keys must be >= 0)."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return
-    if isinstance(value, float) and not math.isfinite(value):
-        raise ValueError(f"override '{key}' must be finite, got {value}")
-    if key.rsplit(".", 1)[-1] in _UNIT_KEYS and not 0 <= value <= 1:
-        raise ValueError(f"override '{key}' must be in [0, 1], got {value}")
-    if _must_be_non_negative(key) and value < 0:
-        raise ValueError(f"override '{key}' must be >= 0, got {value}")
-
-
-def coerce_hyper_value(key: str, value: Any, default: Any) -> np.ndarray:
-    """Check a hyper override against its default leaf and cast it to the leaf's dtype.
-
-    Raises:
-        ValueError: not numeric, not finite, wrong shape, fractional for an integer leaf, or
-            negative for a rate-like key; the message names the key.
-    """
-    arr = np.asarray(value)
-    if arr.dtype.kind not in "biuf":
-        raise ValueError(f"override '{key}' must be numeric, got {value!r}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"override '{key}' must be finite, got {value!r}")
-    if key.rsplit(".", 1)[-1] in _UNIT_KEYS and np.any((arr < 0) | (arr > 1)):
-        raise ValueError(f"override '{key}' must be in [0, 1], got {value!r}")
-    if _must_be_non_negative(key) and np.any(arr < 0):
-        raise ValueError(f"override '{key}' must be >= 0, got {value!r}")
-    ref = np.asarray(jax.device_get(default))
-    try:
-        arr = np.broadcast_to(arr, ref.shape)
-    except ValueError:
-        raise ValueError(f"override '{key}' has shape {arr.shape}, expected {ref.shape}") from None
-    if ref.dtype.kind in "iu" and np.any(arr != np.round(arr)):
-        raise ValueError(f"override '{key}' must be an integer, got {value!r}")
-    return arr.astype(ref.dtype)
-
-
-def _set_path(node: Any, parts: list[str], value: Any) -> Any:
-    if not parts:
-        return value
-    head, rest = parts[0], parts[1:]
-    if dataclasses.is_dataclass(node):
-        return dataclasses.replace(node, **{head: _set_path(getattr(node, head), rest, value)})
-    if isinstance(node, Mapping):
-        key = next(k for k in node if str(k) == head)
-        return {**node, key: _set_path(node[key], rest, value)}
-    if isinstance(node, tuple) and hasattr(node, "_replace"):
-        return node._replace(**{head: _set_path(getattr(node, head), rest, value)})
-    if isinstance(node, list | tuple):
-        items = list(node)
-        items[int(head)] = _set_path(items[int(head)], rest, value)
-        return type(node)(items)
-    raise TypeError(f"cannot set '{head}' inside {type(node).__name__}")
-
-
-def apply_hyper(hyper: Any, overrides: Mapping[str, Any]) -> Any:
-    """Return ``hyper`` with dotted ``overrides`` applied (checked and cast per leaf)."""
-    leaves = hyper_leaves(hyper)
-    for key, value in overrides.items():
-        if key not in leaves:
-            known = ", ".join(sorted(leaves))
-            raise KeyError(f"unknown hyper key '{key}'; known: {known}")
-        hyper = _set_path(hyper, key.split("."), coerce_hyper_value(key, value, leaves[key]))
-    return hyper
 
 
 def check_acting(
@@ -367,6 +288,23 @@ def check_acting(
             raise UserError(f"swept key '{key}' does not act in this config: {by_value[key]}")
 
 
+def check_static_acting(trainer: Trainer, static: Mapping[str, Any]) -> None:
+    """Refuse a static override naming a ``TrainStatic`` field the built trainer never reads
+    (``trainer.inert_static()``: e.g. ``batch_size`` for an online learner), as a preset key of
+    that name or as ``train.<field>`` of the generic preset.
+
+    Raises:
+        UserError: ``static key 'batch_size' does not act: batch_size is read only with ...``.
+    """
+    if not static or not isinstance(trainer, EngineTrainer):
+        return
+    inert = inert_static(trainer)
+    nested = static.get("train") if isinstance(static.get("train"), Mapping) else {}
+    for key in [*static, *(f"train.{k}" for k in nested)]:
+        if key.removeprefix("train.") in inert:
+            raise UserError(f"static key '{key}' does not act: {inert[key.removeprefix('train.')]}")
+
+
 def resolve(
     preset: str | Preset, overrides: Mapping[str, Any] | None = None
 ) -> tuple[Trainer, Any, dict[str, Any], dict[str, Any]]:
@@ -394,6 +332,7 @@ def resolve(
         trainer, preset_hyper = built[json.dumps(static, sort_keys=True, default=str)]
     hyper = apply_hyper(apply_hyper(trainer.default_hyper(), preset_hyper), hyper_ov)
     check_acting(trainer, hyper, hyper_ov)
+    check_static_acting(trainer, static)
     validate = getattr(trainer, "validate", None)
     if callable(validate):
         validate(hyper)
