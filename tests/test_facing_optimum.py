@@ -119,3 +119,19 @@ def test_paper_rule_calibration_is_its_search():
         assert O.exact_score(model, pol) == pytest.approx(chosen[f"opt{n}_grid"], abs=1e-4)
     # within 10 % of the paper's 0.138 / 0.39 on the protocol (what the search reports)
     assert abs(chosen["rel_err3"]) < 0.1 and abs(chosen["rel_err5"]) < 0.1
+
+
+def test_tuned_preset_apart_from_the_paper_default():
+    from homing_jax.training.facing_presets import TUNED, facing, facing_tuned
+
+    tiny = dict(n_iterations=40, eval_every=20, n_units=16, samples="table")
+    tr, ov = facing_tuned(**tiny)
+    assert ov["learner.eps_l"] == ov["learner.eps_l_after"] == 0.5 == TUNED["learner.eps_l"]
+    assert ov["learner.sigma"] == 0.05 and ov["learner.n_b"] == 0.0
+    assert ov["task.threshold"] == 1.4 and ov["task.drive.noise_w"] == 0.09
+    # the default preset keeps the paper's stated parameters
+    tr0, ov0 = facing(**tiny)
+    h = tr0.default_hyper().learner
+    assert not {"learner.eps_l", "learner.sigma"} & set(ov0)
+    assert (float(h.eps_d), float(h.eta), float(h.gamma), float(h.eps_pi)) == (0.5, 1.0, 0.9, 0.25)
+    assert facing()[0].learner.static.dsom.n_units == 64

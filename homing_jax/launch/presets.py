@@ -46,6 +46,7 @@ _BUILTINS = {
     "facing": "homing_jax.training.facing_presets:facing",
     "dqn_facing": "homing_jax.training.facing_presets:dqn_facing",
     "facing_perceptual_growth": "homing_jax.training.facing_presets:facing_perceptual_growth",
+    "facing_tuned": "homing_jax.training.facing_presets:facing_tuned",
     **{f"facing_{s}": "homing_jax.training.facing_presets:facing_" + s.replace(".", "_")
        for s in _SETTINGS},
 }  # fmt: skip

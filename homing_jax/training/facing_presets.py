@@ -60,6 +60,16 @@ def facing_perceptual_growth(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
     return _calibrated(trainer, {**scenario_overrides("5a_eps0.1"), "learner.n_p": 5000.0})
 
 
+# Not the paper's parameters: the two ablation levers that raised the level by 15,000 iterations
+# most (train/facing_ablations.toml, facing_tuned.toml; docs/facing.md "Ablations").
+TUNED = {"learner.eps_l": 0.5, "learner.eps_l_after": 0.5, "learner.sigma": 0.05}
+
+
+def facing_tuned(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
+    """DSOM-Q facing, 5 actions, tuned beyond the paper: eps_L 0.5, sigma 0.05 (else paper)."""
+    return _calibrated(build_facing(**kw), {**scenario_overrides("5a_eps0.1"), **TUNED})
+
+
 def _setting_preset(setting: str):
     def preset(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
         return _calibrated(build_facing(**kw), scenario_overrides(setting))
