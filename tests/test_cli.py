@@ -363,3 +363,10 @@ def test_render_writes_the_png(tmp_path, capsys):
     assert main([*args, "--pose", "0", "0", "90"]) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"wrote {out}" in capsys.readouterr().out
+
+
+def test_show_generic_lists_the_fields_of_its_tables(capsys):
+    assert main(["show", "generic"]) == 0
+    keys = {ln.split()[0] for ln in capsys.readouterr().out.splitlines() if ln.strip()}
+    assert {"train.n_envs", "train.adaptive_lr", "learner.network", "task.obs"} <= keys
+    assert "learner.obs_shape" not in keys  # set from the task, not a key

@@ -104,7 +104,24 @@ def _static_rows(preset: presets.Preset, trainer: Any) -> list[dict[str, str]]:
             default = None
         rows.append({"key": key, "kind": "static", "default": _short(default),
                      "type": _type_name(default), "help": helps.get(key, "")})  # fmt: skip
+        rows += _table_rows(key, trainer) if default is None else []
     return rows
+
+
+_DERIVED = {"obs_shape", "num_actions", "obs_dtype"}  # a learner's, set from the task
+
+
+def _table_rows(key: str, trainer: Any) -> list[dict[str, str]]:
+    # a static table of the generic preset: the fields of the built part's static dataclass
+    part = {"train": trainer, "learner": getattr(trainer, "learner", None),
+            "task": getattr(trainer, "task", None)}.get(key)  # fmt: skip
+    static = getattr(part, "static", None)
+    if not dataclasses.is_dataclass(static):
+        return []
+    helps = docstring_fields(type(static))
+    return [{"key": f"{key}.{f}", "kind": "static", "default": _short(getattr(static, f)),
+             "type": _type_name(getattr(static, f)), "help": helps.get(f, "")}
+            for f in sorted(_fields(static) - _DERIVED)]  # fmt: skip
 
 
 def _hyper_rows(hyper: Any, inert: dict[str, str]) -> list[dict[str, str]]:
