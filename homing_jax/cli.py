@@ -190,7 +190,10 @@ def _cmd_eval(args) -> int:
     if rows is None:
         print(SweepResults(args.run_dir).table())
         return 0
-    print(format_table(rows, [k for k in rows[0] if k != "per_seed"]))
+    # means only: with every metric's min and max the table was ~26 columns (eval.json has them)
+    means = [k for k in rows[0] if k != "per_seed" and not k.endswith(("_min", "_max"))]
+    print(format_table(rows, means))
+    print("mean over seeds; per-seed values and min/max in the JSON file")
     out = Path(args.out) if args.out else Path(args.run_dir) / "eval.json"
     import jax
 

@@ -77,6 +77,8 @@ def cmd_bench(args) -> int:
         hint = "" if root.is_dir() else "; benchmarks need a source checkout: cd there or --dir"
         raise KeyError(f"unknown benchmark '{args.name}' in {root}; known: {known}{hint}")
     sys.argv = [str(path), *args.args]
+    print(f"running {path} {' '.join(args.args)} (its compiles and timed runs take a while)",
+          file=sys.stderr, flush=True)  # fmt: skip
     runpy.run_path(str(path), run_name="__main__")
     return 0
 
@@ -178,6 +180,7 @@ def cmd_video(args) -> int:
     out = write_episode_gif(
         run_dir, args.out or run_dir / "episode.gif", args.episodes, config=args.config,
         seed=args.seed, episode_seed=args.episode_seed, max_moves=args.max_moves, fps=args.fps,
+        say=lambda line: print(line, file=sys.stderr, flush=True),
     )  # fmt: skip
     print(f"wrote {out}")
     return 0

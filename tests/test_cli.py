@@ -65,8 +65,12 @@ def test_sweep_resume_and_eval(tmp_path, capsys):
     with open(out / "summary.csv") as f:
         rows = list(csv.DictReader(f))
     assert [float(r["lr"]) for r in rows] == [0.1, 0.4]
+    capsys.readouterr()
     assert main(["eval", str(out)]) == 0
-    assert json.loads((out / "eval.json").read_text())[1]["config_id"] == 1
+    table = capsys.readouterr().out
+    assert "eval/greedy_mean" in table and "_min" not in table  # means only; JSON has the rest
+    rows = json.loads((out / "eval.json").read_text())
+    assert rows[1]["config_id"] == 1 and "eval/greedy_mean_min" in rows[1]
 
 
 def test_train_with_overrides(tmp_path):

@@ -262,6 +262,14 @@ def test_curves_of_nothing_finite_plot_without_warnings(tmp_path):
     assert (tmp_path / "c.png").stat().st_size > 1000
 
 
+def test_curve_axis_labels_are_words():
+    from homing_jax.io.summary import metric_words
+
+    assert metric_words("eval/success") == "success rate, greedy test (eval/success)"
+    assert metric_words("success_rate") == "success rate (success_rate)"
+    assert metric_words("loss") == "loss"
+
+
 def test_random_axes_are_reproducible():
     spec = sweep.parse_spec(
         {"preset": "toy", "seed": 3, "axes": {"grid": {"n_arms": [2, 3]}, "random": {

@@ -117,6 +117,16 @@ def format_table(rows: list[dict[str, Any]], keys: list[str]) -> str:
     return "\n".join(line.rstrip() for line in out.getvalue().splitlines())
 
 
+def metric_words(metric: str) -> str:
+    """An axis label in words for a metric name (``eval/success`` -> ``success rate, greedy
+    test (eval/success)``); the raw name stays in brackets."""
+    head, _, name = metric.rpartition("/")
+    words = {"success": "success rate", "spl": "SPL (success weighted by path length)",
+             "score": "score"}.get(name, name.replace("_", " "))  # fmt: skip
+    where = {"eval": ", greedy test", "train": ", while training", "reward": " (reward term)"}
+    return f"{words}{where.get(head, '')} ({metric})" if head or words != metric else metric
+
+
 def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], metric: str) -> Path:
     """PNG of (label, x [T], y [seeds, T]) curves: seed mean and +-1 std band.
 
@@ -138,7 +148,7 @@ def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], me
         lo, hi = np.clip(mu - sd, y.min(), y.max()), np.clip(mu + sd, y.min(), y.max())
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
     ax.set_xlabel("iteration")
-    ax.set_ylabel(metric)
+    ax.set_ylabel(metric_words(metric))
     n_seeds = max((y.shape[0] for _, _, y in curves), default=0)
     ax.set_title(f"line: mean over {n_seeds} seeds; band: mean +- 1 std over seeds", fontsize=9)
     ax.grid(alpha=0.3)

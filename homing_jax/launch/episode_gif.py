@@ -29,7 +29,7 @@ def config_hyper(run_dir: str | Path, config: int) -> Any:
 def write_episode_gif(
     run_dir: str | Path, out_path: str | Path, n_episodes: int = 2, *,
     config: int | None = None, seed: int | None = None, episode_seed: int = 0,
-    max_moves: int | None = None, fps: float = 4.0,
+    max_moves: int | None = None, fps: float = 4.0, say: Any = None,
 ) -> Path:  # fmt: skip
     """An animated GIF of greedy episodes of a run's trained learner.
 
@@ -41,6 +41,7 @@ def write_episode_gif(
         episode_seed: PRNG seed of the episodes' spawns.
         max_moves: moves at most per episode (default the task's ``max_steps``).
         fps: frames per second.
+        say: called with a line before each long step (which run, what compiles).
 
     Returns:
         The path written; the GIF has ``moves + 1`` frames per episode.
@@ -49,9 +50,15 @@ def write_episode_gif(
 
     trainer, state, (cfg, sd) = learner_of_run(run_dir, config, seed)
     hyper = config_hyper(run_dir, cfg)
-    episodes = record_episodes(trainer, state, n_episodes, episode_seed, hyper, max_moves)
-    scene = episode_task(trainer)[0].scene
     names = getattr(trainer.task, "action_names", None)
+    if say is not None:
+        acts = ", ".join(names) if names else f"{trainer.task.num_actions} actions"
+        say(f"config {cfg}, seed {sd} of {run_dir} ({acts}): compiling and running "
+            f"{n_episodes} greedy episode(s) ...")  # fmt: skip
+    episodes = record_episodes(trainer, state, n_episodes, episode_seed, hyper, max_moves)
+    if say is not None:
+        say("drawing the frames ...")
+    scene = episode_task(trainer)[0].scene
     meta = EpisodeScene(
         mj_model=scene.mj_model, info=scene.info, action_names=names,
         title=f"{Path(run_dir).name}: config {cfg}, seed {sd} (greedy)",
