@@ -4,7 +4,8 @@ MJX's batched Cholesky factorisations hang XLA:CPU's thread pool when a call's b
 enough for jaxlib to parallelise them (``launch/lapack_batch.py``); ``evaluate_sweep`` keeps
 every call below that size. The subprocess test runs ``homing-jax sweep`` and ``eval`` under the
 CLI's own XLA settings (one host device, as many pool threads as cores: 2 here), not the
-suite's four fake devices, with a timeout.
+suite's four fake devices; it fails when the child's CPU time stops advancing for two minutes
+(the hang sat at 0 % CPU), however slow a loaded machine makes it.
 """
 
 from __future__ import annotations
@@ -13,7 +14,9 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import textwrap
+import time
 from pathlib import Path
 
 import jax
@@ -73,6 +76,32 @@ adaptive_lr = false
 """
 
 
+def _cpu_s(pid: int) -> float | None:
+    try:  # Linux: utime + stime of the process, in clock ticks
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _wait_unless_stuck(p: subprocess.Popen, idle_s: float = 120.0, limit_s: float = 1800.0):
+    # A deadlock sits at 0 % CPU; a loaded machine only makes the child slow. The child fails
+    # when its CPU time stops advancing for idle_s (or after limit_s in all).
+    t0 = last_t = time.monotonic()
+    last_cpu = -1.0
+    while p.poll() is None:
+        time.sleep(2.0)
+        now, cpu = time.monotonic(), _cpu_s(p.pid)
+        if cpu is not None and cpu > last_cpu + 0.05:
+            last_cpu, last_t = cpu, now
+        if now - last_t > idle_s or now - t0 > limit_s:
+            p.kill()
+            p.wait()
+            raise AssertionError(f"stuck: no CPU progress for {now - last_t:.0f} s "
+                                 f"({now - t0:.0f} s in all)")  # fmt: skip
+    return p.returncode
+
+
 def test_dqn_eval_finishes_under_the_cli_xla_settings(tmp_path):
     # 4 runs x 300 test robots = 1200 Cholesky factorisations of 8 x 8 per physics step:
     # 204000 flop, above jaxlib's serial limit; the evaluation must split the runs (3 per call).
@@ -87,10 +116,14 @@ def test_dqn_eval_finishes_under_the_cli_xla_settings(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}  # the CLI's own settings
     env.update(JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(tmp_path / "cache"),
                PYTHONPATH=str(Path(__file__).parents[1]))  # fmt: skip
-    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                       timeout=480)  # fmt: skip
-    assert p.returncode == 0, p.stderr[-2000:]
-    assert "tested 3/4 runs" in p.stderr and "tested 4/4 runs" in p.stderr
+    with tempfile.TemporaryFile("w+") as err:
+        p = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL,
+                             stderr=err, text=True)  # fmt: skip
+        rc = _wait_unless_stuck(p)
+        err.seek(0)
+        stderr = err.read()
+    assert rc == 0, stderr[-2000:]
+    assert "tested 3/4 runs" in stderr and "tested 4/4 runs" in stderr
     rows = json.loads((tmp_path / "run" / "eval.json").read_text())
     assert [r["config_id"] for r in rows] == [0, 1]
     assert all(r["episodes"] == 300 and len(r["per_seed"]) == 2 for r in rows)
