@@ -217,6 +217,19 @@ def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
     return keys, var_kw
 
 
+def _plain_default(key: str, preset: Preset, trainer: Trainer) -> bool:
+    """Whether static ``key`` defaults to a plain value (a name, a number) in the preset or the
+    trainer's builder: then ``key.x`` cannot be an entry of it."""
+    for fn in (preset.fn, getattr(trainer, "builder", None)):
+        try:
+            p = inspect.signature(fn).parameters.get(key)
+        except (TypeError, ValueError):
+            continue
+        if p is not None and p.default is not p.empty:
+            return isinstance(p.default, str | int | float | bool)
+    return False
+
+
 def split_overrides(
     overrides: Mapping[str, Any], preset: Preset, trainer: Trainer
 ) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -234,8 +247,9 @@ def split_overrides(
             hyper[key] = value
         elif key in static_known or (open_ended and "." not in key):
             static[key] = value
-        elif (rest and head not in static_known  # a typo of a leaf (not a static table's entry)
+        elif (rest and (head not in static_known or _plain_default(head, preset, trainer))
               and any(k.startswith(head + ".") for k in hyper_known)):  # fmt: skip
+            # a typo of a leaf (not an entry of a static table: a plain static value has none)
             known = ", ".join(k for k in sorted(hyper_known) if k.startswith(head + "."))
             raise KeyError(f"unknown override key '{key}'; known {head}.* keys: {known}")
         elif rest and key not in hyper_known and (head in static_known or open_ended):
