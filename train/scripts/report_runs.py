@@ -24,6 +24,7 @@ import numpy as np
 
 from homing_jax.io import checkpoint
 
+DEVICE = "cpu (timing.json not written: run cut short)"
 SENSORS = "report's: camera (target marked by colour) + lidar, Nature CNN"
 # (run dir name, eval name) -> (experiment, the report's figure)
 TESTS = {
@@ -63,8 +64,8 @@ def run_metrics(run: Path) -> dict:
     secs = np.cumsum([c["seconds"] for c in rows])[:done]
     if len(secs) < done:  # cut short: timing.json is written at the end; read the log instead
         secs = log_seconds(run.parent / f"{run.name}.log")[:done]
-    return {"m": m, "done": done, "planned": planned, "status": status, "secs": secs,
-            "device": timing.get("device", "?"), "spec": spec}  # fmt: skip
+    return {"m": m, "done": done, "planned": planned, "status": status, "secs": secs, "run": run,
+            "device": timing.get("device", DEVICE), "spec": spec}  # fmt: skip
 
 
 def log_seconds(log: Path) -> np.ndarray:
@@ -153,10 +154,23 @@ def plot_curves(path: Path, info: dict[str, dict]) -> None:
             a1.plot(m["counted_episodes"][s], m["success_rate"][s], label=label, **kw)
             if len(secs) == m["success_rate"].shape[1]:
                 a2.plot(secs / 3600.0, m["success_rate"][s], **kw)
+        for test, marker in (("room8", "*"), ("room10_partitions", "x")):
+            ev = Path(r["run"]) / f"eval_{test}.json"
+            if ev.exists():  # greedy test of the final model, one marker per seed
+                seeds = json.loads(ev.read_text())[0]["per_seed"]
+                x = m["counted_episodes"][: len(seeds), -1]
+                a1.scatter(
+                    x,
+                    [e["success_rate"] for e in seeds],
+                    marker=marker,
+                    s=60,
+                    color=f"C{i}",
+                    label=f"{name}: greedy test in {test} (100 episodes)",
+                )
     a1.set_xlabel("counted training episodes (successes: the epsilon schedule's counter)")
-    a2.set_xlabel(f"wall hours of training ({next(iter(info.values()))['device']}, one core)")
+    a2.set_xlabel("wall hours of training, one pinned core of a shared 2-core CPU (load ~10)")
     for a in (a1, a2):
-        a.set_ylabel("training success per chunk (epsilon-greedy)")
+        a.set_ylabel("success (lines: training, epsilon-greedy, per chunk)")
         a.set_ylim(-0.02, 1.02)
     a1.legend(fontsize=7, loc="upper left")
     fig.suptitle("Report's sensors (camera, target marked by colour, + lidar); one line per seed",
