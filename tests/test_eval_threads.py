@@ -5,7 +5,11 @@ enough for jaxlib to parallelise them (``launch/lapack_batch.py``); ``evaluate_s
 every call below that size. The subprocess test runs ``homing-jax sweep`` and ``eval`` under the
 CLI's own XLA settings (one host device, as many pool threads as cores: 2 here), not the
 suite's four fake devices; it fails when the child's CPU time stops advancing for two minutes
-(the hang sat at 0 % CPU), however slow a loaded machine makes it.
+(the hang sat at 0 % CPU), however slow a loaded machine makes it. The hang is a race (both
+pool threads must enter a parallel LAPACK kernel at once): the 36-run eval hung every time
+tried, while one call of this test's 4 runs (1200 robots) finished once when tried; the test
+therefore checks that the calls are split (3 runs each, below the limit) and finish, and the
+guarantee rests on jaxlib's serial path below the limit, which the jaxpr tests pin down.
 """
 
 from __future__ import annotations
