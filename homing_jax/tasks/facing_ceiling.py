@@ -23,9 +23,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import jax.numpy as jnp
 import numpy as np
 
-from homing_jax.tasks.facing import STOP, STRIPE_WEIGHTS, PerceptionTable
+from homing_jax.tasks.facing import PerceptionTable, reward_of
 from homing_jax.tasks.facing_optimum import GridModel, exact_score
 
 BINS_DEG = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
@@ -120,8 +121,10 @@ def data_ceiling(table: PerceptionTable, samples, threshold: float, noise_w: flo
 def relabel(samples, threshold: float):
     """Rewards and terminations judged by ``threshold`` (as ``FacingTableEnv.relabel``)."""
     d = {k: np.asarray(getattr(samples, k)) for k in _fields(samples)}
-    score = d["next_obs"][:, :3] @ np.asarray(STRIPE_WEIGHTS)
-    win = (d["action"] == STOP) & (score > threshold)
+    # the trainers' own test (float32, tasks.facing.reward_of): a stop scoring within float
+    # rounding of the threshold is judged as they judge it
+    win = np.asarray(reward_of(jnp.asarray(d["next_obs"], jnp.float32), jnp.asarray(d["action"]),
+                               threshold)) > 0  # fmt: skip
     d["reward"], d["terminated"] = win.astype(np.float32), win
     return type(samples)(**d)
 
