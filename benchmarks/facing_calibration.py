@@ -47,7 +47,7 @@ def planned(table, row: dict, repeats: int) -> dict:
 
 
 def main() -> None:
-    from homing_jax.tasks.facing import cached_table
+    from homing_jax.tasks.facing_cache import cached_table
     from homing_jax.training import facing_calibration as C
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

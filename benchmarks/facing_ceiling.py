@@ -33,6 +33,7 @@ def main() -> None:
     from homing_jax.sim.robot import DriveHyper
     from homing_jax.tasks import facing as fc
     from homing_jax.tasks import facing_ceiling as Cl
+    from homing_jax.tasks.facing_cache import cached_table
     from homing_jax.tasks.facing_data import cached_samples
     from homing_jax.training import facing_eval as E
 
@@ -44,7 +45,7 @@ def main() -> None:
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     cal = fc.calibration(args.calibration)
-    table = fc.cached_table(scene=cal.scene)
+    table = cached_table(scene=cal.scene)
     own = None if cal.scene == "facing_arena" else args.calibration
     hyper = fc.FacingHyper(threshold=cal.threshold, drive=DriveHyper(noise_w=cal.eval_noise_w))
     reps = E.eval_repeats(cal.eval_noise_w, args.repeats)

@@ -11,6 +11,7 @@ from sensor_helpers import jit_quick
 from homing_jax.engine.loop import as_arrays
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as F
+from homing_jax.tasks.facing_cache import load_table
 from homing_jax.tasks.facing_data import CACHE_DIR, collect_samples_table
 from homing_jax.training import facing as T
 from homing_jax.training import facing_eval as E
@@ -24,7 +25,7 @@ episode_from = jit_quick(E.episode_from, static_argnums=1)
 
 @pytest.fixture(scope="module")
 def table():
-    return F.load_table(str(CACHE_DIR / "table_0.25deg.npz"))
+    return load_table(str(CACHE_DIR / "table_0.25deg.npz"))
 
 
 @pytest.fixture(scope="module")

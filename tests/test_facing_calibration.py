@@ -7,6 +7,7 @@ import pytest
 
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as F
+from homing_jax.tasks.facing_cache import cached_table
 from homing_jax.training import facing_calibration as C
 from homing_jax.training import facing_eval as E
 
@@ -26,7 +27,7 @@ TINY = C.CalibrationGrid(
 
 @pytest.fixture(scope="module")
 def table():
-    return F.cached_table()
+    return cached_table()
 
 
 @pytest.fixture(scope="module")

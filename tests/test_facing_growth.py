@@ -14,6 +14,7 @@ from homing_jax.learners import dsom as D
 from homing_jax.learners.base import Transition
 from homing_jax.learners.dsom_q import DSOMQ, DSOMQHyper, DSOMQStatic, maybe_grow_perception
 from homing_jax.tasks import facing as F
+from homing_jax.tasks.facing_cache import cached_table
 from homing_jax.training.facing_presets import facing_perceptual_growth
 
 HYPER = D.DSOMHyper(eps=0.5, eta=1.0, sigma=0.15)
@@ -148,7 +149,7 @@ def test_dim_growth_must_be_the_trailing_dims():
 
 
 def test_five_stripe_table_keeps_the_paper_stripes():
-    three, five = F.cached_table(), F.cached_table(stripes=5)
+    three, five = cached_table(), cached_table(stripes=5)
     assert five.retina.shape == (1440, 5)
     np.testing.assert_array_equal(np.asarray(five.retina[:, :3]), np.asarray(three.retina))
     seen = np.asarray(five.retina).sum(1) > 0

@@ -13,6 +13,7 @@ from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as F
 from homing_jax.tasks import facing_ceiling as Cl
 from homing_jax.tasks import facing_optimum as O
+from homing_jax.tasks.facing_cache import cached_table
 from homing_jax.training import facing_eval as E
 from homing_jax.training.facing_calibration import rewarded_zone_deg
 from homing_jax.types import Transition
@@ -22,7 +23,7 @@ LEGACY = F.calibration("legacy_noise_free")
 
 @pytest.fixture(scope="module")
 def table():
-    return F.cached_table()
+    return cached_table()
 
 
 def _row_policy(table, policy):
@@ -107,7 +108,7 @@ def test_paper_rule_calibration_is_its_search():
     assert F.DEFAULT_CALIBRATION == "paper_rule" and found["threshold"] == cal.threshold == 1.4
     assert found["stripe_weights"] == list(F.STRIPE_WEIGHTS) == [0.7, 1.0, 0.7]
     assert cal.eval_noise_w == cal.train_noise_w == chosen["noise_w"]
-    table = F.cached_table(scene=cal.scene)
+    table = cached_table(scene=cal.scene)
     np.testing.assert_allclose(np.asarray(F.table_retina(table, jnp.float32(0.0))),
                                [0.398, 0.852, 0.398], atol=1e-3)  # fmt: skip
     assert float(np.max(np.asarray(F.facing_score(table.retina)))) == pytest.approx(

@@ -5,7 +5,7 @@ policy. :func:`collect_samples_mjx` records such a set in MJX (physics, camera, 
 :func:`collect_samples_table` draws one from the table simulator (cheap, for tests). Both are
 host-side helpers run once; :func:`cached_table` and :func:`cached_samples` keep the results in
 ``.npz`` files so a study on CPU does not re-render (``train/facing_cache/``); the table itself
-is cached by ``tasks/facing.py::cached_table``.
+is cached by ``tasks/facing_cache.py::cached_table``.
 """
 
 from __future__ import annotations
@@ -20,16 +20,15 @@ import numpy as np
 from homing_jax import resources
 from homing_jax.io.checkpoint import savez_atomic
 from homing_jax.tasks.facing import (
-    CACHE_DIR,
     RETINA5,
     FacingHyper,
     FacingTask,
     PerceptionTable,
-    cached_table,
     calibration,
     make_facing,
     task_hyper,
 )
+from homing_jax.tasks.facing_cache import CACHE_DIR, cached_table
 from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
 from homing_jax.types import Transition
 

@@ -20,11 +20,11 @@ from homing_jax.tasks.core import Timestep, tree_where
 from homing_jax.tasks.facing import (
     FacingHyper,
     PerceptionTable,
-    cached_table,
     reward_of,
     table_move,
     table_retina,
 )
+from homing_jax.tasks.facing_cache import cached_table
 from homing_jax.types import ObsSpec
 
 Array = jax.Array

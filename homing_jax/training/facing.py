@@ -48,6 +48,7 @@ from homing_jax.learners.dsom_q import DSOMQHyper
 from homing_jax.registry import make_learner
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as fc
+from homing_jax.tasks.facing_cache import cached_table
 from homing_jax.tasks.facing_data import cached_samples
 from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
 from homing_jax.training.facing_eval import evaluate as paper_protocol
@@ -195,7 +196,7 @@ def build_facing(
         stripes = 5
         learner_static = {"dim_growth": fc.OUTER_CLONES, **learner_static}
     cal = fc.calibration(calibration)
-    table = fc.cached_table(table_step_deg, stripes=stripes, scene=cal.scene)
+    table = cached_table(table_step_deg, stripes=stripes, scene=cal.scene)
     env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves))
     retina = fc.RETINA3 if stripes == 3 else fc.RETINA5
     online_mjx = regime == "online" and sim == "mjx"
