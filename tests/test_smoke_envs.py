@@ -18,7 +18,8 @@ from homing_jax.sim.scene import list_scenes
 from homing_jax.tasks.core import AUTORESET_MODES
 from homing_jax.tasks.homing import OBSERVATIONS, make_homing
 
-SCENES = [s for s in list_scenes() if s != "facing_arena"]  # the facing arena has one spawn site
+# the facing arenas (facing_arena, facing_arena_paper) have one spawn site: the facing task's
+SCENES = [s for s in list_scenes() if not s.startswith("facing_arena")]
 CASES = (
     [("room8", obs, "next_step") for obs in OBSERVATIONS.names()]
     + [("room8", "state", mode) for mode in AUTORESET_MODES if mode != "next_step"]
