@@ -125,13 +125,15 @@ def _run(spec, out: Path, args) -> int:
 def _cmd_train(args) -> int:
     from homing_jax.launch.sweep import parse_spec
 
-    spec = parse_spec({
-        "name": args.preset,
-        "preset": args.preset,
-        "seeds": args.seeds,
-        "seed": args.seed,
-        "overrides": parse_assignments(args.overrides),
-    })  # fmt: skip
+    spec = parse_spec(
+        {
+            "name": args.preset,
+            "preset": args.preset,
+            "seeds": args.seeds,
+            "seed": args.seed,
+            "overrides": parse_assignments(args.overrides),
+        }
+    )
     # A fresh, timestamped directory per `train` unless --out names one (needed to --resume).
     if args.out is None and args.resume:
         raise UserError("--resume needs --out (the run directory to continue)")
@@ -265,26 +267,32 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("sweep", help="run a TOML sweep spec (one compile per static group)")
     s.add_argument("spec", help="sweep spec, e.g. train/sweeps/quickstart.toml")
     s.add_argument(
-        "overrides", nargs="*", metavar="key=value",
+        "overrides",
+        nargs="*",
+        metavar="key=value",
         help="static or traced key, merged into the spec's [overrides]",
-    )  # fmt: skip
+    )
     _run_options(s, "runs/<spec name>")
     s.add_argument(
-        "--yes", action="store_true",
+        "--yes",
+        action="store_true",
         help=f"run a spec of more than {_MAX_GROUPS} static groups (one compile each)",
-    )  # fmt: skip
+    )
     s.add_argument(
-        "--tensorboard", action="store_true",
+        "--tensorboard",
+        action="store_true",
         help="live TensorBoard event files in RUN_DIR/tensorboard (extra [tensorboard])",
-    )  # fmt: skip
+    )
     s.set_defaults(fn=_cmd_sweep)
 
     s = sub.add_parser("eval", help="evaluate a run directory's saved learners (or summarise)")
     s.add_argument("run_dir", help="a directory written by train or sweep")
     s.add_argument(
-        "overrides", nargs="*", metavar="key=value",
+        "overrides",
+        nargs="*",
+        metavar="key=value",
         help="test in another setting, e.g. scene=room10_partitions max_steps=100",
-    )  # fmt: skip
+    )
     s.add_argument("--seed", type=int, default=1, help="PRNG seed of the evaluation episodes")
     s.add_argument("--quiet", action="store_true", help="no compile messages")
     s.add_argument(

@@ -77,8 +77,11 @@ def cmd_bench(args) -> int:
         hint = "" if root.is_dir() else "; benchmarks need a source checkout: cd there or --dir"
         raise KeyError(f"unknown benchmark '{args.name}' in {root}; known: {known}{hint}")
     sys.argv = [str(path), *args.args]
-    print(f"running {path} {' '.join(args.args)} (its compiles and timed runs take a while)",
-          file=sys.stderr, flush=True)  # fmt: skip
+    print(
+        f"running {path} {' '.join(args.args)} (its compiles and timed runs take a while)",
+        file=sys.stderr,
+        flush=True,
+    )
     runpy.run_path(str(path), run_name="__main__")
     return 0
 
@@ -160,8 +163,10 @@ def cmd_render(args) -> int:
     if args.pose is not None:
         x0, x1, y0, y1 = sc.info.extent_xy
         if not (x0 <= args.pose[0] <= x1 and y0 <= args.pose[1] <= y1):
-            raise UserError(f"--pose {args.pose[0]:g} {args.pose[1]:g} is outside {args.scene}'s "
-                            f"floor: x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] m")  # fmt: skip
+            raise UserError(
+                f"--pose {args.pose[0]:g} {args.pose[1]:g} is outside {args.scene}'s "
+                f"floor: x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] m"
+            )
         pose = (args.pose[0], args.pose[1], math.radians(args.pose[2]))
     view = robot_view(sc, width=args.width, height=args.height, pose=pose)
     print(f"wrote {write_view_png(view, args.out)}")
@@ -178,9 +183,15 @@ def cmd_video(args) -> int:
     if not (run_dir / "spec.toml").is_file():
         raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
     out = write_episode_gif(
-        run_dir, args.out or run_dir / "episode.gif", args.episodes, config=args.config,
-        seed=args.seed, episode_seed=args.episode_seed, max_moves=args.max_moves, fps=args.fps,
+        run_dir,
+        args.out or run_dir / "episode.gif",
+        args.episodes,
+        config=args.config,
+        seed=args.seed,
+        episode_seed=args.episode_seed,
+        max_moves=args.max_moves,
+        fps=args.fps,
         say=lambda line: print(line, file=sys.stderr, flush=True),
-    )  # fmt: skip
+    )
     print(f"wrote {out}")
     return 0

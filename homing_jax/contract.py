@@ -64,8 +64,16 @@ class HyperNames:
     epsilon: str | None = None
 
 
-TASK_REQUIRED = ("num_actions", "obs_spec", "default_hyper", "reset", "step", "static",
-                 "success_metric", "capabilities")  # fmt: skip
+TASK_REQUIRED = (
+    "num_actions",
+    "obs_spec",
+    "default_hyper",
+    "reset",
+    "step",
+    "static",
+    "success_metric",
+    "capabilities",
+)
 TASK_CAPABILITIES: dict[str, tuple[str, ...]] = {
     "evaluator": ("evaluator",),
     "evaluate": ("evaluate",),
@@ -74,8 +82,16 @@ TASK_CAPABILITIES: dict[str, tuple[str, ...]] = {
     "scene": ("scene",),
     "inert_hyper": ("inert_hyper",),
 }
-LEARNER_REQUIRED = ("num_actions", "update_mode", "init", "default_hyper", "act", "update",
-                    "hyper_names", "capabilities")  # fmt: skip
+LEARNER_REQUIRED = (
+    "num_actions",
+    "update_mode",
+    "init",
+    "default_hyper",
+    "act",
+    "update",
+    "hyper_names",
+    "capabilities",
+)
 LEARNER_CAPABILITIES: dict[str, tuple[str, ...]] = {
     "action_mask": ("action_mask",),
     "load_params": ("load_params", "params"),
@@ -126,16 +142,18 @@ def _check(obj: Any, what: str, required, table: dict[str, tuple[str, ...]]) -> 
     name = f"{what} {type(obj).__name__}"
     for member in required:
         if not _has(obj, member):
-            raise ContractError(f"{name} has no '{member}' (required of every {what}; see "
-                                "homing_jax/contract.py)")  # fmt: skip
+            raise ContractError(
+                f"{name} has no '{member}' (required of every {what}; see homing_jax/contract.py)"
+            )
     caps = obj.capabilities
     if not isinstance(caps, frozenset | set | tuple | list) or isinstance(caps, str):
         raise ContractError(f"{name}: 'capabilities' must be a frozenset of names, got {caps!r}")
     caps = frozenset(caps)
     unknown = caps - set(table)
     if unknown:
-        raise ContractError(f"{name} declares unknown capabilities {sorted(unknown)}; known: "
-                            f"{sorted(table)}")  # fmt: skip
+        raise ContractError(
+            f"{name} declares unknown capabilities {sorted(unknown)}; known: {sorted(table)}"
+        )
     for cap, members in table.items():
         for member in members if cap in caps else ():
             if not _has(obj, member):
@@ -163,10 +181,12 @@ def check_task(task: Any) -> TaskContract:
     if metric is not None and not isinstance(metric, str):
         raise ContractError(f"task {type(task).__name__}: success_metric must be a str or None")
     return TaskContract(
-        capabilities=caps, success_metric=metric, max_steps=int(static.max_steps),
+        capabilities=caps,
+        success_metric=metric,
+        max_steps=int(static.max_steps),
         autoreset=str(static.autoreset),
         relabel_reads=tuple(task.relabel_reads) if "relabel" in caps else (),
-    )  # fmt: skip
+    )
 
 
 def check_learner(learner: Any) -> LearnerContract:
@@ -194,10 +214,19 @@ def check_evaluator(evaluator: Any) -> EvaluatorContract:
         raise ContractError(f"evaluator {type(evaluator).__name__} has no 'evaluate'")
     reads = evaluator.task_reads if _has(evaluator, "task_reads") else None
     return EvaluatorContract(
-        obj=evaluator, eval_hyper=callable(getattr(evaluator, "eval_hyper", None)),
+        obj=evaluator,
+        eval_hyper=callable(getattr(evaluator, "eval_hyper", None)),
         task_reads=None if reads is None else tuple(reads),
-    )  # fmt: skip
+    )
 
 
-__all__ = ["ContractError", "EvaluatorContract", "HyperNames", "LearnerContract", "TaskContract",
-           "check_evaluator", "check_learner", "check_task"]  # fmt: skip
+__all__ = [
+    "ContractError",
+    "EvaluatorContract",
+    "HyperNames",
+    "LearnerContract",
+    "TaskContract",
+    "check_evaluator",
+    "check_learner",
+    "check_task",
+]

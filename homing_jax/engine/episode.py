@@ -152,9 +152,13 @@ def _program(trainer: Any, n_episodes: int, T: int):
 
 
 def record_episodes(
-    trainer: Any, learner_state: Any, n_episodes: int = 2, seed: int = 0,
-    hyper: Any = None, max_moves: int | None = None,
-) -> list[Episode]:  # fmt: skip
+    trainer: Any,
+    learner_state: Any,
+    n_episodes: int = 2,
+    seed: int = 0,
+    hyper: Any = None,
+    max_moves: int | None = None,
+) -> list[Episode]:
     """Run ``n_episodes`` greedy episodes side by side and record every frame.
 
     Args:

@@ -64,8 +64,10 @@ def inert_hyper(trainer: Any, hyper: Any | None) -> dict[str, str]:
     if st.data == "dataset":
         if names.epsilon is not None:
             key = f"learner.{names.epsilon}"
-            out[key] = (f"{key} is never used: data='dataset' trains on a fixed set (no acting) "
-                        "and the evaluation is greedy")  # fmt: skip
+            out[key] = (
+                f"{key} is never used: data='dataset' trains on a fixed set (no acting) "
+                "and the evaluation is greedy"
+            )
         ev = trainer._evaluator
         ev_reads = None if ev is None else ev.task_reads
         if ev_reads is not None:  # the evaluator declares what it reads; else it may read any

@@ -87,9 +87,12 @@ def step_metrics(
     # update metrics as sums over applied updates (divided by the chunk's count later)
     out.update({f"u/{k}": jnp.sum(v * applied) for k, v in lm.items()})
     out.update(
-        {k: jnp.sum(jnp.where(moved, v, 0.0)) / n_moves for k, v in ts.metrics.items()
-         if k.startswith("reward/")}
-    )  # fmt: skip
+        {
+            k: jnp.sum(jnp.where(moved, v, 0.0)) / n_moves
+            for k, v in ts.metrics.items()
+            if k.startswith("reward/")
+        }
+    )
     return out
 
 

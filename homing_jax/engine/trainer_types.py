@@ -159,7 +159,12 @@ def replay_static_for(task, st: TrainStatic, contract: Any) -> rp.ReplayStatic:
     max_steps = contract.max_steps
     # next_step: a truncated move's last frame is the next (autoreset) slot's frame
     return rp.ReplayStatic(
-        capacity=cap, n_streams=st.n_envs, frame_shape=tuple(spec.shape),
-        frame_dtype=jnp.dtype(spec.dtype).name, stack=stack, batch_size=st.batch_size,
-        final_capacity=cap // max_steps + 1 if same_step else 0, n_step=st.n_step,
-    )  # fmt: skip
+        capacity=cap,
+        n_streams=st.n_envs,
+        frame_shape=tuple(spec.shape),
+        frame_dtype=jnp.dtype(spec.dtype).name,
+        stack=stack,
+        batch_size=st.batch_size,
+        final_capacity=cap // max_steps + 1 if same_step else 0,
+        n_step=st.n_step,
+    )

@@ -276,8 +276,9 @@ class GymnaxTask:
         ts = Timestep(obs, reward, terminated, truncated, reset, obs, self._metrics(done, ret, n))
         return new, ts
 
-    def evaluate(self, key: Array, policy: EvalPolicy, hyper: Any, model: Any = None,
-                 n_episodes: int = 100) -> dict[str, Array]:  # fmt: skip
+    def evaluate(
+        self, key: Array, policy: EvalPolicy, hyper: Any, model: Any = None, n_episodes: int = 100
+    ) -> dict[str, Array]:
         """Greedy returns of ``n_episodes`` episodes run side by side (each to its end).
 
         Returns:
@@ -292,8 +293,9 @@ class GymnaxTask:
         def body(c, k):
             st, ob, ps, first, ret, alive = c
             action, ps = policy.act(ps, ob, first)
-            st, t = jax.vmap(self.step, (0, 0, 0, None))(jax.random.split(k, n_episodes),
-                                                         st, action, hyper)  # fmt: skip
+            st, t = jax.vmap(self.step, (0, 0, 0, None))(
+                jax.random.split(k, n_episodes), st, action, hyper
+            )
             ret = ret + jnp.where(alive, t.reward, 0.0)
             alive = alive & ~(t.terminated | t.truncated)
             return (st, t.obs, ps, jnp.zeros_like(first), ret, alive), None

@@ -170,8 +170,11 @@ def file_record(path: Path, data: bytes, root: Path) -> dict[str, Any]:
     """What a commit record keeps of a file it depends on: its name (relative to ``root``),
     size and CRC-32 (cheap next to the write; it catches torn and damaged files, which is all
     that is asked of it: nobody forges a checkpoint)."""
-    return {"file": path.relative_to(root).as_posix(), "bytes": len(data),
-            "crc32": zlib.crc32(data)}  # fmt: skip
+    return {
+        "file": path.relative_to(root).as_posix(),
+        "bytes": len(data),
+        "crc32": zlib.crc32(data),
+    }
 
 
 def check_record(root: Path, record: dict[str, Any], data: bytes | None = None) -> str | None:

@@ -77,9 +77,13 @@ class LiveMetrics:
     """
 
     def __init__(
-        self, run_dir: str | Path, primary: str | None, lanes: Sequence[int] = (),
-        labels: Mapping[int, str] | None = None, suffix: str = "",
-    ):  # fmt: skip
+        self,
+        run_dir: str | Path,
+        primary: str | None,
+        lanes: Sequence[int] = (),
+        labels: Mapping[int, str] | None = None,
+        suffix: str = "",
+    ):
         self.run_dir = Path(run_dir)
         self.primary = primary
         self.lanes = np.asarray(list(lanes), np.int64)
@@ -145,9 +149,11 @@ class LiveMetrics:
         }
 
     def add(
-        self, chunk_index: int, metrics_by_config: Mapping[int, Mapping[str, Any]],
+        self,
+        chunk_index: int,
+        metrics_by_config: Mapping[int, Mapping[str, Any]],
         n_chunks: int | None = None,
-    ) -> None:  # fmt: skip
+    ) -> None:
         """Write the points of ``n_chunks`` consecutive chunks per config.
 
         A chunk may report several evaluation points (``n / n_chunks`` columns); the step of

@@ -101,8 +101,10 @@ def check_names(out: Path, flag: str = "") -> None:
     """Raise a :class:`UserError` when a component of ``out`` is too long for a file system."""
     for part in out.parts:
         if len(os.fsencode(part)) > 255:
-            raise UserError(f"{flag}{str(out)[:60]}...: the name {part[:40]}... is {len(part)} "
-                            "characters long; a file system allows at most 255")  # fmt: skip
+            raise UserError(
+                f"{flag}{str(out)[:60]}...: the name {part[:40]}... is {len(part)} "
+                "characters long; a file system allows at most 255"
+            )
 
 
 def check_writable_dir(out: Path, flag: str = "") -> None:
@@ -123,8 +125,10 @@ def default_run_dir(name: str) -> Path:
     (no path separators, not ``.``/``..``, at most 100 characters), so it stays in ``runs/``."""
     bad = not name or name in (".", "..") or any(c in name for c in "/\\\0") or len(name) > 100
     if bad or not name.isprintable():
-        raise UserError(f"spec name {name[:60]!r}: expected a plain name of at most 100 "
-                        "characters without '/', '\\' or '..' (it names runs/<name>)")  # fmt: skip
+        raise UserError(
+            f"spec name {name[:60]!r}: expected a plain name of at most 100 "
+            "characters without '/', '\\' or '..' (it names runs/<name>)"
+        )
     return Path("runs") / name
 
 
@@ -221,9 +225,15 @@ class SweepResults:
         if "case" in keys:  # a case's keys are named by its label
             in_case = {k for c in self.configs if "case" in c["overrides"] for k in c["overrides"]}
             keys = ["case"] + [k for k in keys if k not in in_case]
-        parts = [str(row[k]) if k == "case" else
-                 f"{k}={row[k]:.3g}" if isinstance(row[k], float) else f"{k}={row[k]}"
-                 for k in keys if k in row]  # fmt: skip
+        parts = [
+            str(row[k])
+            if k == "case"
+            else f"{k}={row[k]:.3g}"
+            if isinstance(row[k], float)
+            else f"{k}={row[k]}"
+            for k in keys
+            if k in row
+        ]
         return ", ".join(parts) or f"config {row['config_id']}"
 
     @property
@@ -240,10 +250,20 @@ class SweepResults:
                 rows = []
                 for c in self.configs:
                     info = self.group_info(c["group"])
-                    stats = summarize(self.metrics[c["config_id"]], metric,
-                                      info["iterations_per_chunk"], info["n_chunks"])  # fmt: skip
-                    rows.append({"config_id": c["config_id"], "group": c["group"],
-                                 **c["overrides"], **stats})  # fmt: skip
+                    stats = summarize(
+                        self.metrics[c["config_id"]],
+                        metric,
+                        info["iterations_per_chunk"],
+                        info["n_chunks"],
+                    )
+                    rows.append(
+                        {
+                            "config_id": c["config_id"],
+                            "group": c["group"],
+                            **c["overrides"],
+                            **stats,
+                        }
+                    )
                 self._summary = rows
         return self._summary
 

@@ -78,9 +78,16 @@ def summarize(
     if bad:  # which metrics (reward terms: reward/<term>) went NaN/inf, by name
         row["nonfinite"] = ", ".join(bad)
     if y.shape[0] == 0:
-        return {**row, "level": math.nan, "speed": math.nan, "stability_within": math.nan,
-                "stability_across": math.nan, "auc": math.nan, "jitter": math.nan,
-                "overall": math.nan}  # fmt: skip
+        return {
+            **row,
+            "level": math.nan,
+            "speed": math.nan,
+            "stability_within": math.nan,
+            "stability_across": math.nan,
+            "auc": math.nan,
+            "jitter": math.nan,
+            "overall": math.nan,
+        }
     late = y[:, -max(1, math.ceil(y.shape[1] * LATE_FRACTION)) :]
     per_seed = late.mean(1)
     level = float(per_seed.mean())
@@ -89,9 +96,14 @@ def summarize(
     reached = curve >= target if level >= curve[0] else curve <= target
     x = _iterations(m, iterations_per_chunk, n_chunks)
     speed = float(x[int(np.argmax(reached))]) if reached.any() else math.nan
-    return {**row, "level": level, "speed": speed,
-            "stability_within": float(late.std(1).mean()),
-            "stability_across": float(per_seed.std()), **overall_measure(y)}  # fmt: skip
+    return {
+        **row,
+        "level": level,
+        "speed": speed,
+        "stability_within": float(late.std(1).mean()),
+        "stability_across": float(per_seed.std()),
+        **overall_measure(y),
+    }
 
 
 def overall_measure(y: np.ndarray) -> dict[str, float]:
@@ -121,8 +133,11 @@ def metric_words(metric: str) -> str:
     """An axis label in words for a metric name (``eval/success`` -> ``success rate, greedy
     test (eval/success)``); the raw name stays in brackets."""
     head, _, name = metric.rpartition("/")
-    words = {"success": "success rate", "spl": "SPL (success weighted by path length)",
-             "score": "score"}.get(name, name.replace("_", " "))  # fmt: skip
+    words = {
+        "success": "success rate",
+        "spl": "SPL (success weighted by path length)",
+        "score": "score",
+    }.get(name, name.replace("_", " "))
     where = {"eval": ", greedy test", "train": ", while training", "reward": " (reward term)"}
     return f"{words}{where.get(head, '')} ({metric})" if head or words != metric else metric
 

@@ -88,8 +88,9 @@ class _Figure:
         x, y, yaw = (float(v) for v in pose[t])
         span = float(np.ptp(np.asarray(self.ax_map.get_xlim())))
         L = 0.06 * span
-        self.arrow = self.ax_map.arrow(x, y, L * np.cos(yaw), L * np.sin(yaw),
-                                       width=0.012 * span, color="k")  # fmt: skip
+        self.arrow = self.ax_map.arrow(
+            x, y, L * np.cos(yaw), L * np.sin(yaw), width=0.012 * span, color="k"
+        )
         img = _view_image(ep, t)
         if self.image is None or self.image.get_array().shape != img.shape:
             if self.image is not None:
@@ -125,8 +126,11 @@ def render_frames(scene: EpisodeScene, episodes: Sequence[Any]) -> list[np.ndarr
     q_lim = (min(lo - pad, 0.0), max(hi + pad, 0.0))
     fig = _Figure(scene, num_actions)
     try:
-        return [fig.draw(ep, e, t, q_lim) for e, ep in enumerate(episodes)
-                for t in range(len(ep.action))]  # fmt: skip
+        return [
+            fig.draw(ep, e, t, q_lim)
+            for e, ep in enumerate(episodes)
+            for t in range(len(ep.action))
+        ]
     finally:
         fig.close()
 
@@ -140,6 +144,14 @@ def write_gif(
     frames = [Image.fromarray(f) for f in render_frames(scene, episodes)]
     # every frame differs (its caption counts the moves), so none is merged into the previous
     buf = io.BytesIO()
-    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:],
-                   duration=int(1000 / fps), loop=0, optimize=False, disposal=1)  # fmt: skip
+    frames[0].save(
+        buf,
+        format="GIF",
+        save_all=True,
+        append_images=frames[1:],
+        duration=int(1000 / fps),
+        loop=0,
+        optimize=False,
+        disposal=1,
+    )
     return atomic_write_bytes(path, buf.getvalue())

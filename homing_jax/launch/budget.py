@@ -52,8 +52,9 @@ def mark_budget_spent(store, g, b: int, chunk: int) -> None:
         atomic_write_bytes(_budget_file(store, g, b), json.dumps(doc).encode())
 
 
-def progress_line(g, b: int, k: int, n: int, m: dict, n_real: int, quiet: bool,
-                   spent: bool) -> None:  # fmt: skip
+def progress_line(
+    g, b: int, k: int, n: int, m: dict, n_real: int, quiet: bool, spent: bool
+) -> None:
     """One plain line per checkpoint on stdout (readable in a log file; the bar is not)."""
     if quiet:
         return

@@ -102,8 +102,15 @@ def _static_rows(preset: presets.Preset, trainer: Any) -> list[dict[str, str]]:
             default = getattr(static, key)
         else:
             default = None
-        rows.append({"key": key, "kind": "static", "default": _short(default),
-                     "type": _type_name(default), "help": helps.get(key, "")})  # fmt: skip
+        rows.append(
+            {
+                "key": key,
+                "kind": "static",
+                "default": _short(default),
+                "type": _type_name(default),
+                "help": helps.get(key, ""),
+            }
+        )
         rows += _table_rows(key, trainer) if default is None else []
     return rows
 
@@ -113,15 +120,25 @@ _DERIVED = {"obs_shape", "num_actions", "obs_dtype"}  # a learner's, set from th
 
 def _table_rows(key: str, trainer: Any) -> list[dict[str, str]]:
     # a static table of the generic preset: the fields of the built part's static dataclass
-    part = {"train": trainer, "learner": getattr(trainer, "learner", None),
-            "task": getattr(trainer, "task", None)}.get(key)  # fmt: skip
+    part = {
+        "train": trainer,
+        "learner": getattr(trainer, "learner", None),
+        "task": getattr(trainer, "task", None),
+    }.get(key)
     static = getattr(part, "static", None)
     if not dataclasses.is_dataclass(static):
         return []
     helps = docstring_fields(type(static))
-    return [{"key": f"{key}.{f}", "kind": "static", "default": _short(getattr(static, f)),
-             "type": _type_name(getattr(static, f)), "help": helps.get(f, "")}
-            for f in sorted(_fields(static) - _DERIVED)]  # fmt: skip
+    return [
+        {
+            "key": f"{key}.{f}",
+            "kind": "static",
+            "default": _short(getattr(static, f)),
+            "type": _type_name(getattr(static, f)),
+            "help": helps.get(f, ""),
+        }
+        for f in sorted(_fields(static) - _DERIVED)
+    ]
 
 
 def _hyper_rows(hyper: Any, inert: dict[str, str]) -> list[dict[str, str]]:
@@ -134,8 +151,15 @@ def _hyper_rows(hyper: Any, inert: dict[str, str]) -> list[dict[str, str]]:
         help_ = docstring_fields(type(node)).get(last, "") if node is not None else ""
         if key in inert:  # refused as an override: say why first
             help_ = f"[inert: {inert[key].split(key, 1)[-1].strip()}] {help_}"
-        rows.append({"key": key, "kind": "traced", "default": _short(leaf),
-                     "type": _traced_type(leaf), "help": help_})  # fmt: skip
+        rows.append(
+            {
+                "key": key,
+                "kind": "traced",
+                "default": _short(leaf),
+                "type": _traced_type(leaf),
+                "help": help_,
+            }
+        )
     return rows
 
 
@@ -168,8 +192,10 @@ def format_rows(rows: list[dict[str, str]], width: int | None = None, long: bool
     indent = sum(w.values()) + 2 * len(cols)
     head = "  ".join(("value" if c == "default" else c).ljust(w[c]) for c in cols) + "  help"
     lines = []
-    titles = {"static": "static keys (one compile per distinct value)",
-              "traced": "traced keys (vmapped: any number of values, one compile)"}  # fmt: skip
+    titles = {
+        "static": "static keys (one compile per distinct value)",
+        "traced": "traced keys (vmapped: any number of values, one compile)",
+    }
     for kind, title in titles.items():
         group = [r for r in rows if r["kind"] == kind]
         if not group:

@@ -27,10 +27,17 @@ def config_hyper(run_dir: str | Path, config: int) -> Any:
 
 
 def write_episode_gif(
-    run_dir: str | Path, out_path: str | Path, n_episodes: int = 2, *,
-    config: int | None = None, seed: int | None = None, episode_seed: int = 0,
-    max_moves: int | None = None, fps: float = 4.0, say: Any = None,
-) -> Path:  # fmt: skip
+    run_dir: str | Path,
+    out_path: str | Path,
+    n_episodes: int = 2,
+    *,
+    config: int | None = None,
+    seed: int | None = None,
+    episode_seed: int = 0,
+    max_moves: int | None = None,
+    fps: float = 4.0,
+    say: Any = None,
+) -> Path:
     """An animated GIF of greedy episodes of a run's trained learner.
 
     Args:
@@ -53,14 +60,18 @@ def write_episode_gif(
     names = getattr(trainer.task, "action_names", None)
     if say is not None:
         acts = ", ".join(names) if names else f"{trainer.task.num_actions} actions"
-        say(f"config {cfg}, seed {sd} of {run_dir} ({acts}): compiling and running "
-            f"{n_episodes} greedy episode(s) ...")  # fmt: skip
+        say(
+            f"config {cfg}, seed {sd} of {run_dir} ({acts}): compiling and running "
+            f"{n_episodes} greedy episode(s) ..."
+        )
     episodes = record_episodes(trainer, state, n_episodes, episode_seed, hyper, max_moves)
     if say is not None:
         say("drawing the frames ...")
     scene = episode_task(trainer)[0].scene
     meta = EpisodeScene(
-        mj_model=scene.mj_model, info=scene.info, action_names=names,
+        mj_model=scene.mj_model,
+        info=scene.info,
+        action_names=names,
         title=f"{Path(run_dir).name}: config {cfg}, seed {sd} (greedy)",
-    )  # fmt: skip
+    )
     return write_gif(out_path, meta, episodes, fps=fps)

@@ -42,8 +42,9 @@ def train_static(train: Mapping[str, Any] | None, name: str = "generic") -> Trai
     if layouts is True or isinstance(layouts, Mapping):
         from homing_jax.tasks.layouts import LayoutStatic
 
-        fields["layouts"] = LayoutStatic(**_frozen(layouts)) if layouts is not True else (
-            LayoutStatic())  # fmt: skip
+        fields["layouts"] = (
+            LayoutStatic(**_frozen(layouts)) if layouts is not True else (LayoutStatic())
+        )
     return TrainStatic(**fields)
 
 

@@ -41,9 +41,16 @@ class InFlight:
     """
 
     def __init__(
-        self, group: int, batch: int, size: int, n_real: int, metrics, store, bar,
+        self,
+        group: int,
+        batch: int,
+        size: int,
+        n_real: int,
+        metrics,
+        store,
+        bar,
         interval_s: float = 0.25,
-    ):  # fmt: skip
+    ):
         self.group, self.batch, self.size, self.n_real = group, batch, size, n_real
         self.metrics, self.store, self.bar = metrics, store, bar
         self.interval_s = interval_s
@@ -105,17 +112,25 @@ class InFlight:
         new = {n: np.concatenate([g[n] for g in got], 1) for n in got[0]}
         env_steps = _env_steps_delta(new, self.metrics, self.n_real)
         old = self.metrics
-        self.metrics = {n: np.concatenate([old[n], v], 1) if n in old else v
-                        for n, v in new.items()}  # fmt: skip
+        self.metrics = {
+            n: np.concatenate([old[n], v], 1) if n in old else v for n, v in new.items()
+        }
         now = time.perf_counter()
         dt, self.last = (now - self.last) / len(items), now
         host_s = max(0.0, dt - wait_s / len(items))
         for k, _, dispatch_s in items:
             self.store.timings.append(
-                {"group": self.group, "batch": self.batch, "chunk": k, "runs": self.size,
-                 "seconds": dt, "host_s": host_s, "dispatch_s": dispatch_s,
-                 "get_s": get_s / len(items)}
-            )  # fmt: skip
+                {
+                    "group": self.group,
+                    "batch": self.batch,
+                    "chunk": k,
+                    "runs": self.size,
+                    "seconds": dt,
+                    "host_s": host_s,
+                    "dispatch_s": dispatch_s,
+                    "get_s": get_s / len(items),
+                }
+            )
         self.bar.update(len(items), env_steps)
         if self.live is not None:
             self.live.add(items[0][0], self.live.by_config(new), len(items))

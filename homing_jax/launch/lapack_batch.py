@@ -46,8 +46,16 @@ def _cost(name: str, shapes: list[tuple[int, ...]], params: dict) -> tuple[int, 
         "qr": 2 * m * n * k - 2 * k**3 // 3,
         "svd": 10 * m * n * k,
     }.get(name)
-    if flop is None and name in ("eigh", "eig", "schur", "hessenberg", "tridiagonal",
-                                 "householder_product", "ormqr", "geqp3"):  # fmt: skip
+    if flop is None and name in (
+        "eigh",
+        "eig",
+        "schur",
+        "hessenberg",
+        "tridiagonal",
+        "householder_product",
+        "ormqr",
+        "geqp3",
+    ):
         flop = 10 * m * n * k  # no cheaper than an SVD: an overestimate only shrinks calls
     return None if flop is None else (math.prod(x[:-2]), flop)
 

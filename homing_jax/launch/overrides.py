@@ -187,8 +187,10 @@ def settle(
     """
     applied = {k: v for k, v in overrides.items() if k != "case"}
     # a table's entries are judged against the trainer its selectors (name, scene) build
-    static = {k: {n: v[n] for n in _SELECTORS if n in v} if isinstance(v, dict) else v
-              for k, v in static.items()}  # fmt: skip
+    static = {
+        k: {n: v[n] for n in _SELECTORS if n in v} if isinstance(v, dict) else v
+        for k, v in static.items()
+    }
     for _ in range(4):
         trainer = build(static)
         new, hyper = split_overrides(applied, preset, trainer)
@@ -247,8 +249,11 @@ def split_overrides(
             hyper[key] = value
         elif key in static_known or (open_ended and "." not in key):
             static[key] = value
-        elif (rest and (head not in static_known or _plain_default(head, preset, trainer))
-              and any(k.startswith(head + ".") for k in hyper_known)):  # fmt: skip
+        elif (
+            rest
+            and (head not in static_known or _plain_default(head, preset, trainer))
+            and any(k.startswith(head + ".") for k in hyper_known)
+        ):
             # a typo of a leaf (not an entry of a static table: a plain static value has none)
             known = ", ".join(k for k in sorted(hyper_known) if k.startswith(head + "."))
             raise KeyError(f"unknown override key '{key}'; known {head}.* keys: {known}")

@@ -34,8 +34,16 @@ from homing_jax.registry import Registry
 
 PresetFn = Callable[..., Any]
 
-_SETTINGS = ("3a_eps0.05", "3a_eps0.1", "5a_eps0.05", "5a_eps0.1", "dev_nb5000_eps0.1to0.01",
-             "dev_nb5000_eps0.1", "dev_nb10000_eps0.1", "dev_nb15000_eps0.1")  # fmt: skip
+_SETTINGS = (
+    "3a_eps0.05",
+    "3a_eps0.1",
+    "5a_eps0.05",
+    "5a_eps0.1",
+    "dev_nb5000_eps0.1to0.01",
+    "dev_nb5000_eps0.1",
+    "dev_nb10000_eps0.1",
+    "dev_nb15000_eps0.1",
+)
 _BUILTINS = {
     "generic": "homing_jax.launch.generic_preset:generic",
     "dqn_homing": "homing_jax.training.dqn_presets:generic",
@@ -47,9 +55,11 @@ _BUILTINS = {
     "dqn_facing": "homing_jax.training.facing_presets:dqn_facing",
     "facing_perceptual_growth": "homing_jax.training.facing_presets:facing_perceptual_growth",
     "facing_tuned": "homing_jax.training.facing_presets:facing_tuned",
-    **{f"facing_{s}": "homing_jax.training.facing_presets:facing_" + s.replace(".", "_")
-       for s in _SETTINGS},
-}  # fmt: skip
+    **{
+        f"facing_{s}": "homing_jax.training.facing_presets:facing_" + s.replace(".", "_")
+        for s in _SETTINGS
+    },
+}
 
 
 @dataclasses.dataclass(frozen=True)

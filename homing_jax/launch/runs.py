@@ -184,8 +184,9 @@ def evaluate_sweep(
     for g, path in batches:
         state, runs, hyper = _load_batch_learners(g, path, spec)
         base = jax.random.PRNGKey(seed)
-        ekeys = np.stack([np.asarray(jax.random.fold_in(base, c * spec.seeds + s))
-                          for c, s in runs])  # fmt: skip
+        ekeys = np.stack(
+            [np.asarray(jax.random.fold_in(base, c * spec.seeds + s)) for c, s in runs]
+        )
         if g.index not in programs:
             fn = jax.vmap(g.trainer.evaluate)
             one = jax.tree.map(lambda x: x[:1], (state, hyper, ekeys))

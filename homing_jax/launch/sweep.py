@@ -158,8 +158,10 @@ def run_sweep(
     spec = parse_spec(spec)
     on_axes = set(spec.grid) | set(spec.random) | {k for c in spec.cases for k in c}
     if clash := sorted(set(spec.overrides) & on_axes):
-        raise UserError(f"{', '.join(clash)}: set in [overrides] and varied on the spec's axes "
-                        "(the axis would win); keep one of them")  # fmt: skip
+        raise UserError(
+            f"{', '.join(clash)}: set in [overrides] and varied on the spec's axes "
+            "(the axis would win); keep one of them"
+        )
     run_dir = results.check_run_dir(
         Path(out) if out else results.default_run_dir(spec.name), resume
     )
@@ -213,9 +215,10 @@ def _begin(store, spec: SweepSpec, records, resume: bool) -> None:
     if jax.process_count() > 1:
         seen = int((store.root / "spec.toml").is_file())
         _same_everywhere(
-            "views of the run directory (1: spec.toml seen)", [seen],
+            "views of the run directory (1: spec.toml seen)",
+            [seen],
             f"--out {store.root} must be storage that every host sees (process 0 writes it)",
-        )  # fmt: skip
+        )
 
 
 def _abstract_inputs(g: Group, size: int, sharding: NamedSharding):
@@ -247,13 +250,17 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
     batches, size = layout
     done = [chunks_done(store, g, b) for b in range(len(batches))]
     _same_everywhere(
-        f"group {g.index}: chunks done per batch", done,
+        f"group {g.index}: chunks done per batch",
+        done,
         "every host must see the same run directory (shared storage) and resume together",
-    )  # fmt: skip
+    )
     bar = ProgressBar(
-        len(batches) * tr.n_chunks, f"group {g.index} ({len(batches)}x{size} runs)",
-        tr.iterations_per_chunk, quiet=quiet, initial=sum(done),
-    )  # fmt: skip
+        len(batches) * tr.n_chunks,
+        f"group {g.index} ({len(batches)}x{size} runs)",
+        tr.iterations_per_chunk,
+        quiet=quiet,
+        initial=sum(done),
+    )
     init, chunk = _programs(tr, sharding)
     try:
         for b, runs in enumerate(batches):
@@ -280,8 +287,9 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                     # worker's host work overlaps the device instead of idling it
                     flight.before_dispatch()
                     t_dispatch = time.perf_counter()
-                    first = k == done[b] and b == next(i for i, d in enumerate(done)
-                                                       if d < tr.n_chunks)  # fmt: skip
+                    first = k == done[b] and b == next(
+                        i for i, d in enumerate(done) if d < tr.n_chunks
+                    )
                     with compiling(f"group {g.index} chunk ({size} runs)", quiet or not first):
                         carry, m = chunk(carry, hyper)
                     flight.push(k, m, time.perf_counter() - t_dispatch)
@@ -290,12 +298,21 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                         flight.collect()  # the carry is donated to the next chunk: save it first
                         t_ckpt = time.perf_counter()
                         every = spec.replay_checkpoint_every
-                        _checkpoint(store, g, b, k + 1, carry, flight.metrics, runs,
-                                    bool(every) and (k + 1) % every == 0)  # fmt: skip
+                        _checkpoint(
+                            store,
+                            g,
+                            b,
+                            k + 1,
+                            carry,
+                            flight.metrics,
+                            runs,
+                            bool(every) and (k + 1) % every == 0,
+                        )
                         store.add_phase("checkpoint_s", time.perf_counter() - t_ckpt)
                         spent = budget_spent(tr, flight.metrics, len(runs))
-                        progress_line(g, b, k + 1, tr.n_chunks, flight.metrics, len(runs),
-                                       quiet, spent)  # fmt: skip
+                        progress_line(
+                            g, b, k + 1, tr.n_chunks, flight.metrics, len(runs), quiet, spent
+                        )
                         if spent and k + 1 < tr.n_chunks:  # stop_at_budget: nothing left to learn
                             mark_budget_spent(store, g, b, k + 1)
                             break
@@ -360,8 +377,10 @@ def _restore(store, g: Group, b: int, template: Any, quiet: bool) -> tuple[Any, 
     if bulk is None:
         bulk = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), bulk_t)
         if not quiet:
-            print(f"group {g.index} batch {b}: no replay saved at chunk {chunk}; "
-                  "it restarts empty and refills before learning resumes")  # fmt: skip
+            print(
+                f"group {g.index} batch {b}: no replay saved at chunk {chunk}; "
+                "it restarts empty and refills before learning resumes"
+            )
     return core.replace(replay=bulk), metrics
 
 

@@ -31,9 +31,13 @@ _READS: dict[str, tuple[tuple[str, ...], tuple[str, ...]] | None] = {}
 
 
 def register_reward(
-    name: str, *, overwrite: bool = False, replace: bool = False,
-    reads: tuple[str, ...] | None = None, lidar_reads: tuple[str, ...] = (),
-) -> Callable[[RewardFn], RewardFn]:  # fmt: skip
+    name: str,
+    *,
+    overwrite: bool = False,
+    replace: bool = False,
+    reads: tuple[str, ...] | None = None,
+    lidar_reads: tuple[str, ...] = (),
+) -> Callable[[RewardFn], RewardFn]:
     """Decorator registering ``fn`` under ``name``.
 
     Args:

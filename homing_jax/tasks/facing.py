@@ -90,8 +90,9 @@ CALIBRATIONS = {
     # diamond's size (facing_arena_paper, 0.948 x) and ONE turn noise (9 %, samples and test),
     # so that the computed optimal 3- and 5-action policies score 0.138 / 0.39
     # (benchmarks/results/facing_optimum.json, docs/facing.md)
-    "paper_rule": Calibration(threshold=1.4, eval_noise_w=0.09, scene="facing_arena_paper",
-                              train_noise_w=0.09),  # fmt: skip
+    "paper_rule": Calibration(
+        threshold=1.4, eval_noise_w=0.09, scene="facing_arena_paper", train_noise_w=0.09
+    ),
     # fitted to both hand-made scores with hand-written rule families (0.138, 0.39;
     # docs/facing.md): threshold moved to 1.48, zone [-1.30, +1.53] deg, 2 % turn noise in
     # evaluation, 10 % in the sample sets

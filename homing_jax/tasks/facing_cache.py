@@ -35,9 +35,11 @@ CACHE_DIR = resources.data_dir("facing_cache")  # packaged, read only: see resou
 
 
 def cached_table(
-    step_deg: float = 0.25, cache_dir: Path = CACHE_DIR, stripes: int = 3,
+    step_deg: float = 0.25,
+    cache_dir: Path = CACHE_DIR,
+    stripes: int = 3,
     scene: str = "facing_arena",
-) -> PerceptionTable:  # fmt: skip
+) -> PerceptionTable:
     """The perception table of a facing arena, rendered once and cached.
 
     Args:

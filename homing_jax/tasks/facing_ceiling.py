@@ -52,8 +52,15 @@ def row_states(table: PerceptionTable, bin_deg: float) -> np.ndarray:
     return dense
 
 
-def empirical_q(samples, row_state: np.ndarray, rows_obs: np.ndarray, rows_next: np.ndarray,
-                num_actions: int, gamma: float = 0.9, iters: int = 500) -> np.ndarray:  # fmt: skip
+def empirical_q(
+    samples,
+    row_state: np.ndarray,
+    rows_obs: np.ndarray,
+    rows_next: np.ndarray,
+    num_actions: int,
+    gamma: float = 0.9,
+    iters: int = 500,
+) -> np.ndarray:
     """``Q_hat [states, actions]`` of the samples' empirical MDP (see the module docstring)."""
     ns = int(row_state.max()) + 1
     s, s2 = row_state[rows_obs], row_state[rows_next]
@@ -79,8 +86,9 @@ def empirical_q(samples, row_state: np.ndarray, rows_obs: np.ndarray, rows_next:
     return q
 
 
-def fitted_policy(table: PerceptionTable, samples, bin_deg: float, actions: Sequence[int],
-                  gamma: float = 0.9) -> np.ndarray:  # fmt: skip
+def fitted_policy(
+    table: PerceptionTable, samples, bin_deg: float, actions: Sequence[int], gamma: float = 0.9
+) -> np.ndarray:
     """Greedy action per table row of the samples' empirical Q (samples of other actions are
     dropped, as the learner's scenario drops them)."""
     actions = np.asarray(sorted(actions))
@@ -90,14 +98,26 @@ def fitted_policy(table: PerceptionTable, samples, bin_deg: float, actions: Sequ
     remap[actions] = np.arange(len(actions))
     sub = _replace_action(sub, remap[np.asarray(sub.action).astype(int)])
     states = row_states(table, bin_deg)
-    q = empirical_q(sub, states, decode_rows(table, np.asarray(sub.obs)),
-                    decode_rows(table, np.asarray(sub.next_obs)), len(actions), gamma)  # fmt: skip
+    q = empirical_q(
+        sub,
+        states,
+        decode_rows(table, np.asarray(sub.obs)),
+        decode_rows(table, np.asarray(sub.next_obs)),
+        len(actions),
+        gamma,
+    )
     return actions[np.argmax(q[states], axis=1)]
 
 
-def data_ceiling(table: PerceptionTable, samples, threshold: float, noise_w: float,
-                 actions: Sequence[int], bins_deg: Sequence[float] = BINS_DEG,
-                 gamma: float = 0.9) -> dict:  # fmt: skip
+def data_ceiling(
+    table: PerceptionTable,
+    samples,
+    threshold: float,
+    noise_w: float,
+    actions: Sequence[int],
+    bins_deg: Sequence[float] = BINS_DEG,
+    gamma: float = 0.9,
+) -> dict:
     """Best exact protocol score over the partitions ``bins_deg`` (and each one's score).
 
     Returns:
@@ -114,8 +134,13 @@ def data_ceiling(table: PerceptionTable, samples, threshold: float, noise_w: flo
         if best is None or score > best[1]:
             best = (b, score, pol)
     keep = np.isin(np.asarray(samples.action), np.asarray(actions))
-    return {"ceiling": best[1], "bin_deg": float(best[0]), "by_bin": by_bin,
-            "policy": best[2], "rewarded": int(np.asarray(samples.reward)[keep].sum())}  # fmt: skip
+    return {
+        "ceiling": best[1],
+        "bin_deg": float(best[0]),
+        "by_bin": by_bin,
+        "policy": best[2],
+        "rewarded": int(np.asarray(samples.reward)[keep].sum()),
+    }
 
 
 def relabel(samples, threshold: float):
@@ -123,8 +148,12 @@ def relabel(samples, threshold: float):
     d = {k: np.asarray(getattr(samples, k)) for k in _fields(samples)}
     # the trainers' own test (float32, tasks.facing.reward_of): a stop scoring within float
     # rounding of the threshold is judged as they judge it
-    win = np.asarray(reward_of(jnp.asarray(d["next_obs"], jnp.float32), jnp.asarray(d["action"]),
-                               threshold)) > 0  # fmt: skip
+    win = (
+        np.asarray(
+            reward_of(jnp.asarray(d["next_obs"], jnp.float32), jnp.asarray(d["action"]), threshold)
+        )
+        > 0
+    )
     d["reward"], d["terminated"] = win.astype(np.float32), win
     return type(samples)(**d)
 

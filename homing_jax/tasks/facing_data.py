@@ -47,8 +47,9 @@ def collect_samples_table(
         k_a, k_s = jax.random.split(k)
         a = jax.random.randint(k_a, (), 0, env.num_actions)
         state, ts = env.step(k_s, state, a, hyper)
-        return (state, ts.obs), Transition(obs, a, ts.reward, ts.final_obs, ts.terminated,
-                                           ts.truncated)  # fmt: skip
+        return (state, ts.obs), Transition(
+            obs, a, ts.reward, ts.final_obs, ts.terminated, ts.truncated
+        )
 
     state0, ts0 = env.reset(k_env, hyper)
     return jax.jit(lambda c, ks: jax.lax.scan(random_move, c, ks)[1])(
@@ -89,8 +90,10 @@ def collect_samples_mjx(
 
     out = jax.jit(jax.vmap(one_set))(keys[None] if single else keys)
     flat = jax.tree.map(lambda x: np.asarray(x).reshape((x.shape[0], -1) + x.shape[3:])[:, :n], out)
-    sets = [Transition(**{f.name: getattr(flat, f.name)[i] for f in dataclasses.fields(Transition)})
-            for i in range(keys.shape[0] if not single else 1)]  # fmt: skip
+    sets = [
+        Transition(**{f.name: getattr(flat, f.name)[i] for f in dataclasses.fields(Transition)})
+        for i in range(keys.shape[0] if not single else 1)
+    ]
     return sets[0] if single else sets
 
 
@@ -101,14 +104,18 @@ def collect_mjx_sets(seeds, calibration_name: str, n: int = 2000, cache_dir: Pat
     seeds = list(seeds)
     cal = calibration(calibration_name)
     keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
-    sets = collect_samples_mjx(keys, make_facing(cal.scene, retina=RETINA5),
-                               task_hyper(calibration_name), n)  # fmt: skip
+    sets = collect_samples_mjx(
+        keys, make_facing(cal.scene, retina=RETINA5), task_hyper(calibration_name), n
+    )
     for seed, out in zip(seeds, sets, strict=True):
-        _save(resources.cache_file(_sample_file("mjx", n, seed, 5, calibration_name),
-                                   cache_dir), out)  # fmt: skip
+        _save(
+            resources.cache_file(_sample_file("mjx", n, seed, 5, calibration_name), cache_dir), out
+        )
         three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
-        _save(resources.cache_file(_sample_file("mjx", n, seed, 3, calibration_name),
-                                   cache_dir), three)  # fmt: skip
+        _save(
+            resources.cache_file(_sample_file("mjx", n, seed, 3, calibration_name), cache_dir),
+            three,
+        )
     return sets
 
 
@@ -122,9 +129,13 @@ def _sample_file(source: str, n: int, seed: int, stripes: int, cal_name: str | N
 
 
 def cached_samples(
-    source: str = "mjx", n: int = 2000, seed: int = 0, cache_dir: Path = CACHE_DIR,
-    stripes: int = 3, calibration_name: str | None = None,
-) -> Transition:  # fmt: skip
+    source: str = "mjx",
+    n: int = 2000,
+    seed: int = 0,
+    cache_dir: Path = CACHE_DIR,
+    stripes: int = 3,
+    calibration_name: str | None = None,
+) -> Transition:
     """The fixed sample set (``source`` ``"mjx"`` or ``"table"``), collected once and cached.
 
     ``stripes=5`` records the 5-stripe retina (``tasks.facing.RETINA5``; files
@@ -142,8 +153,7 @@ def cached_samples(
         raise ValueError(f"source must be 'mjx' or 'table', got {source!r}")
     if stripes not in (3, 5):
         raise ValueError(f"stripes must be 3 or 5, got {stripes}")
-    path = resources.cache_file(_sample_file(source, n, seed, stripes, calibration_name),
-                                cache_dir)  # fmt: skip
+    path = resources.cache_file(_sample_file(source, n, seed, stripes, calibration_name), cache_dir)
     if path.is_file():
         with np.load(path) as z:
             return Transition(**{k: z[k] for k in z.files})
@@ -155,11 +165,14 @@ def cached_samples(
     if source == "mjx" and calibration_name is not None:
         out = collect_samples_mjx(key, make_facing(scene, retina=RETINA5), hyper, n)
         out = jax.tree.map(np.asarray, out)
-        _save(resources.cache_file(_sample_file(source, n, seed, 5, calibration_name),
-                                   cache_dir), out)  # fmt: skip
+        _save(
+            resources.cache_file(_sample_file(source, n, seed, 5, calibration_name), cache_dir), out
+        )
         three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
-        _save(resources.cache_file(_sample_file(source, n, seed, 3, calibration_name),
-                                   cache_dir), three)  # fmt: skip
+        _save(
+            resources.cache_file(_sample_file(source, n, seed, 3, calibration_name), cache_dir),
+            three,
+        )
         return out if stripes == 5 else three
     if source == "mjx":
         task = make_facing(scene) if stripes == 3 else make_facing(scene, retina=RETINA5)

@@ -40,8 +40,9 @@ class GridModel:
         max_moves: moves per episode (paper: 12).
     """
 
-    def __init__(self, table: PerceptionTable, threshold: float, noise_w: float,
-                 max_moves: int = 12):  # fmt: skip
+    def __init__(
+        self, table: PerceptionTable, threshold: float, noise_w: float, max_moves: int = 12
+    ):
         ret = np.asarray(table.retina, np.float64)
         self.n = ret.shape[0]
         self.step_deg = float(np.rad2deg(float(table.step_rad)))
@@ -53,8 +54,12 @@ class GridModel:
         self.kernels = [self._kernel(float(t)) for t in self.turn_deg]
         self._ffts: dict[int, np.ndarray] = {}
         yaws = start_angles_deg(unique=False).astype(np.float64)
-        self.starts = np.round((np.mod(yaws + 180.0, 360.0) - 180.0 - self.yaw0_deg)
-                               / self.step_deg).astype(int) % self.n  # fmt: skip
+        self.starts = (
+            np.round((np.mod(yaws + 180.0, 360.0) - 180.0 - self.yaw0_deg) / self.step_deg).astype(
+                int
+            )
+            % self.n
+        )
 
     def _kernel(self, turn: float) -> tuple[np.ndarray, np.ndarray]:
         """Grid offsets and probabilities of one turn of nominal ``turn`` deg."""
@@ -89,8 +94,9 @@ class GridModel:
 
 def _check(model: GridModel, policy: np.ndarray, actions: Sequence[int]) -> None:
     if policy.shape != (model.n,):
-        raise ValueError(f"policy must have one action per table row ({model.n}), got "
-                         f"{policy.shape}")  # fmt: skip
+        raise ValueError(
+            f"policy must have one action per table row ({model.n}), got {policy.shape}"
+        )
     if not np.isin(policy, list(actions)).all():
         raise ValueError(f"policy uses actions outside {tuple(actions)}")
 
@@ -99,8 +105,9 @@ def occupancy(model: GridModel, policy: np.ndarray) -> tuple[np.ndarray, np.ndar
     """``(alive [T, starts, n], success [starts])``: the probability of being at each cell,
     not yet rewarded, before each move, and of a reward within ``max_moves`` moves."""
     if policy.shape != (model.n,):
-        raise ValueError(f"policy must have one action per table row ({model.n}), got "
-                         f"{policy.shape}")  # fmt: skip
+        raise ValueError(
+            f"policy must have one action per table row ({model.n}), got {policy.shape}"
+        )
     d = np.zeros((len(model.starts), model.n))
     d[np.arange(len(model.starts)), model.starts] = 1.0
     stop_good = (policy == STOP) & model.good
@@ -127,8 +134,10 @@ def _values(model: GridModel, policy: np.ndarray, actions: Sequence[int]) -> np.
     w = np.zeros(model.n)  # value with 0 moves left
     qs = []
     for _ in range(model.max_moves):
-        q = np.stack([np.where(model.good, 1.0, w) if a == STOP else model.pull(w, a)
-                      for a in actions], axis=1)  # fmt: skip
+        q = np.stack(
+            [np.where(model.good, 1.0, w) if a == STOP else model.pull(w, a) for a in actions],
+            axis=1,
+        )
         qs.append(q)
         w = q[np.arange(model.n), np.searchsorted(actions, policy)]
     return np.stack(qs)  # qs[t]: t + 1 moves left
@@ -139,8 +148,10 @@ def informed_bound(model: GridModel, actions: Sequence[int]) -> float:
     on any retina-driven policy, with or without memory)."""
     w = np.zeros(model.n)
     for _ in range(model.max_moves):
-        w = np.max([np.where(model.good, 1.0, w) if a == STOP else model.pull(w, a)
-                    for a in actions], axis=0)  # fmt: skip
+        w = np.max(
+            [np.where(model.good, 1.0, w) if a == STOP else model.pull(w, a) for a in actions],
+            axis=0,
+        )
     return float(w[model.starts].mean())
 
 
@@ -150,14 +161,20 @@ def _tie_blind(policy: np.ndarray, blind: np.ndarray, action: int) -> np.ndarray
     return out
 
 
-def vi_policy(model: GridModel, actions: Sequence[int], blind_action: int,
-              gamma: float, iters: int = 200) -> np.ndarray:  # fmt: skip
+def vi_policy(
+    model: GridModel, actions: Sequence[int], blind_action: int, gamma: float, iters: int = 200
+) -> np.ndarray:
     """Greedy policy of discounted value iteration, every blind row forced to ``blind_action``."""
     actions = list(actions)
     v = np.zeros(model.n)
     for _ in range(iters):
-        q = np.stack([np.where(model.good, 1.0, gamma * v) if a == STOP
-                      else gamma * model.pull(v, a) for a in actions], axis=1)  # fmt: skip
+        q = np.stack(
+            [
+                np.where(model.good, 1.0, gamma * v) if a == STOP else gamma * model.pull(v, a)
+                for a in actions
+            ],
+            axis=1,
+        )
         q[model.blind] = -np.inf
         q[model.blind, actions.index(blind_action)] = 0.0
         v_new = q.max(axis=1)
@@ -169,8 +186,9 @@ def vi_policy(model: GridModel, actions: Sequence[int], blind_action: int,
     return _tie_blind(pol, model.blind, blind_action)
 
 
-def improve(model: GridModel, policy: np.ndarray, actions: Sequence[int],
-            max_rounds: int = 200) -> tuple[np.ndarray, float]:  # fmt: skip
+def improve(
+    model: GridModel, policy: np.ndarray, actions: Sequence[int], max_rounds: int = 200
+) -> tuple[np.ndarray, float]:
     """Exact local search: switch rows to the action with the largest first-order gain
     (occupancy x advantage, the blind rows as one), keep a switch set only if the exact score
     rises (halving it otherwise); stops when no single switch helps."""
@@ -219,9 +237,11 @@ def improve(model: GridModel, policy: np.ndarray, actions: Sequence[int],
     return policy, best
 
 
-def optimal_policy(model: GridModel, actions: Sequence[int],
-                   gammas: Sequence[float] = (0.5, 0.7, 0.8, 0.9, 0.95, 0.99)
-                   ) -> tuple[np.ndarray, dict]:  # fmt: skip
+def optimal_policy(
+    model: GridModel,
+    actions: Sequence[int],
+    gammas: Sequence[float] = (0.5, 0.7, 0.8, 0.9, 0.95, 0.99),
+) -> tuple[np.ndarray, dict]:
     """The best reactive policy found (see the module docstring) and how it was found."""
     best = None
     for blind_action in [a for a in actions if a != STOP]:
@@ -232,6 +252,10 @@ def optimal_policy(model: GridModel, actions: Sequence[int],
                 best = (p0, {"seed_blind_action": int(blind_action), "seed_gamma": g}, s0)
     seed_score = best[2]
     pol, score = improve(model, best[0], actions)
-    info = {**best[1], "seed_score": seed_score, "score": score,
-            "blind_action": int(pol[model.blind][0]) if model.blind.any() else None}  # fmt: skip
+    info = {
+        **best[1],
+        "seed_score": seed_score,
+        "score": score,
+        "blind_action": int(pol[model.blind][0]) if model.blind.any() else None,
+    }
     return pol, info

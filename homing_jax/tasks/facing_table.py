@@ -129,16 +129,25 @@ class FacingTableEnv:
         new = tree_where(done, fresh, moved)
         metrics = self._metrics(terminated, done, ret, n)
         ts = Timestep(
-            jnp.where(done, obs0, obs), reward.astype(jnp.float32), terminated, truncated, done,
-            obs, metrics,
-        )  # fmt: skip
+            jnp.where(done, obs0, obs),
+            reward.astype(jnp.float32),
+            terminated,
+            truncated,
+            done,
+            obs,
+            metrics,
+        )
         return new, ts
 
 
 def make_facing_table(
-    scene: str = "facing_arena", *, table: PerceptionTable | None = None, step_deg: float = 0.25,
-    max_steps: int = 12, stripes: int = 3,
-) -> FacingTableEnv:  # fmt: skip
+    scene: str = "facing_arena",
+    *,
+    table: PerceptionTable | None = None,
+    step_deg: float = 0.25,
+    max_steps: int = 12,
+    stripes: int = 3,
+) -> FacingTableEnv:
     """The facing table env of ``scene`` (its cached perception table of ``stripes`` stripes,
     3 or 5, unless ``table``)."""
     if table is None:

@@ -272,8 +272,9 @@ def model_axes(model: mjx.Model) -> mjx.Model:
     return axes.replace(**{f: 0 for f in _FIELDS})
 
 
-def resample_ended(key: Array, fields: Any, ended: Array, sample: Callable[[Array, int], Any],
-                   pool: int = 0) -> Any:  # fmt: skip
+def resample_ended(
+    key: Array, fields: Any, ended: Array, sample: Callable[[Array, int], Any], pool: int = 0
+) -> Any:
     """``fields`` (one layout per robot, leading axis ``[n]``) with the robots where ``ended``
     given fresh layouts: the trainer's per-episode resampling (``TrainStatic.resample_layouts``).
 

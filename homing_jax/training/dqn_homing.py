@@ -146,9 +146,11 @@ _DQN_FIELDS = ("network", "network_kwargs", "loss", "double_dqn", "target_update
 
 
 def build_dqn_homing(
-    static: DQNHomingStatic, init_params: bytes | None = None, env: HomingTask | None = None,
+    static: DQNHomingStatic,
+    init_params: bytes | None = None,
+    env: HomingTask | None = None,
     name: str = "dqn_homing",
-) -> Trainer:  # fmt: skip
+) -> Trainer:
     """The DQN homing program of ``static``.
 
     Args:
@@ -159,21 +161,35 @@ def build_dqn_homing(
         name: run name.
     """
     env = env or make_homing(
-        static.scene, obs=static.obs, action_set=static.action_set, reward=static.reward,
+        static.scene,
+        obs=static.obs,
+        action_set=static.action_set,
+        reward=static.reward,
         max_steps=static.max_steps,
-    )  # fmt: skip
+    )
     kw = {f: getattr(static, f) for f in _DQN_FIELDS}
     learner = build_dqn(stacked_obs_spec(env, static.stack), env.num_actions, **kw)
     train = TrainStatic(
-        n_envs=static.n_envs, steps_per_chunk=static.steps_per_chunk, n_chunks=static.n_chunks,
-        stack=static.stack, data="env", replay_size=static.replay_size,
-        batch_size=static.batch_size, n_step=static.n_step,
-        updates_per_step=static.updates_per_step, learning_starts=static.learning_starts,
-        exploration=static.exploration, adaptive_lr=static.adaptive_lr,
-        stop_at_budget=static.stop_at_budget, layouts=static.layouts,
-        resample_layouts=static.resample_layouts, resample_pool=static.resample_pool,
-        eval_episodes=static.eval_episodes, eval_in_chunk=static.eval_in_chunk, name=name,
-    )  # fmt: skip
+        n_envs=static.n_envs,
+        steps_per_chunk=static.steps_per_chunk,
+        n_chunks=static.n_chunks,
+        stack=static.stack,
+        data="env",
+        replay_size=static.replay_size,
+        batch_size=static.batch_size,
+        n_step=static.n_step,
+        updates_per_step=static.updates_per_step,
+        learning_starts=static.learning_starts,
+        exploration=static.exploration,
+        adaptive_lr=static.adaptive_lr,
+        stop_at_budget=static.stop_at_budget,
+        layouts=static.layouts,
+        resample_layouts=static.resample_layouts,
+        resample_pool=static.resample_pool,
+        eval_episodes=static.eval_episodes,
+        eval_in_chunk=static.eval_in_chunk,
+        name=name,
+    )
     trainer = make_trainer(env, learner, train, init_params=init_params, name=name)
     trainer.config = static  # the flat config: what presets and `show` expose
     return trainer

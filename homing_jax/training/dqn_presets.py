@@ -40,19 +40,40 @@ def _build(
 
 def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
     """Table 1 (room8): gamma .975, eps .5->.05, replay 1e4, batch 32, 50 successes."""
-    kw = {**_REPORT_CNN, "scene": "room8", "max_steps": 60, "replay_size": 10_000,
-          "batch_size": 32, "learning_starts": 500, "steps_per_chunk": 500, "n_chunks": 40,
-          "stop_at_budget": True, "double_dqn": False, "max_grad_norm": None, **kw}  # fmt: skip
+    kw = {
+        **_REPORT_CNN,
+        "scene": "room8",
+        "max_steps": 60,
+        "replay_size": 10_000,
+        "batch_size": 32,
+        "learning_starts": 500,
+        "steps_per_chunk": 500,
+        "n_chunks": 40,
+        "stop_at_budget": True,
+        "double_dqn": False,
+        "max_grad_norm": None,
+        **kw,
+    }
     hyper = {"learner.gamma": 0.975, "exploration.eps_start": 0.5, "exploration.eps_end": 0.05}
     return _build(hyper, n_episodes, n_envs=n_envs, **kw)
 
 
 def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
     """Table 2 retrain (room10_partitions): gamma .99, eps .1->.01, replay 1e5, batch 64."""
-    kw = {**_REPORT_CNN, "scene": "room10_partitions", "max_steps": 100,
-          "replay_size": 100_000, "batch_size": 64, "learning_starts": 1000,
-          "steps_per_chunk": 1000, "n_chunks": 60, "stop_at_budget": True,
-          "double_dqn": False, "max_grad_norm": None, **kw}  # fmt: skip
+    kw = {
+        **_REPORT_CNN,
+        "scene": "room10_partitions",
+        "max_steps": 100,
+        "replay_size": 100_000,
+        "batch_size": 64,
+        "learning_starts": 1000,
+        "steps_per_chunk": 1000,
+        "n_chunks": 60,
+        "stop_at_budget": True,
+        "double_dqn": False,
+        "max_grad_norm": None,
+        **kw,
+    }
     hyper = {"learner.gamma": 0.99, "exploration.eps_start": 0.1, "exploration.eps_end": 0.01}
     return _build(hyper, n_episodes, n_envs=n_envs, **kw)
 
@@ -60,21 +81,43 @@ def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
 def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **kw):
     """Section 2.2.2.1, in the report's environment B.2.2 (room10_partitions, 100 moves):
     gamma .99, eps 1->.05, 100 episodes, batch size varied."""
-    kw = {**_REPORT_CNN, "scene": "room10_partitions", "max_steps": 100, "replay_size": 10_000,
-          "learning_starts": 256, "steps_per_chunk": 500, "n_chunks": 40,
-          "count_only_successes": False, "stop_at_budget": True, "double_dqn": False,
-          "max_grad_norm": None, **kw}  # fmt: skip
+    kw = {
+        **_REPORT_CNN,
+        "scene": "room10_partitions",
+        "max_steps": 100,
+        "replay_size": 10_000,
+        "learning_starts": 256,
+        "steps_per_chunk": 500,
+        "n_chunks": 40,
+        "count_only_successes": False,
+        "stop_at_budget": True,
+        "double_dqn": False,
+        "max_grad_norm": None,
+        **kw,
+    }
     hyper = {"learner.gamma": 0.99, "exploration.eps_start": 1.0, "exploration.eps_end": 0.05}
     return _build(hyper, n_episodes, batch_size=batch_size, n_envs=n_envs, **kw)
 
 
 def fast(scene: str = "room8", n_envs: int = 1024, n_episodes: int = 20_000, **kw):
     """GPU-scale: many robots, double DQN, clipped grads, k updates per step."""
-    kw = {**_REPORT_CNN, "max_steps": 60 if scene == "room8" else 100,
-          "replay_size": 1_000_000, "batch_size": 256, "updates_per_step": 2,
-          "learning_starts": 20_000, "steps_per_chunk": 50, "n_chunks": 100, **kw}  # fmt: skip
-    hyper = {"learner.gamma": 0.975, "learner.target_period": 500, "exploration.eps_start": 1.0,
-             "exploration.eps_end": 0.02}  # fmt: skip
+    kw = {
+        **_REPORT_CNN,
+        "max_steps": 60 if scene == "room8" else 100,
+        "replay_size": 1_000_000,
+        "batch_size": 256,
+        "updates_per_step": 2,
+        "learning_starts": 20_000,
+        "steps_per_chunk": 50,
+        "n_chunks": 100,
+        **kw,
+    }
+    hyper = {
+        "learner.gamma": 0.975,
+        "learner.target_period": 500,
+        "exploration.eps_start": 1.0,
+        "exploration.eps_end": 0.02,
+    }
     return _build(hyper, n_episodes, scene=scene, n_envs=n_envs, **kw)
 
 

@@ -204,19 +204,29 @@ def build_facing(
     agent = make_learner(learner, stacked_obs_spec(task, stack), task.num_actions, **learner_static)
     explore = ex.ExplorationStatic("episodic", n_episodes, False) if n_episodes > 0 else None
     static = TrainStatic(
-        n_envs=n_envs, steps_per_chunk=eval_every, n_chunks=n_iterations // eval_every,
-        stack=stack, data="dataset" if regime == "fixed" else "env", replay_size=replay_size,
-        batch_size=batch_size, learning_starts=learning_starts, exploration=explore,
-        eval_in_chunk=True, scan_unroll=scan_unroll, name=name,
-    )  # fmt: skip
+        n_envs=n_envs,
+        steps_per_chunk=eval_every,
+        n_chunks=n_iterations // eval_every,
+        stack=stack,
+        data="dataset" if regime == "fixed" else "env",
+        replay_size=replay_size,
+        batch_size=batch_size,
+        learning_starts=learning_starts,
+        exploration=explore,
+        eval_in_chunk=True,
+        scan_unroll=scan_unroll,
+        name=name,
+    )
     dataset = None
     if regime == "fixed":
         seeds = range(sample_seed, sample_seed + max(n_sample_sets, 1))
         # the earlier calibrations share the facing_arena sets (10 % noise); others have sets
         # recorded by their own robot (scene, threshold, turn noise)
         own = None if cal.scene == "facing_arena" else calibration
-        dataset = [cached_samples(samples, n_samples, s, stripes=stripes, calibration_name=own)
-                   for s in seeds]  # fmt: skip
+        dataset = [
+            cached_samples(samples, n_samples, s, stripes=stripes, calibration_name=own)
+            for s in seeds
+        ]
     evaluator = FacingPaperEval(table, eval_repeats, max_moves, cal.eval_noise_w)
     trainer = make_trainer(
         task, agent, static, dataset=dataset, evaluator=evaluator, primary_metric="eval/success"

@@ -27,8 +27,11 @@ PAPER_SETTINGS: dict[str, dict] = {
 
 def _calibrated(trainer: Trainer, extra: dict[str, Any]) -> tuple[Trainer, dict[str, Any]]:
     cal = trainer.calibration  # its threshold, and its robot's turn noise (online regimes)
-    return trainer, {"task.threshold": cal.threshold, "task.drive.noise_w": cal.train_noise_w,
-                     **extra}  # fmt: skip
+    return trainer, {
+        "task.threshold": cal.threshold,
+        "task.drive.noise_w": cal.train_noise_w,
+        **extra,
+    }
 
 
 def scenario_overrides(setting: str) -> dict[str, float]:
@@ -46,8 +49,16 @@ def dqn_facing(
     network: str = "mlp", n_envs: int = 8, n_episodes: int = 2000, **kw: Any
 ) -> tuple[Trainer, dict[str, Any]]:
     """DQN (MLP on the retina) on the facing table, online, the report's episodic schedule."""
-    kw = {"regime": "online", "sim": "table", "n_iterations": 5000, "eval_every": 500,
-          "batch_size": 32, "learning_starts": 256, "replay_size": 20_000, **kw}  # fmt: skip
+    kw = {
+        "regime": "online",
+        "sim": "table",
+        "n_iterations": 5000,
+        "eval_every": 500,
+        "batch_size": 32,
+        "learning_starts": 256,
+        "replay_size": 20_000,
+        **kw,
+    }
     trainer = build_facing(
         learner="dqn", network=network, n_envs=n_envs, n_episodes=n_episodes, **kw
     )
