@@ -106,7 +106,7 @@ def check_out(out: str | Path, resume: bool) -> Path:
 def _confirm_groups(spec, yes: bool):
     # --yes lifts the cap on static groups to this spec's count, so that the run directory's
     # spec.toml records it and `eval` / `--resume --yes` plan the same spec.
-    from homing_jax.launch.sweep_spec import count_groups
+    from homing_jax.launch.sweep_plan import count_groups
 
     if not yes:
         return spec

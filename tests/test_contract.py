@@ -20,7 +20,8 @@ from homing_jax import contract
 from homing_jax.cli import main
 from homing_jax.errors import UserError
 from homing_jax.launch import overrides
-from homing_jax.launch.sweep_spec import parse_spec, plan
+from homing_jax.launch.sweep_plan import plan
+from homing_jax.launch.sweep_spec import parse_spec
 from homing_jax.learners.dqn import build_dqn
 from homing_jax.types import ObsSpec
 

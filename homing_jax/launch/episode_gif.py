@@ -15,7 +15,8 @@ from homing_jax.engine.episode import episode_task, record_episodes
 from homing_jax.engine.loop import as_arrays
 from homing_jax.io import results
 from homing_jax.launch.runs import learner_of_run
-from homing_jax.launch.sweep_spec import parse_spec, plan
+from homing_jax.launch.sweep_plan import plan
+from homing_jax.launch.sweep_spec import parse_spec
 
 
 def config_hyper(run_dir: str | Path, config: int) -> Any:

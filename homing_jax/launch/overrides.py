@@ -146,7 +146,7 @@ def classify(
     trainer is built).
 
     Args:
-        configs: the expanded configs (``sweep_spec.expand``); a ``case`` key is a label.
+        configs: the expanded configs (``sweep_plan.expand``); a ``case`` key is a label.
         preset: the preset; base_trainer: its trainer with no overrides (the defaults).
 
     Returns:

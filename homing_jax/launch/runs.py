@@ -29,7 +29,8 @@ from homing_jax.engine.loop import as_arrays
 from homing_jax.errors import UserError
 from homing_jax.io import checkpoint, results
 from homing_jax.launch.lapack_batch import safe_runs_per_call
-from homing_jax.launch.sweep_spec import parse_spec, plan
+from homing_jax.launch.sweep_plan import plan
+from homing_jax.launch.sweep_spec import parse_spec
 
 
 def final_learners(run_dir: Path, group: int) -> dict[tuple[int, int], Path]:

@@ -1,7 +1,8 @@
 """Sweeps: many (config x seed) training runs, one compile per static group, sharded, resumable.
 
-The spec (TOML or dict: preset, overrides, grid/random axes, seeds) is parsed, expanded and
-grouped by :mod:`homing_jax.launch.sweep_spec`, whose names are re-exported here. Each group
+The spec (TOML or dict: preset, overrides, grid/random axes, seeds) is parsed by
+:mod:`homing_jax.launch.sweep_spec`, expanded and grouped by :mod:`homing_jax.launch.sweep_plan`
+(their names are re-exported here). Each group
 compiles ``jit(vmap(init))`` and ``jit(vmap(run_chunk), donate carry)`` once over the flattened
 (config x seed) axis; the runs go in batches of at most ``max_batch`` (each padded to the same
 size, a multiple of the device count, so every batch reuses the compile), sharded over a 1-D
@@ -67,15 +68,8 @@ from homing_jax.launch.distributed import (
 )
 from homing_jax.launch.inflight import InFlight
 from homing_jax.launch.runs import evaluate_sweep, params_bytes, with_init_from
-from homing_jax.launch.sweep_spec import (
-    Group,
-    SweepSpec,
-    _cached,
-    count_groups,
-    expand,
-    parse_spec,
-    plan,
-)
+from homing_jax.launch.sweep_plan import Group, _cached, count_groups, expand, plan
+from homing_jax.launch.sweep_spec import SweepSpec, parse_spec
 
 # In-process caches, so that repeated sweeps (notebooks, resume, tests) do not recompile or
 # retrace: (trainer, sharding) -> jitted programs; (trainer, metric, sharding, batch size) ->
