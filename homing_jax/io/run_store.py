@@ -26,9 +26,7 @@ one does).
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import json
 import sys
 import tomllib
@@ -40,7 +38,8 @@ import numpy as np
 
 from homing_jax.io import checkpoint
 from homing_jax.io.results import SweepResults, read_toml, run_id, stale_configs, to_toml
-from homing_jax.io.summary import _iterations, diverged_runs, pad_points, plot_curves
+from homing_jax.io.run_outputs import write_metrics, write_summary
+from homing_jax.io.summary import pad_points
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,8 +100,11 @@ class RunStore:
         text = to_toml(spec)
         spec_path, configs = self.root / "spec.toml", self.root / "configs.json"
         self.resume = resume
-        runs = [{"run_id": run_id(r["config_id"], s), "config_id": r["config_id"], "seed": s}
-                for r in records for s in range(seeds)]  # fmt: skip
+        runs = [
+            {"run_id": run_id(r["config_id"], s), "config_id": r["config_id"], "seed": s}
+            for r in records
+            for s in range(seeds)
+        ]
         doc = json.dumps({"configs": records, "runs": runs}, indent=1, default=str)
         if resume:
             if not spec_path.exists():
@@ -225,14 +227,21 @@ class RunStore:
             newest = self._ckpt(g, b)
             if newest.exists():
                 checkpoint.replace_file(newest, self._prev(g, b))
-            extra = {"chunk": chunk, "runs": [list(r) for r in runs], "metrics": metrics,
-                     "unit": [dict(f) for f in files]}  # fmt: skip
+            extra = {
+                "chunk": chunk,
+                "runs": [list(r) for r in runs],
+                "metrics": metrics,
+                "unit": [dict(f) for f in files],
+            }
             checkpoint.save_tree(newest, carry, extra)
         previous = self._units.get((g, b))
         self._units[(g, b)] = Unit(
-            self._ckpt(g, b), chunk, self._learner_file(g, b, chunk),
-            next((f for f in files if f["kind"] == "replay"), None), files,
-        )  # fmt: skip
+            self._ckpt(g, b),
+            chunk,
+            self._learner_file(g, b, chunk),
+            next((f for f in files if f["kind"] == "replay"), None),
+            files,
+        )
         self._fallbacks[(g, b)] = previous
 
     def prune(self, g: int, b: int) -> None:
@@ -248,8 +257,10 @@ class RunStore:
         if newest is not None and not newest.files:  # a record from before units: its replay
             keep.add(self.root / "ckpt" / f"g{g:03d}_b{b:03d}_replay.msgpack")
         stem = f"g{g:03d}_b{b:03d}"
-        old = [*(self.root / "learner").glob(f"{stem}_c*.msgpack"),
-               *(self.root / "ckpt").glob(f"{stem}_replay*.msgpack")]  # fmt: skip
+        old = [
+            *(self.root / "learner").glob(f"{stem}_c*.msgpack"),
+            *(self.root / "ckpt").glob(f"{stem}_replay*.msgpack"),
+        ]
         for path in old:
             if path not in keep:
                 checkpoint.remove_file(path)
@@ -280,8 +291,10 @@ class RunStore:
                 return checkpoint.load_tree(path, template, data)[0]
             except checkpoint.CheckpointError as e:
                 why = e.reason
-        _say(f"{unit.replay['file']}: {why}; group {g} batch {b} resumes at chunk {chunk} "
-             "with its replay restarted empty")  # fmt: skip
+        _say(
+            f"{unit.replay['file']}: {why}; group {g} batch {b} resumes at chunk {chunk} "
+            "with its replay restarted empty"
+        )
         return None
 
     def load_learner(self, g: int, b: int, chunk: int, template: Any) -> Any:
@@ -338,8 +351,12 @@ class RunStore:
                 sessions += int(old.get("sessions", 1))
             except (ValueError, TypeError, AttributeError):
                 pass  # an unreadable old file: this launch's figures replace it
-        doc = {"device": str(jax.devices()[0]), "sessions": sessions, "phases": phases,
-               "chunks": chunks}  # fmt: skip
+        doc = {
+            "device": str(jax.devices()[0]),
+            "sessions": sessions,
+            "phases": phases,
+            "chunks": chunks,
+        }
         checkpoint.atomic_write_bytes(path, json.dumps(doc, indent=1).encode())
 
     def finish(self, groups, metric: str, trainer, complete: bool, quiet: bool = False):
@@ -352,49 +369,10 @@ class RunStore:
                 print(f"stopped early; continue with --resume (run dir {self.root})")
             return SweepResults(self.root, complete=False)
         if self.writer:
-            self._write_metrics(groups, metric)
+            write_metrics(self.root, groups, metric, self._group_metrics)
             res = SweepResults(self.root)
-            self._write_summary(res, metric, trainer)
+            write_summary(self.root, res, metric)
         res = SweepResults(self.root)
         if not quiet:
             print(res.table())
         return res
-
-    def _write_metrics(self, groups, metric: str) -> None:
-        index: dict[str, Any] = {"primary_metric": metric, "groups": []}
-        for g in groups:
-            runs, m, chunks = self._group_metrics(g.index)
-            name = f"group{g.index:03d}.npz"
-            buf = io.BytesIO()
-            np.savez(buf, **m)
-            checkpoint.atomic_write_bytes(self.root / "metrics" / name, buf.getvalue())
-            div = diverged_runs(m)
-            index["groups"].append({
-                "file": name, "static": g.static, "n_chunks": chunks,
-                "iterations_per_chunk": g.trainer.iterations_per_chunk,
-                "runs": [run_id(c, s) for c, s in runs],
-                "diverged": [run_id(c, s) for (c, s), d in zip(runs, div, strict=True) if d],
-                "metrics": {k: list(v.shape) for k, v in m.items()},
-            })  # fmt: skip
-        doc = json.dumps(index, indent=1, default=str).encode()
-        checkpoint.atomic_write_bytes(self.root / "metrics" / "index.json", doc)
-
-    def _write_summary(self, res: SweepResults, metric: str, trainer) -> None:
-        rows = res.summary
-        keys = list(dict.fromkeys(k for r in rows for k in r))
-        text = io.StringIO(newline="")
-        w = csv.DictWriter(text, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-        checkpoint.atomic_write_bytes(self.root / "summary.csv", text.getvalue().encode())
-        doc = json.dumps(rows, indent=1, default=str).encode()
-        checkpoint.atomic_write_bytes(self.root / "summary.json", doc)
-        curves = []
-        for r in rows:
-            m = res.metrics[r["config_id"]]
-            if metric in m:
-                y = m[metric].reshape(m[metric].shape[0], m[metric].shape[1], -1).mean(-1)
-                x = _iterations(m, res.group_info(r["group"])["iterations_per_chunk"],
-                                res.group_info(r["group"])["n_chunks"])  # fmt: skip
-                curves.append((res.label(r), x, y[~diverged_runs(m)]))
-        plot_curves(self.root / "curves.png", curves, metric)
