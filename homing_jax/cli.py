@@ -36,7 +36,8 @@ def _cmd_list(args) -> int:
     from homing_jax.registry import LEARNERS, TASKS
     from homing_jax.rewards import list_rewards
     from homing_jax.sim.scene import list_scenes
-    from homing_jax.tasks.homing import ACTION_SETS, OBSERVATIONS
+    from homing_jax.tasks.actions import ACTION_SETS
+    from homing_jax.tasks.homing import OBSERVATIONS
 
     print("tasks:       ", ", ".join(TASKS.names()))
     print("scenes:      ", ", ".join(list_scenes()))

@@ -59,29 +59,12 @@ from homing_jax.sim import robot
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.sim.scene import Scene, load_scene
 from homing_jax.tasks import layouts as lay
+from homing_jax.tasks.actions import get_action_set
 from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed
 from homing_jax.tasks.homing_eval import HomingEvaluator, make_evaluator
 from homing_jax.types import ObsSpec
 
 Array = jax.Array
-
-# Named discrete action sets: tuples of (linear-speed factor, angular speed rad/s).
-ACTION_SETS: dict[str, tuple[tuple[float, float], ...]] = {
-    # the report's final approach: constant linear speed, five steering rates
-    "steer5": ((1.0, -0.6), (1.0, -0.3), (1.0, 0.0), (1.0, 0.3), (1.0, 0.6)),
-    # the earlier three steering rates
-    "steer3": ((1.0, -0.3), (1.0, 0.0), (1.0, 0.3)),
-    # the first approach: forward, backward, rotate left/right, stop
-    "basic": ((1.0, 0.0), (-1.0, 0.0), (0.0, 0.6), (0.0, -0.6), (0.0, 0.0)),
-}
-
-
-def get_action_set(name: str) -> tuple[tuple[float, float], ...]:
-    """Return the action set ``name`` (a KeyError lists the known names)."""
-    if name not in ACTION_SETS:
-        raise KeyError(f"unknown action set '{name}'; known: {', '.join(sorted(ACTION_SETS))}")
-    return ACTION_SETS[name]
-
 
 @dataclasses.dataclass(frozen=True)
 class HomingStatic(RobotTaskStatic):
@@ -89,7 +72,7 @@ class HomingStatic(RobotTaskStatic):
 
     Attributes:
         scene: scene name or MJCF path.
-        action_set: name in ``ACTION_SETS``.
+        action_set: name in ``tasks.actions.ACTION_SETS``.
         reward: registered reward system name.
         obs: observation mode (see module docstring).
         fov_deg: horizontal field of view used for ``in_sight`` in the ``state`` mode.
@@ -281,9 +264,12 @@ class HomingTask(RobotTask):
         # spawn points are read from the traced model's spawn sites (site_pos), so per-env
         # layouts (tasks/layouts.py) bring their own; same values as _spawns by default
         self._spawn_sites = np.asarray(
-            [mujoco.mj_name2id(scene.mj_model, mujoco.mjtObj.mjOBJ_SITE, n)
-             for n in scene.info.spawn_names], np.int32,
-        )  # fmt: skip
+            [
+                mujoco.mj_name2id(scene.mj_model, mujoco.mjtObj.mjOBJ_SITE, n)
+                for n in scene.info.spawn_names
+            ],
+            np.int32,
+        )
         px = static.image_px
         self.lidar = make_lidar(scene, report_lidar(px)) if static.obs in LIDAR_MODES else None
         self.observer = None
@@ -363,9 +349,13 @@ class HomingTask(RobotTask):
         return lay.sample_layouts(key, self.scene, layouts, n)
 
     def renew_layouts(
-        self, key: Array, layouts: lay.LayoutStatic, layout: lay.LayoutFields, ended: Array,
+        self,
+        key: Array,
+        layouts: lay.LayoutStatic,
+        layout: lay.LayoutFields,
+        ended: Array,
         pool: int = 0,
-    ) -> lay.LayoutFields:  # fmt: skip
+    ) -> lay.LayoutFields:
         """``layout`` with fresh layouts for the robots whose episode ended on this call
         (``tasks.layouts.resample_ended``); the next (reset) call spawns them in the new room,
         so this needs the ``next_step`` autoreset."""
