@@ -17,6 +17,7 @@ Every network accepts leading batch axes: ``apply(params, obs[..., *obs_shape]) 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
 import flax.linen as nn
@@ -61,6 +62,65 @@ def _to_float(x: jax.Array) -> jax.Array:
     return x.astype(jnp.float32)
 
 
+_NHWC = ("NHWC", "HWIO", "NHWC")
+
+
+def _conv(x: jax.Array, w: jax.Array, stride: int) -> jax.Array:
+    return jax.lax.conv_general_dilated(x, w, (stride, stride), "VALID", dimension_numbers=_NHWC)
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(2,))
+def loop_safe_conv(x: jax.Array, w: jax.Array, stride: int) -> jax.Array:
+    """A VALID NHWC/HWIO convolution whose kernel gradient XLA's CPU backend runs fast in loops.
+
+    Forward and input gradient are ``lax.conv_general_dilated``'s own. The kernel gradient is
+    the same sum written as a canonical convolution: the input transposed to ``[C_in, H, W, B]``
+    (channels as the batch, the batch as the features) convolved with the output gradient
+    ``[Y, X, B, C_out]`` dilated by the stride. JAX's own transpose rule gives the same numbers
+    in a non-canonical layout, which XLA's CPU backend rewrites to a fast form only outside
+    loops: inside the trainer's ``lax.scan`` it ran about 4x slower (``benchmarks/cnn_grad.py``).
+    """
+    return _conv(x, w, stride)
+
+
+def _loop_safe_fwd(x, w, stride):
+    return _conv(x, w, stride), (x, w)
+
+
+def _loop_safe_bwd(stride, res, g):
+    x, w = res
+    kh, kw = w.shape[:2]
+    xt = x.transpose(3, 1, 2, 0)  # [C_in, H, W, B]
+    gt = g.transpose(1, 2, 0, 3)  # [Y, X, B, C_out]
+    dw = jax.lax.conv_general_dilated(
+        xt, gt, (1, 1), "VALID", rhs_dilation=(stride, stride), dimension_numbers=_NHWC
+    )  # [C_in, >= kh, >= kw, C_out]: rows past the last window are not part of the kernel
+    dw = dw[:, :kh, :kw, :].transpose(1, 2, 0, 3)
+    _, vjp_x = jax.vjp(lambda xx: _conv(xx, w, stride), x)
+    return vjp_x(g)[0], dw.astype(w.dtype)
+
+
+loop_safe_conv.defvjp(_loop_safe_fwd, _loop_safe_bwd)
+
+
+class Conv(nn.Module):
+    """A VALID convolution with bias over ``[B, H, W, C]`` (``nn.Conv``'s parameter names and
+    initialisers), differentiated by :func:`loop_safe_conv`."""
+
+    features: int
+    kernel: int
+    stride: int
+    kernel_init: Initializer = nn.initializers.lecun_normal()
+    bias_init: Initializer = nn.initializers.zeros_init()
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        shape = (self.kernel, self.kernel, x.shape[-1], self.features)
+        w = self.param("kernel", self.kernel_init, shape, jnp.float32)
+        b = self.param("bias", self.bias_init, (self.features,), jnp.float32)
+        return loop_safe_conv(x, w, self.stride) + b
+
+
 class NatureCNN(nn.Module):
     """Three VALID convs + two dense layers over a ``[..., H, W, C]`` frame stack."""
 
@@ -77,8 +137,9 @@ class NatureCNN(nn.Module):
         inits = _initializers(self.weight_init, self.init_scale)
         batch_shape = obs.shape[:-3]
         x = _to_float(obs).reshape((-1, *obs.shape[-3:]))  # flax conv wants one batch axis
-        for feat, k, s in zip(self.features, self.kernels, self.strides, strict=True):
-            x = nn.Conv(feat, (k, k), strides=(s, s), padding="VALID", **inits)(x)
+        layers = zip(self.features, self.kernels, self.strides, strict=True)
+        for i, (feat, k, s) in enumerate(layers):
+            x = Conv(feat, k, s, name=f"Conv_{i}", **inits)(x)
             x = nn.relu(x)
         x = x.reshape((x.shape[0], -1))
         x = nn.relu(nn.Dense(self.hidden, **inits)(x))
