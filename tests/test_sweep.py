@@ -236,6 +236,27 @@ def test_sharded_equals_unsharded(tmp_path):
     _assert_same(_npz(one), _npz(four), rtol=1e-6)
 
 
+@pytest.mark.parametrize("width, n_dev", [(1, 1), (2, 1), (1, 4), (2, 4)])
+def test_vmap_width_equals_vmap(tmp_path, width, n_dev):
+    # 7 runs: on one device groups of `width` plus a remainder (7 = 3x2 + 1); on four devices
+    # 8 lanes (one pad) of 2 per device. The same runs, one after another or side by side.
+    spec = {"preset": "toy", "seeds": 7, "axes": {"grid": {"lr": [0.1]}}}
+    devices = jax.devices()[:n_dev]
+    ref = sweep.run_sweep(spec, tmp_path / "vmap", quiet=True, devices=devices)
+    mapped = sweep.run_sweep(
+        {**spec, "vmap_width": width}, tmp_path / "map", quiet=True, devices=devices
+    )
+    assert {v.shape[0] for m in _npz(mapped).values() for v in m.values()} == {7}  # per run
+    _assert_same(_npz(ref), _npz(mapped), rtol=1e-6)
+    spec_toml = (tmp_path / "map" / "spec.toml").read_text()
+    assert f"vmap_width = {width}" in spec_toml
+
+
+def test_vmap_width_must_be_a_positive_int(tmp_path):
+    with pytest.raises(ValueError, match="vmap_width"):
+        sweep.run_sweep({"preset": "toy", "vmap_width": 0}, tmp_path / "x", quiet=True)
+
+
 def test_divergent_config_is_masked(tmp_path):
     spec = {"preset": "toy", "seeds": 2, "axes": {"grid": {"lr": [0.2, 1e20]}}}
     res = sweep.run_sweep(spec, tmp_path / "d", quiet=True)

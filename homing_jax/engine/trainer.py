@@ -212,8 +212,10 @@ class Trainer:
             elif "evaluate" in caps:
                 self._evaluator = check_evaluator(self.task)
             else:
-                raise ContractError(f"task {type(self.task).__name__} declares neither "
-                                    "'evaluator' nor 'evaluate' and no evaluator was given")
+                raise ContractError(
+                    f"task {type(self.task).__name__} declares neither "
+                    "'evaluator' nor 'evaluate' and no evaluator was given"
+                )
         return self._evaluator.obj
 
     def evaluate(self, learner_state: Any, hyper: TrainHyper, key: Array) -> dict[str, Array]:
@@ -300,19 +302,31 @@ class Trainer:
         return filled & self._budget_left(carry) & rp.replay_can_sample(self.replay_static, replay)
 
     def _learn_replay(self, learner, replay, hyper, key, active):
-        """``updates_per_step`` updates on sampled minibatches, applied only where ``active``."""
+        """``updates_per_step`` updates on sampled minibatches, applied only where ``active``.
+
+        A ``lax.cond``: a run that is not learning (replay not yet filled, budget spent) skips
+        the sampling and the update; under a ``vmap`` over runs both sides are computed and
+        selected, as a mask would."""
         n = self.static.updates_per_step
         squeeze = self.static.stack == 0
 
         def one(ls, k):
             k_sample, k_update = jax.random.split(k)
-            gamma = self._gamma(hyper)  # the learner's declared discount field
-            batch = rp.replay_sample(self.replay_static, replay, k_sample, gamma)
-            if squeeze:  # the ring stores a one-frame stack; the learner reads raw obs
-                batch = batch.replace(obs=batch.obs[..., 0], next_obs=batch.next_obs[..., 0])
-            new, m = self.learner.update(k_update, ls, batch, hyper)
-            new = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, ls)
-            return new, {**scalars(m), "_applied": active.astype(jnp.float32)}
+
+            def update(ls):
+                gamma = self._gamma(hyper)  # the learner's declared discount field
+                batch = rp.replay_sample(self.replay_static, replay, k_sample, gamma)
+                if squeeze:  # the ring stores a one-frame stack; the learner reads raw obs
+                    batch = batch.replace(obs=batch.obs[..., 0], next_obs=batch.next_obs[..., 0])
+                new, m = self.learner.update(k_update, ls, batch, hyper)
+                return new, scalars(m)
+
+            def skip(ls):
+                _, shapes = jax.eval_shape(update, ls)
+                return ls, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+
+            new, m = jax.lax.cond(active, update, skip, ls)
+            return new, {**m, "_applied": active.astype(jnp.float32)}
 
         return scan_updates(one, learner, key, n)
 

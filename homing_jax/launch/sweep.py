@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -90,14 +91,43 @@ def _auto_batch(trainer: Trainer, hyper: Any, n_devices: int) -> int | None:
     return max(1, int(0.8 * limit * n_devices / (4 * max(per_run, 1))))
 
 
-def _programs(trainer: Trainer, sharding: NamedSharding):
+def _lanes(fn, sharding: NamedSharding, width: int | None):
+    """``fn`` over the leading (config x seed) axis of every argument: one ``vmap`` of all lanes,
+    or with ``width`` each device's lanes ``width`` at a time (``lax.map``), e.g. 1 on a CPU,
+    where a vmap over runs turns each run's convolutions into one grouped convolution that
+    XLA's CPU backend runs about 2x slower than the same convolutions one after another."""
+    if width is None:
+        return jax.vmap(fn)
+
+    def local(*args):
+        n = jax.tree.leaves(args)[0].shape[0]  # this device's lanes
+        w = min(width, n)
+        k, r = divmod(n, w)
+
+        def fold(x):  # explicit shapes: leaves may have zero-size axes
+            return x[: k * w].reshape((k, w, *x.shape[1:]))
+
+        out = jax.lax.map(lambda a: jax.vmap(fn)(*a), jax.tree.map(fold, args))
+        out = jax.tree.map(lambda x: x.reshape((k * w, *x.shape[2:])), out)
+        if r:  # the lanes past the last whole group of ``w``, side by side
+            rest = jax.vmap(fn)(*jax.tree.map(lambda x: x[k * w :], args))
+            out = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), out, rest)
+        return out
+
+    spec = PartitionSpec("runs")
+    return jax.shard_map(local, mesh=sharding.mesh, in_specs=spec, out_specs=spec, check_vma=False)
+
+
+def _programs(trainer: Trainer, sharding: NamedSharding, width: int | None = None):
     # Every output leaf carries the (config x seed) axis first: one sharding covers them all.
     def make():
-        init = jax.jit(jax.vmap(trainer.init), out_shardings=sharding)
-        chunk = jax.jit(jax.vmap(trainer.run_chunk), donate_argnums=0, out_shardings=sharding)
+        init = jax.jit(_lanes(trainer.init, sharding, width), out_shardings=sharding)
+        chunk = jax.jit(
+            _lanes(trainer.run_chunk, sharding, width), donate_argnums=0, out_shardings=sharding
+        )
         return trainer, init, chunk  # the trainer is kept alive so that its id stays unique
 
-    _, init, chunk = _cached(_PROGRAMS, (id(trainer), sharding), make)
+    _, init, chunk = _cached(_PROGRAMS, (id(trainer), sharding, width), make)
     return init, chunk
 
 
@@ -172,8 +202,8 @@ def run_sweep(
     sharding = NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs"))
     layouts = [_layout(g, spec, len(devices)) for g in groups]
     for g, (_, size) in zip(groups, layouts, strict=True):
-        check = functools.partial(_check_metric, g, metric, sharding, size)
-        _cached(_CHECKED, (id(g.trainer), metric, sharding, size), check)
+        check = functools.partial(_check_metric, g, metric, sharding, size, spec.vmap_width)
+        _cached(_CHECKED, (id(g.trainer), metric, sharding, size, spec.vmap_width), check)
     store = RunStore(run_dir)
     _begin(store, spec, records, resume)
     results.preload_plotting()  # hidden behind the compile; the summary plots at the end
@@ -224,11 +254,13 @@ def _abstract_inputs(g: Group, size: int, sharding: NamedSharding):
     return jax.tree.map(sds, keys), jax.tree.map(sds, hyper)
 
 
-def _check_metric(g: Group, metric: str, sharding: NamedSharding, size: int) -> Trainer:
+def _check_metric(
+    g: Group, metric: str, sharding: NamedSharding, size: int, width: int | None
+) -> Trainer:
     # Trace (no compile) the group's programs to learn the metric names before anything is
     # written. Traced through the jitted programs at the batch's exact shapes and sharding, so
     # the first real call reuses these traces (tracing a DQN chunk alone takes ~10 s on CPU).
-    init, chunk = _programs(g.trainer, sharding)
+    init, chunk = _programs(g.trainer, sharding, width)
     keys, hyper = _abstract_inputs(g, size, sharding)
     _, m = chunk.eval_shape(init.eval_shape(keys, hyper), hyper)
     if metric not in m:
@@ -255,7 +287,7 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
         quiet=quiet,
         initial=sum(done),
     )
-    init, chunk = _programs(tr, sharding)
+    init, chunk = _programs(tr, sharding, spec.vmap_width)
     try:
         for b, runs in enumerate(batches):
             if done[b] >= tr.n_chunks:

@@ -7,6 +7,8 @@ A sweep spec (TOML, or the same structure as a dict) names a preset, overrides a
     seeds = 4                      # runs per config (>= 1); seed i uses fold_in(key(seed), i)
     seed = 0
     max_batch = 256                # runs per compiled call (memory bound); "auto" or absent
+    vmap_width = 1                 # runs computed side by side within a call (default: all;
+                                   # 1 on a CPU: vmapped convolutions run ~2x slower there)
     checkpoint_every = 1           # chunks between checkpoints (learner, envs, schedule)
     replay_checkpoint_every = 0    # chunks between replay checkpoints (0: never; a resume
                                    # then refills the replay, see launch/sweep.py)
@@ -67,6 +69,7 @@ _SPEC_KEYS = {
     "seeds",
     "seed",
     "max_batch",
+    "vmap_width",
     "checkpoint_every",
     "primary_metric",
     "replay_checkpoint_every",
@@ -80,6 +83,8 @@ _SPEC_KEYS = {
 MAX_GROUPS = 32
 """Default cap on a sweep's static groups: each is a compile of seconds to minutes."""
 _DISTS = ("uniform", "log_uniform")
+
+
 @dataclasses.dataclass
 class SweepSpec:
     """A parsed sweep spec (see the module docstring for the TOML form)."""
@@ -89,6 +94,7 @@ class SweepSpec:
     seeds: int = 1
     seed: int = 0
     max_batch: int | str | None = None
+    vmap_width: int | None = None
     checkpoint_every: int = 1
     replay_checkpoint_every: int = 0
     primary_metric: str | None = None
@@ -121,6 +127,8 @@ class SweepSpec:
             d["tensorboard"] = True
         if self.max_batch is not None:
             d["max_batch"] = self.max_batch
+        if self.vmap_width is not None:
+            d["vmap_width"] = self.vmap_width
         if self.primary_metric:
             d["primary_metric"] = self.primary_metric
         if self.max_groups != MAX_GROUPS:
@@ -253,6 +261,7 @@ def parse_spec(
         seeds=_positive_int(d, "seeds", 1),
         seed=_positive_int(d, "seed", 0, minimum=0),
         max_batch=max_batch,
+        vmap_width=None if d.get("vmap_width") is None else _positive_int(d, "vmap_width", 1),
         checkpoint_every=_positive_int(d, "checkpoint_every", 1),
         replay_checkpoint_every=_count(d, "replay_checkpoint_every"),
         primary_metric=d.get("primary_metric"),
