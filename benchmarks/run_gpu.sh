@@ -11,6 +11,8 @@
 #        launcher, DQN throughput 4096/16384 with learning: ~480 s of timeouts, one 10-min call
 #   bash benchmarks/run_gpu.sh camera OUT_DIR    # issue 26 part 3: room8 camera sweep, the
 #        transfer to room10_partitions (init_from), the cross-room tests both ways; ~8 min
+#   bash benchmarks/run_gpu.sh report OUT_DIR    # issue 25: the report's Table 1 / Table 2 specs
+#        (one robot per run, 8 seeds), their cross-room tests; ~9 min
 #   bash benchmarks/run_gpu.sh layouts OUT_DIR   # procedural rooms (fixed per robot), tested in
 #        room8 / room10_partitions / house; ~6 min
 #   bash benchmarks/run_gpu.sh round3-cpu OUT_DIR  # the same steps at tiny sizes (CPU dry run,
@@ -148,6 +150,16 @@ case $part in
     sweep_part dqn_partitions_camera 230 train/dqn_partitions_camera.toml
     eval_part dqn_partitions_camera eval_room8 60 scene=room8 max_steps=60
     pack camera dqn_room8_camera dqn_partitions_camera
+    ;;
+  report)  # the report's one-robot Table 1 / Table 2 specs (8 seeds vmapped), the same specs
+    # as the CPU runs (train/report_cpu.sh) but for their chunking, with the same tests
+    sweep_part dqn_room8_table1 170 train/dqn_room8_table1.toml
+    eval_part dqn_room8_table1 eval_room8 35
+    eval_part dqn_room8_table1 eval_room10_partitions 35 scene=room10_partitions max_steps=100
+    sweep_part dqn_partitions_table2 220 train/dqn_partitions_table2.toml
+    eval_part dqn_partitions_table2 eval_room10_partitions 35
+    eval_part dqn_partitions_table2 eval_room8 35 scene=room8 max_steps=60
+    pack report dqn_room8_table1 dqn_partitions_table2
     ;;
   layouts)  # procedural rooms, then rooms never seen
     sweep_part dqn_layouts_camera 300 train/dqn_layouts_camera.toml

@@ -1,13 +1,20 @@
-"""Summary table and learning curves of the report's (001) one-robot experiments.
+"""Summary tables and learning curves of the report's (001) one-robot experiments.
 
-Reads the run directories of ``train/report_cpu.sh`` (finished, stopped at their budget, or
-cut short: the metrics of every committed chunk are read from the checkpoints, so a partial
-run is summarised as far as it got and labelled so) and their ``eval_<room>.json`` greedy tests
-(``homing-jax eval``, 100 episodes per seed). Writes ``<stem>_summary.csv`` / ``.json`` (one
-row per test: greedy success / collision / SPL mean [min, max] over seeds beside the report's
-figure, moves and counted episodes per seed, training seconds, status) and
-``<stem>_curves.png`` (training success of the epsilon-greedy robot per chunk against counted
-episodes and against wall time, one line per seed)::
+Reads the run directories in ``--runs`` of the report's specs, on any device:
+``train/report_cpu.sh`` (``*_cpu`` specs), ``benchmarks/run_gpu.sh report`` (the same specs,
+other chunking), ``train/dqn_batch_size.toml`` and ``train/dqn_room8_table1_long.toml``. A
+finished run is read from ``metrics/``; a run cut short from the metrics of every committed
+chunk in its checkpoints, and labelled PARTIAL. Greedy tests are the runs' ``eval_<room>.json``
+(``homing-jax eval``, 100 episodes per seed). Writes, under ``--out``:
+
+* ``<stem>_summary.csv`` / ``.json`` / ``_table.md``: one row per test, greedy success /
+  collision / SPL mean [min, max] over seeds beside the report's figure, moves and counted
+  episodes per seed, training seconds, status, device and sensors;
+* ``<stem>_curves.png``: training success per chunk (epsilon-greedy) against counted episodes
+  and against wall time, one line per seed, the greedy tests as markers; with a
+  ``dqn_room8_table1_long`` run, its greedy test per chunk (``eval/success_rate``);
+* ``<stem>_batch_size.png`` with a ``dqn_batch_size`` run: greedy and training success per
+  batch size beside the report's Success:Unsuccessful ratios.
 
     python train/scripts/report_runs.py --runs runs --out docs/figures --stem dqn_report_cpu
 """
@@ -24,80 +31,80 @@ import numpy as np
 
 from homing_jax.io import checkpoint
 
-DEVICE = "cpu (timing.json not written: run cut short)"
 SENSORS = "report's: camera (target marked by colour) + lidar, Nature CNN"
-# (run dir name, eval name) -> (experiment, the report's figure)
+# (spec name without a _cpu suffix, eval name) -> (experiment, the report's figure)
 TESTS = {
-    ("dqn_room8_table1_cpu", "room8"): ("Table 1: room8, tested in room8", "100/100"),
-    ("dqn_room8_table1_cpu", "room10_partitions"): (
-        "room8 model tested in room10_partitions", "52/100"),
-    ("dqn_partitions_table2_cpu", "room10_partitions"): (
-        "Table 2: room10_partitions retrained from the room8 model", "63/100"),
-    ("dqn_partitions_table2_cpu", "room8"): (
-        "Table 2 (partitions) model tested in room8", "always found"),
-}  # fmt: skip
+    ("dqn_room8_table1", "room8"): ("Table 1: room8, tested in room8", "100/100"),
+    ("dqn_room8_table1", "room10_partitions"): (
+        "room8 model tested in room10_partitions",
+        "52/100",
+    ),
+    ("dqn_partitions_table2", "room10_partitions"): (
+        "Table 2: room10_partitions retrained from the room8 model",
+        "63/100",
+    ),
+    ("dqn_partitions_table2", "room8"): (
+        "Table 2 (partitions) model tested in room8",
+        "always found",
+    ),
+}
+# Section 2.2.2.1 (environment B.2.2 = room10_partitions, 100 episodes): Success:Unsuccessful
+REPORT_BATCH = {2: (26, 45), 8: (24, 37), 10: (23, 50), 16: (12, 32), 32: (30, 15), 64: (50, 50),
+                128: (32, 25)}  # fmt: skip
 
 
-def run_metrics(run: Path) -> dict:
-    """Per-chunk metrics of group 0 (all batches), chunks done, the planned chunks, status and
-    cumulative wall seconds per chunk."""
-    extras = [checkpoint.load_extra(p) for p in sorted((run / "ckpt").glob("g000_b???.msgpack"))]
+def _base(name: str) -> str:
+    return name[: -len("_cpu")] if name.endswith("_cpu") else name
+
+
+def _from_checkpoints(run: Path, group: int) -> tuple[dict, int]:
+    extras = [
+        checkpoint.load_extra(p) for p in sorted((run / "ckpt").glob(f"g{group:03d}_b???.msgpack"))
+    ]
     if not extras:
-        raise SystemExit(f"{run}: no committed chunk yet")
+        raise SystemExit(f"{run}: no committed chunk of group {group} yet")
     n = [len(e["runs"]) for e in extras]
-    m = {k: np.concatenate([np.asarray(e["metrics"][k])[:k_n] for e, k_n in zip(extras, n,
-                                                                               strict=True)])
-         for k in extras[0]["metrics"]}  # fmt: skip
-    done = min(int(e["chunk"]) for e in extras)
+    m = {
+        k: np.concatenate([np.asarray(e["metrics"][k])[:k_n] for e, k_n in zip(extras, n, strict=True)])
+        for k in extras[0]["metrics"]
+    }
+    return m, min(int(e["chunk"]) for e in extras)
+
+
+def run_metrics(run: Path, device: str) -> dict:
+    """Per-chunk metrics of every group, chunks done, status, wall seconds per chunk (group 0)."""
     spec = tomllib.loads((run / "spec.toml").read_text())
     planned = int(spec.get("overrides", {}).get("n_chunks", 0)) or None
-    stopped = sorted((run / "ckpt").glob("g000_b???_budget.json"))
-    if stopped and len(stopped) == len(extras):
-        status = f"budget spent by every seed after {done} chunks"
-    elif planned and done >= planned:
-        status = f"all {planned} chunks (budget not spent by every seed)"
+    groups = []
+    if (run / "metrics" / "index.json").exists():  # finished
+        index = json.loads((run / "metrics" / "index.json").read_text())
+        for g in index["groups"]:
+            with np.load(run / "metrics" / g["file"]) as z:
+                groups.append({"m": {k: z[k] for k in z.files}, "static": g["static"]})
+        done = int(groups[0]["m"]["env_steps"].shape[1])
+        if spec.get("overrides", {}).get("stop_at_budget") is False:
+            status = f"all {done} chunks (learning past the budget)"
+        elif planned and done >= planned:
+            status = f"all {planned} chunks (budget not spent by every seed)"
+        else:  # the sweep ends early only once every seed has spent its budget
+            status = f"budget spent by every seed after {done} chunks"
     else:
-        status = f"PARTIAL: cut after {done} of at most {planned} chunks"
+        m, done = _from_checkpoints(run, 0)
+        groups.append({"m": m, "static": {}})
+        stopped = sorted((run / "ckpt").glob("g000_b???_budget.json"))
+        status = (
+            f"budget spent by every seed after {done} chunks"
+            if stopped
+            else f"PARTIAL: cut after {done} of at most {planned} chunks"
+        )
     timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").exists() else {}
-    rows = sorted((c for c in timing.get("chunks", []) if c["group"] == 0 and c["batch"] == 0),
-                  key=lambda c: c["chunk"])  # fmt: skip
+    rows = sorted(
+        (c for c in timing.get("chunks", []) if c["group"] == 0 and c["batch"] == 0),
+        key=lambda c: c["chunk"],
+    )
     secs = np.cumsum([c["seconds"] for c in rows])[:done]
-    if len(secs) < done:  # cut short: timing.json is written at the end; read the log instead
-        secs = log_seconds(run.parent / f"{run.name}.log")[:done]
-    return {"m": m, "done": done, "planned": planned, "status": status, "secs": secs, "run": run,
-            "device": timing.get("device", DEVICE), "spec": spec}  # fmt: skip
-
-
-def log_seconds(log: Path) -> np.ndarray:
-    """Cumulative training seconds after each chunk of batch 0 from the sweep's progress lines
-    (``[HH:MM:SS] group 0 batch 0: chunk k/n; ...``; every launch appends to the log). The first
-    chunk of each launch is taken to last as long as its second (its start is not logged)."""
-    if not log.exists():
-        return np.zeros(0)
-    stamps: dict[int, float] = {}
-    launches: list[list[tuple[int, float]]] = [[]]
-    day = 0.0
-    last = None
-    for line in log.read_text(errors="replace").splitlines():
-        if line.startswith("compiling group 0 init"):
-            launches.append([])
-        if "] group 0 batch 0: chunk " not in line or not line.startswith("["):
-            continue
-        h, m, sec = (int(x) for x in line[1:9].split(":"))
-        t = h * 3600 + m * 60 + sec + day
-        if last is not None and t < last:
-            day, t = day + 86400.0, t + 86400.0
-        last = t
-        k = int(line.split(": chunk ")[1].split("/")[0])
-        launches[-1].append((k, t))
-    total = 0.0
-    for pts in (p for p in launches if p):
-        d = [b - a for (_, a), (_, b) in zip(pts, pts[1:], strict=False)]
-        first = d[0] if d else 0.0
-        for i, (k, _) in enumerate(pts):
-            total += first if i == 0 else d[i - 1]
-            stamps[k] = total
-    return np.asarray([stamps[k] for k in sorted(stamps)], np.float64)
+    return {"groups": groups, "m": groups[0]["m"], "done": done, "status": status, "secs": secs,
+            "run": run, "device": device, "spec": spec}  # fmt: skip
 
 
 def _spread(rows: list[dict], key: str) -> tuple[float, float, float]:
@@ -105,76 +112,142 @@ def _spread(rows: list[dict], key: str) -> tuple[float, float, float]:
     return float(np.mean(v)), float(np.min(v)), float(np.max(v))
 
 
-def summary_rows(runs: Path) -> tuple[list[dict], dict[str, dict]]:
-    """One row per (run, eval) of :data:`TESTS` that exists; the runs' metrics by name."""
+def _eval_cells(row: dict, seeds: list[dict]) -> None:
+    for key in ("success_rate", "collision_rate", "timeout_rate", "spl", "mean_steps"):
+        mean, lo, hi = _spread(seeds, key)
+        row.update({key: mean, f"{key}_min": lo, f"{key}_max": hi})
+    row["per_seed_success"] = [round(s["success_rate"], 3) for s in seeds]
+
+
+def _base_row(r: dict, m: dict, experiment: str, report: str) -> dict:
+    row = {"experiment": experiment, "sensors": SENSORS, "report": report,
+           "seeds": int(m["env_steps"].shape[0]), "device": r["device"],
+           "training_status": r["status"],
+           "moves_per_seed": float(np.mean(m["env_steps"][:, -1])),
+           "counted_episodes_min": float(np.min(m["counted_episodes"][:, -1])),
+           "counted_episodes_max": float(np.max(m["counted_episodes"][:, -1])),
+           "train_s": float(r["secs"][-1]) if len(r["secs"]) else None}  # fmt: skip
+    row["s_per_move_all_seeds"] = (
+        row["train_s"] / max(row["moves_per_seed"], 1.0) if row["train_s"] else None
+    )
+    return row
+
+
+def summary_rows(runs: Path, device: str) -> tuple[list[dict], dict[str, dict]]:
+    """One row per test that exists (TESTS, the batch sizes, the long run); metrics by name."""
     out, info = [], {}
-    for (name, test), (experiment, report) in TESTS.items():
-        run = runs / name
-        if not (run / "ckpt").is_dir():
-            continue
-        if name not in info:
-            info[name] = run_metrics(run)
-        r = info[name]
-        m = r["m"]
-        row = {"experiment": experiment, "sensors": SENSORS, "report": report,
-               "seeds": int(m["env_steps"].shape[0]), "device": r["device"],
-               "training_status": r["status"],
-               "moves_per_seed": float(np.mean(m["env_steps"][:, -1])),
-               "counted_episodes_min": float(np.min(m["counted_episodes"][:, -1])),
-               "counted_episodes_max": float(np.max(m["counted_episodes"][:, -1])),
-               "budget_episodes": None, "train_s": float(r["secs"][-1]) if len(r["secs"]) else None,
-               "s_per_move_all_seeds": None}  # fmt: skip
-        if len(r["secs"]):
-            row["s_per_move_all_seeds"] = row["train_s"] / max(row["moves_per_seed"], 1.0)
-        path = run / f"eval_{test}.json"
-        if path.exists():
-            ev = json.loads(path.read_text())[0]
-            seeds = ev["per_seed"]
-            for key in ("success_rate", "collision_rate", "timeout_rate", "spl", "mean_steps"):
-                mean, lo, hi = _spread(seeds, key)
-                row.update({key: mean, f"{key}_min": lo, f"{key}_max": hi})
-            row["per_seed_success"] = [s["success_rate"] for s in seeds]
-        else:
-            row["success_rate"] = None  # greedy test not run yet
-        out.append(row)
+    for run in sorted(p for p in runs.iterdir() if (p / "spec.toml").is_file()):
+        info[run.name] = run_metrics(run, device)
+    for (base, test), (experiment, report) in TESTS.items():
+        for name, r in info.items():
+            if _base(name) != base:
+                continue
+            row = _base_row(r, r["m"], experiment, report)
+            path = r["run"] / f"eval_{test}.json"
+            if path.exists():
+                _eval_cells(row, json.loads(path.read_text())[0]["per_seed"])
+            else:
+                row["success_rate"] = None  # greedy test not run yet
+            out.append(row)
+    for name, r in info.items():
+        if _base(name) == "dqn_batch_size":
+            path = r["run"] / "eval_room10_partitions.json"
+            evals = json.loads(path.read_text()) if path.exists() else []
+            for i, g in enumerate(r["groups"]):
+                bs = int(g["static"]["batch_size"])
+                won, lost = REPORT_BATCH.get(bs, (0, 0))
+                row = _base_row(r, g["m"], f"batch size {bs}, room10_partitions (B.2.2)",
+                                f"{won}:{lost} ({won / max(won + lost, 1):.2f})")  # fmt: skip
+                m = g["m"]
+                succ, eps = m["successes"][:, -1], np.maximum(m["episodes"][:, -1], 1)
+                row["training_success_ratio"] = f"{np.sum(succ):.0f}:{np.sum(eps - succ):.0f}"
+                row["training_success"] = float(np.mean(succ / eps))
+                if i < len(evals):
+                    _eval_cells(row, evals[i]["per_seed"])
+                out.append(row)
+        if name.endswith("_long") and "eval/success_rate" in r["m"]:
+            e = r["m"]["eval/success_rate"]
+            row = _base_row(r, r["m"], "Table 1 past its budget: greedy test (50 episodes) after "
+                            "the last chunk", "100/100 at the budget")  # fmt: skip
+            last = [{"success_rate": float(v), "collision_rate": float(c), "timeout_rate": 0.0,
+                     "spl": float(s), "mean_steps": 0.0}
+                    for v, c, s in zip(e[:, -1], r["m"]["eval/collision_rate"][:, -1],
+                                       r["m"]["eval/spl"][:, -1], strict=True)]  # fmt: skip
+            _eval_cells(row, last)
+            row["best_chunk_mean"] = float(np.max(np.mean(e, axis=0)))
+            row["best_seed_value"] = float(np.max(e))
+            out.append(row)
     return out, info
 
 
-def plot_curves(path: Path, info: dict[str, dict]) -> None:
+def plot_curves(path: Path, info: dict[str, dict], device: str) -> None:
     """Training success per chunk against counted episodes and against wall time."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(11, 4.2))
+    fig = Figure(figsize=(12, 4.4))
     a1, a2 = fig.subplots(1, 2)
     for i, (name, r) in enumerate(info.items()):
+        if _base(name) == "dqn_batch_size":
+            continue
         m, secs = r["m"], r["secs"]
+        long = name.endswith("_long") and "eval/success_rate" in m
         for s in range(m["success_rate"].shape[0]):
-            kw = {"color": f"C{i}", "alpha": 0.8, "lw": 1.2}
-            label = f"{name} ({r['status'].split(':')[0]})" if s == 0 else None
+            kw = {"color": f"C{i}", "alpha": 0.7, "lw": 1.0}
+            label = f"{name}: training ({r['status'].split(':')[0]})" if s == 0 else None
             a1.plot(m["counted_episodes"][s], m["success_rate"][s], label=label, **kw)
             if len(secs) == m["success_rate"].shape[1]:
-                a2.plot(secs / 3600.0, m["success_rate"][s], **kw)
+                a2.plot(secs / 60.0, m["success_rate"][s], **kw)
+        if long:  # greedy tests after every chunk: mean over seeds
+            x = np.mean(m["counted_episodes"], axis=0)
+            a1.plot(x, np.mean(m["eval/success_rate"], axis=0), color=f"C{i}", lw=2.5, ls="--",
+                    label=f"{name}: greedy test after each chunk, seed mean")  # fmt: skip
         for test, marker in (("room8", "*"), ("room10_partitions", "x")):
             ev = Path(r["run"]) / f"eval_{test}.json"
             if ev.exists():  # greedy test of the final model, one marker per seed
                 seeds = json.loads(ev.read_text())[0]["per_seed"]
                 x = m["counted_episodes"][: len(seeds), -1]
-                a1.scatter(
-                    x,
-                    [e["success_rate"] for e in seeds],
-                    marker=marker,
-                    s=60,
-                    color=f"C{i}",
-                    label=f"{name}: greedy test in {test} (100 episodes)",
-                )
-    a1.set_xlabel("counted training episodes (successes: the epsilon schedule's counter)")
-    a2.set_xlabel("wall hours of training, one pinned core of a shared 2-core CPU (load ~10)")
+                y = [e["success_rate"] for e in seeds]
+                a1.scatter(x, y, marker=marker, s=50, color=f"C{i}",
+                           label=f"{name}: greedy test in {test} (100 episodes)")  # fmt: skip
+    a1.axhline(1.0, color="k", lw=0.8, ls=":", label="report, Table 1 (room8): 100/100")
+    a1.axhline(0.63, color="grey", lw=0.8, ls=":", label="report, Table 2 (partitions): 63/100")
+    a1.set_xlabel("counted training episodes (the epsilon schedule's counter)")
+    a2.set_xlabel(f"minutes of training ({device})")
     for a in (a1, a2):
-        a.set_ylabel("success (lines: training, epsilon-greedy, per chunk)")
-        a.set_ylim(-0.02, 1.02)
-    a1.legend(fontsize=7, loc="upper left")
-    fig.suptitle("Report's sensors (camera, target marked by colour, + lidar); one line per seed",
-                 fontsize=9)  # fmt: skip
+        a.set_ylabel("success rate")
+        a.set_ylim(-0.02, 1.05)
+    a1.legend(fontsize=6, loc="lower right")
+    fig.suptitle(f"Report's sensors (camera, target marked by colour, + lidar), one robot per run, "
+                 f"one line per seed; {device}", fontsize=9)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def plot_batch(path: Path, rows: list[dict], device: str) -> None:
+    """Greedy and training success per batch size beside the report's ratios."""
+    from matplotlib.figure import Figure
+
+    rows = [r for r in rows if r["experiment"].startswith("batch size")]
+    if not rows:
+        return
+    sizes = [int(r["experiment"].split()[2].rstrip(",")) for r in rows]
+    x = np.arange(len(sizes))
+    fig = Figure(figsize=(7.5, 3.8))
+    ax = fig.subplots()
+    rep = [REPORT_BATCH[s][0] / sum(REPORT_BATCH[s]) for s in sizes]
+    ax.bar(x - 0.27, rep, 0.27, color="grey", label="report: success / (success + unsuccessful)")
+    ax.bar(x, [r["training_success"] for r in rows], 0.27, color="C0",
+           label="ours: training episodes (epsilon-greedy)")  # fmt: skip
+    g = [r.get("success_rate") or 0.0 for r in rows]
+    err = [[v - r.get("success_rate_min", v) for v, r in zip(g, rows, strict=True)],
+           [r.get("success_rate_max", v) - v for v, r in zip(g, rows, strict=True)]]  # fmt: skip
+    ax.bar(x + 0.27, g, 0.27, yerr=err, color="C1", label="ours: greedy test, seed mean [min, max]")
+    ax.set_xticks(x, [str(s) for s in sizes])
+    ax.set_xlabel("minibatch size")
+    ax.set_ylabel("success rate")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7)
+    ax.set_title(f"Batch size in room10_partitions, 100 training episodes ({device})", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -188,12 +261,13 @@ def _cell(r: dict, key: str) -> str:
 def markdown(rows: list[dict]) -> str:
     """The summary as a markdown table (README_dqn)."""
     out = ["| experiment | report | greedy success, mean [min, max] over seeds | collision | SPL "
-           "| moves per seed | counted episodes [min, max] | training |",
-           "|---|---|---|---|---|---:|---|---|"]  # fmt: skip
+           "| seeds | moves per seed | counted episodes [min, max] | training |",
+           "|---|---|---|---|---|---:|---:|---|---|"]  # fmt: skip
     for r in rows:
         out.append(
             f"| {r['experiment']} | {r['report']} | {_cell(r, 'success_rate')} "
-            f"| {_cell(r, 'collision_rate')} | {_cell(r, 'spl')} | {r['moves_per_seed']:,.0f} "
+            f"| {_cell(r, 'collision_rate')} | {_cell(r, 'spl')} | {r['seeds']} "
+            f"| {r['moves_per_seed']:,.0f} "
             f"| {r['counted_episodes_min']:.0f}-{r['counted_episodes_max']:.0f} "
             f"| {r['training_status']} |"
         )
@@ -205,8 +279,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", default="runs", help="folder holding the run directories")
     p.add_argument("--out", default="docs/figures", help="output folder")
     p.add_argument("--stem", default="dqn_report_cpu", help="file stem")
+    p.add_argument("--device", default="2-core CPU", help="device named in the tables/figures")
     args = p.parse_args(argv)
-    rows, info = summary_rows(Path(args.runs))
+    rows, info = summary_rows(Path(args.runs), args.device)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{args.stem}_summary.json").write_text(json.dumps(rows, indent=1) + "\n")
@@ -216,9 +291,10 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(rows)
     (out / f"{args.stem}_table.md").write_text(markdown(rows))
-    if info:
-        plot_curves(out / f"{args.stem}_curves.png", info)
-    print(json.dumps(rows, indent=1))
+    if any(_base(n) != "dqn_batch_size" for n in info):
+        plot_curves(out / f"{args.stem}_curves.png", info, args.device)
+    plot_batch(out / f"{args.stem}_batch_size.png", rows, args.device)
+    print(markdown(rows))
     return 0
 
 
