@@ -114,7 +114,9 @@ def cmd_rollout(args) -> int:
         out = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed), hyper, model))
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    tss, poses = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed + 1), hyper, model))
+    tss, poses, targets = jax.block_until_ready(
+        fn(jax.random.PRNGKey(args.seed + 1), hyper, model)
+    )
     run_s = time.perf_counter() - t0
     del out
     agent_steps = args.n_envs * args.steps
@@ -144,8 +146,9 @@ def cmd_rollout(args) -> int:
         env.scene,
         np.asarray(poses),
         np.asarray(tss.done),
-        title=f"random policy in {args.scene}",
+        title=f"random policy in {args.scene}: the first {min(args.n_envs, 16)} robots' paths",
         first=np.asarray(tss.first),
+        targets=np.asarray(targets),
     )
     print(f"wrote {png}")
     return 0

@@ -31,6 +31,12 @@ learner has none) and ``capabilities``. Learner capabilities: ``"action_mask"``
 (``action_mask(state)``), ``"load_params"`` (``load_params(state, data)`` and
 ``params(state)``), ``"q_values"`` (``q_values(state, obs, hyper)``), ``"inert_hyper"``.
 
+Optional on a task or on the trainer a preset returns (no capability: plain data):
+``reference_levels``, a tuple of :class:`ReferenceLevel` -- the levels a learning curve is
+compared to (the source documents' hand-made or reported scores), each naming the metrics on its
+scale; ``curves.png`` draws those of its primary metric as labelled horizontal lines
+(:func:`reference_levels` gathers them).
+
 **The inert-key rule.** Every key a sweep varies must act. A hyper field that a static setting
 makes inert is declared by the component that causes it: the learner (DQN: ``tau`` under hard
 target copies), the task (a reward's weights it does not read), the exploration schedule (the
@@ -130,6 +136,38 @@ class EvaluatorContract:
     task_reads: tuple[str, ...] | None
 
 
+@dataclasses.dataclass(frozen=True)
+class ReferenceLevel:
+    """A level to compare learning curves with: a source's hand-made or reported score.
+
+    Attributes:
+        value: the level, on the scale of ``metrics`` (e.g. a success rate in [0, 1]).
+        label: what it is, in words (drawn beside the line: "paper: best hand-made policy").
+        metrics: the metric names it is on the same scale as; a curve of any other metric
+            never shows it.
+    """
+
+    value: float
+    label: str
+    metrics: tuple[str, ...]
+
+
+def reference_levels(trainer: Any, metric: str) -> tuple[ReferenceLevel, ...]:
+    """The reference levels of ``metric`` declared by ``trainer`` (a preset sets its
+    ``reference_levels``) and by its task (attribute of the same name), in that order,
+    without repeats."""
+    out: list[ReferenceLevel] = []
+    for owner in (trainer, getattr(trainer, "task", None)):
+        for ref in getattr(owner, "reference_levels", None) or ():
+            if not isinstance(ref, ReferenceLevel):
+                raise ContractError(
+                    f"{type(owner).__name__}.reference_levels must hold ReferenceLevel, got {ref!r}"
+                )
+            if metric in ref.metrics and ref not in out:
+                out.append(ref)
+    return tuple(out)
+
+
 def _has(obj: Any, member: str) -> bool:
     try:
         getattr(obj, member)
@@ -225,8 +263,10 @@ __all__ = [
     "EvaluatorContract",
     "HyperNames",
     "LearnerContract",
+    "ReferenceLevel",
     "TaskContract",
     "check_evaluator",
     "check_learner",
     "check_task",
+    "reference_levels",
 ]

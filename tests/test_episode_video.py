@@ -44,3 +44,141 @@ def test_episode_gif_has_one_frame_per_move_plus_one(facing_run, tmp_path):
     gif = write_episode_gif(facing_run, tmp_path / "ep.gif", n_episodes=2, max_moves=3)
     with PIL.open(gif) as im:
         assert im.n_frames == sum(len(ep.action) for ep in episodes)
+
+
+def _fake_episode(num_actions=5, frames=3, allowed=None, obs=None):
+    from homing_jax.engine.episode import Episode
+
+    rng = np.random.default_rng(0)
+    return Episode(
+        pose=np.zeros((frames, 3)),
+        obs=rng.uniform(0, 1, (frames, 3)) if obs is None else obs,
+        view=np.zeros((frames, 8, 8, 3), np.float32),
+        q=rng.normal(size=(frames, num_actions)),
+        action=np.array([1, 0, -1][:frames], np.int32),
+        reward=np.zeros(frames, np.float32),
+        terminated=False,
+        ret=0.0,
+        allowed=allowed,
+    )
+
+
+@pytest.fixture(scope="module")
+def facing_meta():
+    from homing_jax.io.video import EpisodeScene
+    from homing_jax.launch.episode_gif import retina_panel
+    from homing_jax.tasks.facing import ACTION_NAMES, make_facing
+
+    task = make_facing("facing_arena")
+    info = task.scene.info
+    meta = EpisodeScene(task.scene.mj_model, info, ACTION_NAMES, "run", **retina_panel(task))
+    return task, meta
+
+
+def test_video_greys_out_exactly_the_masked_actions_and_names_them(facing_meta):
+    from homing_jax.io import video
+    from homing_jax.tasks.facing import ACTION_NAMES
+
+    _, meta = facing_meta
+    allowed = np.array([True, True, True, False, False])
+    ep = _fake_episode(allowed=allowed)
+    fig = video._Figure(meta, 5, ep.allowed)
+    try:
+        fig.draw(ep, 0, 0, (-3.0, 3.0))
+        faces = [tuple(b.get_facecolor()) for b in fig.bars]
+        greyed = [f == video.MASKED_RGBA for f in faces]
+        assert greyed == [False, False, False, True, True]
+        from matplotlib.colors import to_rgba
+
+        assert faces[1] == to_rgba(video.CHOSEN) and faces[0] == to_rgba(video.OTHER)
+        spans = [p for p in fig.ax_q.patches if p.get_gid() == "masked"]
+        centres = sorted(round(p.get_x() + 0.5 * p.get_width(), 6) for p in spans)
+        assert centres == [3.0, 4.0]
+        labels = [t.get_text() for t in fig.ax_q.get_xticklabels()]
+        assert labels == list(ACTION_NAMES) and labels[3] == "turn-right-slowly"
+        # the bar heights stay the learner's Q-values (a masked action's are drawn, greyed)
+        np.testing.assert_allclose([b.get_height() for b in fig.bars], ep.q[0])
+        assert "grey: not allowed yet" in fig.ax_q.get_title()
+    finally:
+        fig.close()
+    fig = video._Figure(meta, 5, None)  # no mask: nothing greyed
+    try:
+        fig.draw(ep, 0, 0, (-3.0, 3.0))
+        assert not any(tuple(b.get_facecolor()) == video.MASKED_RGBA for b in fig.bars)
+    finally:
+        fig.close()
+
+
+def test_video_draws_the_retina_the_learner_reads(facing_meta):
+    from homing_jax.io import video
+    from homing_jax.sensors.retina import stripe_weights
+
+    task, meta = facing_meta
+    deg = "\N{DEGREE SIGN}"
+    assert list(meta.obs_labels) == [f"+16{deg}", f"+0{deg}", f"-16{deg}"]
+    w = stripe_weights(task.static.retina, task.camera.static.width)
+    for d, (lo, hi) in enumerate(meta.obs_columns):
+        cols = np.nonzero(w[d])[0]
+        assert (lo, hi) == (cols[0], cols[-1])
+    assert list(meta.obs_order) == [0, 1, 2]  # +16 deg is left in the image
+    obs = np.array([[0.1, 0.4, 0.9], [0.0, 1.0, 0.25]], np.float32)
+    ep = _fake_episode(frames=2, obs=obs)
+    fig = video._Figure(meta, 5)
+    try:
+        for t in range(2):
+            fig.draw(ep, 0, t, (-3.0, 3.0))
+            cells = np.asarray(fig.cells.get_array())[0]
+            want = video.obs_cell_colours(obs[t], meta.obs_rgb)
+            np.testing.assert_allclose(cells, want, atol=1e-6)
+            assert [x.get_text() for x in fig.cell_text] == [f"{v:.2f}" for v in obs[t]]
+        zero = video.obs_cell_colours(np.array([0.0]), meta.obs_rgb)
+        np.testing.assert_allclose(zero, [[1.0, 1.0, 1.0]])
+        one = video.obs_cell_colours(np.array([1.0]), meta.obs_rgb)[0]
+        np.testing.assert_allclose(one, meta.obs_rgb, atol=1e-9)
+    finally:
+        fig.close()
+
+
+def test_recorded_episodes_carry_the_learners_developmental_mask(facing_run):
+    trainer, state, _ = learner_of_run(facing_run)
+    # 40 updates, the motor growth at n_b = 5000: still the paper's 3 crude actions
+    np.testing.assert_array_equal(np.asarray(state.mask), [True, True, True, False, False])
+    episodes = record_episodes(trainer, state, n_episodes=2, seed=0, max_moves=3)  # cached
+    for ep in episodes:
+        np.testing.assert_array_equal(ep.allowed, np.asarray(state.mask))
+        assert set(ep.action[:-1].tolist()) <= {0, 1, 2}
+
+
+def test_video_of_a_missing_config_or_seed_is_refused_before_compiling(facing_run, capsys):
+    from homing_jax.cli import main
+
+    cases = (
+        (["--config", "99"], ["config 99", "valid: 0 (its only config)"]),
+        (["--seed", "5"], ["seed 5", "valid: 0 (its only seed)"]),
+    )
+    for argv, words in cases:
+        rc = main(["video", str(facing_run), *argv])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2 and len(err) == 1 and err[0].startswith("homing-jax: error: video: ")
+        assert all(w in err[0] for w in words) and "compiling" not in err[0]
+
+
+def test_curves_of_a_facing_sweep_get_the_papers_hand_made_levels(facing_run, monkeypatch):
+    """A finished run's resume rewrites curves.png from its records: the reference levels come
+    from the run's task (the facing table env), none from the plotting code."""
+    from homing_jax.io import run_outputs
+
+    seen = {}
+
+    def capture(path, curves, metric, references=()):
+        seen.update(metric=metric, refs=list(references), n=len(curves))
+        return path
+
+    monkeypatch.setattr(run_outputs, "plot_curves", capture)
+    sweep.run_sweep(TINY, facing_run, resume=True, quiet=True)
+    assert seen["metric"] == "eval/success" and seen["n"] == 1
+    assert [r.value for r in seen["refs"]] == [0.138, 0.39]
+    assert [r.label for r in seen["refs"]] == [
+        "paper: best hand-made policy, 3 actions",
+        "paper: best hand-made policy, 5 actions",
+    ]

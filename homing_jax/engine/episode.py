@@ -39,6 +39,10 @@ class Episode:
         reward: ``[F]`` reward of the move that led to the frame (0 on the first).
         terminated: whether the episode ended in a terminal state (else truncated).
         ret: the episode's return.
+        allowed: ``[num_actions]`` bool, the actions the learner may take (its
+            ``action_mask``: DSOM-Q's developmental mask before its motor growth), or None
+            (every action; the learner declares no mask). The learner does not learn during
+            the episodes, so the mask holds for every frame.
     """
 
     pose: np.ndarray
@@ -49,6 +53,7 @@ class Episode:
     reward: np.ndarray
     terminated: bool
     ret: float
+    allowed: np.ndarray | None = None
 
 
 def _next_step_task(task: Any) -> Any:
@@ -69,10 +74,12 @@ def _episode_task(trainer: Any) -> tuple[Any, Any]:
     task = trainer.task
     if "scene" in trainer.task_contract.capabilities:
         return _next_step_task(task), trainer.model
-    if hasattr(task, "table"):  # FacingTableEnv: its MJX original
-        from homing_jax.tasks.facing import make_facing
+    if hasattr(task, "table"):  # FacingTableEnv: its MJX original (its arena, its stripes)
+        from homing_jax.tasks.facing import RETINA3, RETINA5, make_facing
 
-        twin = make_facing(max_steps=task.static.max_steps)
+        retina = RETINA5 if int(task.obs_spec.shape[-1]) == 5 else RETINA3
+        arena = getattr(task, "arena", "facing_arena")
+        twin = make_facing(arena, max_steps=task.static.max_steps, retina=retina)
         return _next_step_task(twin), twin.scene.mjx_model
     raise ValueError(f"{type(task).__name__} has no scene to draw an episode in")
 
@@ -176,6 +183,9 @@ def record_episodes(
     key = jax.random.PRNGKey(seed)
     pose0, obs0, view0, out, q_last = jax.device_get(run(key, learner_state, hyper))
     camera = getattr(task, "camera", None)
+    allowed = None
+    if "action_mask" in trainer.learner_contract.capabilities:
+        allowed = np.asarray(jax.device_get(trainer.learner.action_mask(learner_state)), bool)
     pose, obs, views, q, action, reward, term, trunc = (np.asarray(x) for x in out)
     episodes = []
     for i in range(n_episodes):
@@ -192,6 +202,7 @@ def record_episodes(
                 reward=np.concatenate([[0.0], reward[:m, i]]).astype(np.float32),
                 terminated=bool(term[m - 1, i]),
                 ret=float(reward[:m, i].sum()),
+                allowed=allowed,
             )
         )
     return episodes

@@ -44,9 +44,11 @@ def write_metrics(root: Path, groups, metric: str, group_metrics) -> None:
     doc = json.dumps(index, indent=1, default=str).encode()
     checkpoint.atomic_write_bytes(root / "metrics" / "index.json", doc)
 
-def write_summary(root: Path, res: SweepResults, metric: str) -> None:
+
+def write_summary(root: Path, res: SweepResults, metric: str, references=()) -> None:
     """``summary.csv``, ``summary.json`` and ``curves.png`` (``metric`` per config, seed
-    means, diverged seeds left out) of a complete sweep."""
+    means, diverged seeds left out; ``references``: the levels of ``metric`` its task or preset
+    declares, ``contract.ReferenceLevel``, drawn as labelled lines) of a complete sweep."""
     rows = res.summary
     keys = list(dict.fromkeys(k for r in rows for k in r))
     text = io.StringIO(newline="")
@@ -67,4 +69,4 @@ def write_summary(root: Path, res: SweepResults, metric: str) -> None:
                 res.group_info(r["group"])["n_chunks"],
             )
             curves.append((res.label(r), x, y[~diverged_runs(m)]))
-    plot_curves(root / "curves.png", curves, metric)
+    plot_curves(root / "curves.png", curves, metric, references)

@@ -36,6 +36,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from homing_jax.contract import reference_levels
 from homing_jax.io import checkpoint
 from homing_jax.io.results import SweepResults, read_toml, run_id, stale_configs, to_toml
 from homing_jax.io.run_outputs import write_metrics, write_summary
@@ -371,7 +372,10 @@ class RunStore:
         if self.writer:
             write_metrics(self.root, groups, metric, self._group_metrics)
             res = SweepResults(self.root)
-            write_summary(self.root, res, metric)
+            refs = []  # the levels the groups' trainers (presets) and tasks declare
+            for g in groups:
+                refs += [r for r in reference_levels(g.trainer, metric) if r not in refs]
+            write_summary(self.root, res, metric, refs)
         res = SweepResults(self.root)
         if not quiet:
             print(res.table())

@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import math
 import threading
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -142,11 +143,13 @@ def metric_words(metric: str) -> str:
     return f"{words}{where.get(head, '')} ({metric})" if head or words != metric else metric
 
 
-def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], metric: str) -> Path:
-    """PNG of (label, x [T], y [seeds, T]) curves: seed mean and +-1 std band.
+def curves_figure(
+    curves: list[tuple[str, np.ndarray, np.ndarray]], metric: str, references: Sequence = ()
+):
+    """The matplotlib ``Figure`` of :func:`plot_curves` (object API, no pyplot).
 
-    Uses matplotlib's object API (no pyplot): it leaves the caller's backend and figures alone
-    and is safe off the main thread.
+    Each reference level (``contract.ReferenceLevel``: ``value``, ``label``) is a dashed
+    horizontal line at its value (``gid="reference"``) labelled in the legend with its value.
     """
     from matplotlib.figure import Figure
 
@@ -162,16 +165,38 @@ def plot_curves(path: Path, curves: list[tuple[str, np.ndarray, np.ndarray]], me
         # the band never leaves the values seen (a rate's band stays within [0, 1])
         lo, hi = np.clip(mu - sd, y.min(), y.max()), np.clip(mu + sd, y.min(), y.max())
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+    styles = ("--", ":", "-.")
+    for j, ref in enumerate(references):
+        value = float(ref.value)
+        label = f"{ref.label}: {value:g}"
+        ax.axhline(value, color="0.25", ls=styles[j % 3], lw=1.2, label=label, gid="reference")
     ax.set_xlabel("iteration")
     ax.set_ylabel(metric_words(metric))
     n_seeds = max((y.shape[0] for _, _, y in curves), default=0)
     ax.set_title(f"line: mean over {n_seeds} seeds; band: mean +- 1 std over seeds", fontsize=9)
     ax.grid(alpha=0.3)
-    if drawn:
+    if drawn or len(references):
         ax.legend(fontsize=7, loc="best")
-    else:
+    if not drawn:
         ax.text(0.5, 0.5, "no finite values to draw", ha="center", transform=ax.transAxes)
     fig.tight_layout()
+    return fig
+
+
+def plot_curves(
+    path: Path,
+    curves: list[tuple[str, np.ndarray, np.ndarray]],
+    metric: str,
+    references: Sequence = (),
+) -> Path:
+    """PNG of (label, x [T], y [seeds, T]) curves: seed mean and +-1 std band, and the task's
+    reference levels of ``metric`` (``references``: ``contract.ReferenceLevel``, see
+    :func:`~homing_jax.contract.reference_levels`) as labelled dashed lines.
+
+    Uses matplotlib's object API (no pyplot): it leaves the caller's backend and figures alone
+    and is safe off the main thread.
+    """
+    fig = curves_figure(curves, metric, references)
     buf = io.BytesIO()  # rendered in memory, then written atomically like every result file
     fig.savefig(buf, format="png", dpi=120)
     return checkpoint.atomic_write_bytes(path, buf.getvalue())

@@ -1,8 +1,11 @@
 """Animated GIFs of recorded episodes: the map with the path, what the robot sees, its Q-values.
 
-Each frame has three panels: the top-down scene (obstacles, targets, the path so far and the
-robot's heading), the robot's view (its camera frame, or the observation drawn as stripes /
-an image when there is no camera) and the Q-values per action with the chosen one marked. The
+Each frame has three or four panels: the top-down scene (obstacles, targets, the path so far
+and the robot's heading), the robot's view (its camera frame, or the observation drawn as
+stripes / an image when there is no camera), what the learner reads when that is not the camera
+image itself (the facing task's retina: one cell per stripe, coloured by its value, the stripes
+outlined on the camera frame) and the Q-values per action, named, with the chosen one marked
+and the actions the learner may not take yet (a developmental mask) greyed out. The
 episodes come from :func:`homing_jax.engine.episode.record_episodes` (anything with the same
 fields: ``pose``, ``obs``, ``view``, ``q``, ``action``, ``reward``, ``terminated``, ``ret``).
 GIFs are written with Pillow (the ``[video]`` extra; matplotlib already depends on it).
@@ -30,13 +33,34 @@ class EpisodeScene:
         mj_model: the scene's ``mujoco.MjModel``.
         info: its ``SceneInfo`` (``extent_xy``, obstacle and target geoms).
         action_names: a label per action (default ``a0, a1, ...``).
-        title: shown above the panels.
+        title: shown above the panels (which run: config and seed).
+        obs_labels: a label per observation dim when the observation is a vector read off the
+            camera image (a retina's stripes): it is drawn as its own panel, one cell per dim.
+        obs_order: the order the cells are drawn in, left to right (default: dims in order).
+        obs_rgb: the colour of a dim at value 1 (0 is white; a retina: its hue).
+        obs_columns: ``(first, last)`` camera-image column of each dim, outlined on the view.
+        obs_title: the title of that panel.
     """
 
     mj_model: Any
     info: Any
     action_names: Sequence[str] | None = None
     title: str = ""
+    obs_labels: Sequence[str] | None = None
+    obs_order: Sequence[int] | None = None
+    obs_rgb: tuple[float, float, float] = (0.1, 0.3, 0.9)
+    obs_columns: Sequence[tuple[int, int]] | None = None
+    obs_title: str = "what the learner reads"
+
+
+MASKED_RGBA = (0.82, 0.82, 0.82, 1.0)  # a Q bar of an action the learner may not take yet
+CHOSEN, OTHER = "tab:orange", "tab:blue"
+
+
+def obs_cell_colours(values: np.ndarray, rgb: Sequence[float]) -> np.ndarray:
+    """``[n, 3]`` colours of vector observation cells: white at 0, ``rgb`` at 1 (clipped)."""
+    v = np.clip(np.asarray(values, np.float64), 0.0, 1.0)[:, None]
+    return (1.0 - v) * 1.0 + v * np.asarray(rgb, np.float64)[None, :]
 
 
 def _view_image(ep: Any, t: int) -> np.ndarray:
@@ -57,27 +81,63 @@ def _view_image(ep: Any, t: int) -> np.ndarray:
 class _Figure:
     """One matplotlib figure whose artists are updated per frame (not redrawn from scratch)."""
 
-    def __init__(self, scene: EpisodeScene, num_actions: int):
+    def __init__(self, scene: EpisodeScene, num_actions: int, allowed: np.ndarray | None = None):
         plt = _plt()
         self.plt = plt
-        self.fig, (self.ax_map, self.ax_view, self.ax_q) = plt.subplots(
-            1, 3, figsize=(9.6, 3.4), gridspec_kw={"width_ratios": [1.1, 1.0, 0.9]}
+        self.scene = scene
+        self.reads = scene.obs_labels is not None
+        ratios = [1.0, 1.0, 0.7, 0.9] if self.reads else [1.1, 1.0, 0.9]
+        self.fig, axes = plt.subplots(
+            1, len(ratios), figsize=(3.1 * len(ratios), 3.9), gridspec_kw={"width_ratios": ratios}
         )
+        self.ax_map, self.ax_view, self.ax_q = axes[0], axes[1], axes[-1]
         scene_patches(self.ax_map, scene.mj_model, scene.info)
         x0, x1, y0, y1 = scene.info.extent_xy
         self.ax_map.set(xlim=(x0, x1), ylim=(y0, y1), aspect="equal", xticks=[], yticks=[])
         (self.path,) = self.ax_map.plot([], [], "-", color="tab:red", lw=1.2)
         (self.start,) = self.ax_map.plot([], [], "o", color="tab:red", ms=4)
         self.arrow = None
-        self.ax_view.set(xticks=[], yticks=[], title="what the robot sees")
+        self.ax_view.set(xticks=[], yticks=[])
+        self.ax_view.set_title("what the robot sees", fontsize=9)
         self.image = None
+        if self.reads:
+            self._init_reads(axes[2])
+        self.allowed = (
+            np.ones(num_actions, bool) if allowed is None else np.asarray(allowed, bool)
+        )
         names = list(scene.action_names or [f"a{i}" for i in range(num_actions)])
-        self.bars = self.ax_q.bar(range(num_actions), np.zeros(num_actions), color="tab:blue")
-        self.ax_q.set_xticks(range(num_actions), names, fontsize=7, rotation=45 * (num_actions > 5))
-        self.ax_q.set_title("Q-values (chosen: orange)", fontsize=9)
+        self.bars = self.ax_q.bar(range(num_actions), np.zeros(num_actions), color=OTHER)
+        self.ax_q.set_xticks(range(num_actions), names, fontsize=7, rotation=35, ha="right")
+        for i, tick in enumerate(self.ax_q.get_xticklabels()):
+            if not self.allowed[i]:  # the whole column greyed: the bar of a masked action is 0
+                tick.set_color("0.55")
+                self.ax_q.axvspan(i - 0.45, i + 0.45, color="0.9", zorder=0, gid="masked")
+        masked = "\ngrey: not allowed yet" if not self.allowed.all() else ""
+        self.ax_q.set_title(f"Q-values (orange: chosen){masked}", fontsize=9)
         self.suptitle = self.fig.suptitle(scene.title, fontsize=9)
         self.title = scene.title
-        self.fig.tight_layout()
+        self.fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.88))  # room for the two-line caption
+
+    def _init_reads(self, ax) -> None:
+        scene = self.scene
+        n = len(scene.obs_labels)
+        self.order = list(scene.obs_order) if scene.obs_order is not None else list(range(n))
+        self.ax_reads = ax
+        self.cells = ax.imshow(np.ones((1, n, 3)), interpolation="nearest", aspect="auto")
+        ax.set_xticks(range(n), [scene.obs_labels[d] for d in self.order], fontsize=7)
+        ax.set_yticks([])
+        ax.set_title(scene.obs_title, fontsize=9)
+        self.cell_text = [ax.text(j, 0, "", ha="center", va="center", fontsize=8) for j in range(n)]
+        for lo, hi in scene.obs_columns or ():  # where the stripes are read on the camera image
+            self.ax_view.axvspan(lo - 0.5, hi + 0.5, fill=False, ec="yellow", lw=0.8)
+
+    def _draw_reads(self, obs: np.ndarray) -> None:
+        v = np.asarray(obs, np.float64)[self.order]
+        rgb = obs_cell_colours(v, self.scene.obs_rgb)
+        self.cells.set_data(rgb[None])
+        for j, t in enumerate(self.cell_text):
+            t.set_text(f"{v[j]:.2f}")
+            t.set_color("w" if v[j] > 0.55 else "k")
 
     def draw(self, ep: Any, e: int, t: int, q_lim: tuple[float, float]) -> np.ndarray:
         pose = np.asarray(ep.pose)
@@ -98,11 +158,17 @@ class _Figure:
             self.image = self.ax_view.imshow(img, interpolation="nearest", aspect="auto")
         else:
             self.image.set_data(img)
+        if self.reads:
+            self._draw_reads(ep.obs[t])
         q = np.asarray(ep.q[t], np.float64)
         chosen = int(ep.action[t])
         for i, b in enumerate(self.bars):
             b.set_height(q[i])
-            b.set_color("tab:orange" if i == chosen else "tab:blue")
+            if not self.allowed[i]:
+                b.set_color(MASKED_RGBA)
+                b.set_hatch("//")
+            else:
+                b.set_color(CHOSEN if i == chosen else OTHER)
         self.ax_q.set_ylim(*q_lim)
         moves = len(ep.action) - 1
         end = "" if t < moves else (" terminated" if ep.terminated else " truncated")
@@ -124,7 +190,7 @@ def render_frames(scene: EpisodeScene, episodes: Sequence[Any]) -> list[np.ndarr
     lo, hi = float(np.min(qs)), float(np.max(qs))
     pad = 0.1 * max(hi - lo, 1e-6)
     q_lim = (min(lo - pad, 0.0), max(hi + pad, 0.0))
-    fig = _Figure(scene, num_actions)
+    fig = _Figure(scene, num_actions, getattr(episodes[0], "allowed", None))
     try:
         return [
             fig.draw(ep, e, t, q_lim)

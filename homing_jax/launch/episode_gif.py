@@ -19,12 +19,49 @@ from homing_jax.launch.sweep_plan import plan
 from homing_jax.launch.sweep_spec import parse_spec
 
 
+def config_words(run_dir: str | Path, config: int) -> str:
+    """`` (key=value, ...)``: what a config of a run directory overrides ('' for none)."""
+    res = results.SweepResults(run_dir, complete=False)
+    row = next((r for r in res.summary if int(r["config_id"]) == config), None)
+    words = res.label(row) if row is not None else ""
+    return f" ({words})" if words and words != f"config {config}" and len(words) < 90 else ""
+
+
 def config_hyper(run_dir: str | Path, config: int) -> Any:
     """The ``TrainHyper`` a run directory's sweep gave ``config`` (host arrays)."""
     spec = parse_spec(results.SweepResults(run_dir, complete=False).spec)
     groups, _ = plan(spec)
     g = next(g for g in groups if config in g.config_ids)
     return as_arrays(g.hypers[g.config_ids.index(config)], on_host=True)
+
+
+def retina_panel(task: Any) -> dict[str, Any]:
+    """``EpisodeScene`` fields that draw what a retina-reading learner reads (the facing task:
+    its stripes as coloured cells, outlined on the camera frame); empty for other tasks."""
+    import colorsys
+
+    import numpy as np
+
+    from homing_jax.sensors.retina import stripe_weights
+
+    retina = getattr(getattr(task, "static", None), "retina", None)
+    camera = getattr(task, "camera", None)
+    if retina is None or camera is None:
+        return {}
+    deg = retina.units == "deg"
+    labels = [f"{p:+g}\N{DEGREE SIGN}" if deg else f"{p:g}" for p in retina.positions]
+    w = stripe_weights(retina, int(camera.static.width))
+    cols = [tuple(int(c) for c in np.nonzero(row)[0][[0, -1]]) for row in w]
+    lo, hi = retina.hue_deg
+    hue = (0.5 * (lo + hi) if lo <= hi else 0.5 * (lo + hi + 360.0)) % 360.0
+    colour = "blue" if 200.0 <= hue <= 260.0 else f"hue {lo:g}-{hi:g} deg"
+    return {
+        "obs_labels": labels,
+        "obs_order": sorted(range(len(cols)), key=lambda d: cols[d][0]),  # left to right
+        "obs_rgb": colorsys.hsv_to_rgb(hue / 360.0, 1.0, 0.9),
+        "obs_columns": cols,
+        "obs_title": f"what the learner reads:\n{len(labels)} stripes (ratio of {colour} pixels)",
+    }
 
 
 def write_episode_gif(
@@ -56,23 +93,25 @@ def write_episode_gif(
     """
     from homing_jax.io.video import EpisodeScene, write_gif
 
-    trainer, state, (cfg, sd) = learner_of_run(run_dir, config, seed)
+    trainer, state, (cfg, sd) = learner_of_run(run_dir, config, seed, who="video")
     hyper = config_hyper(run_dir, cfg)
     names = getattr(trainer.task, "action_names", None)
+    filmed = f"config {cfg}{config_words(run_dir, cfg)}, seed {sd}"
     if say is not None:
         acts = ", ".join(names) if names else f"{trainer.task.num_actions} actions"
         say(
-            f"config {cfg}, seed {sd} of {run_dir} ({acts}): compiling and running "
+            f"filming {filmed} of {run_dir} ({acts}): compiling and running "
             f"{n_episodes} greedy episode(s) ..."
         )
     episodes = record_episodes(trainer, state, n_episodes, episode_seed, hyper, max_moves)
     if say is not None:
         say("drawing the frames ...")
-    scene = episode_task(trainer)[0].scene
+    task = episode_task(trainer)[0]
     meta = EpisodeScene(
-        mj_model=scene.mj_model,
-        info=scene.info,
+        mj_model=task.scene.mj_model,
+        info=task.scene.info,
         action_names=names,
-        title=f"{Path(run_dir).name}: config {cfg}, seed {sd} (greedy)",
+        title=f"{Path(run_dir).name}: {filmed} (greedy)",
+        **retina_panel(task),
     )
     return write_gif(out_path, meta, episodes, fps=fps)

@@ -80,29 +80,47 @@ def _load_batch_learners(g, path: Path, spec) -> tuple[Any, list[tuple[int, int]
     return state, runs, hyper
 
 
-def learner_of_run(run_dir: str | Path, config: int | None = None, seed: int | None = None):
+def _span(what: str, ids: list[int]) -> str:
+    if len(ids) == 1:
+        return f"valid: {ids[0]} (its only {what})"
+    return f"valid: {ids[0]}..{ids[-1]} ({len(ids)} {what}s)"
+
+
+def learner_of_run(
+    run_dir: str | Path, config: int | None = None, seed: int | None = None, who: str = "init_from"
+):
     """``(trainer, learner_state, (config, seed))`` of one finished run of ``run_dir``.
 
+    ``who`` leads the error messages (the option or command that names the run). A ``config``
+    or ``seed`` outside the sweep is refused before any trainer is built.
+
     Raises:
-        UserError: not a run directory, or the config/seed is not in it.
+        UserError: not a run directory, or the config/seed is not in it (naming the range).
     """
     run_dir = Path(run_dir)
     if not (run_dir / "spec.toml").is_file():
-        raise UserError(f"init_from: {run_dir} is neither a model file nor a run directory")
+        raise UserError(f"{who}: {run_dir} is neither a model file nor a run directory")
     res = results.SweepResults(run_dir, complete=False)
     spec = parse_spec(res.spec)
+    ids = sorted(int(c["config_id"]) for c in res.configs)
+    if config is not None and config not in ids:
+        raise UserError(f"{who}: {run_dir} has no config {config}; {_span('config', ids)}")
+    if seed is not None and not 0 <= seed < spec.seeds:
+        raise UserError(
+            f"{who}: {run_dir} has no seed {seed}; {_span('seed', list(range(spec.seeds)))}"
+        )
     if config is None:
         rows = [r for r in res.summary if not r.get("diverged_seeds")] or res.summary
         config = int(max(rows, key=lambda r: r["level"])["config_id"])
     groups, _ = plan(spec)
     g = next((g for g in groups if config in g.config_ids), None)
     if g is None:
-        raise UserError(f"init_from: {run_dir} has no config {config}")
+        raise UserError(f"{who}: {run_dir} has no config {config}")
     if seed is None:
         seed = int(np.argmax(res.metrics[config][res.index["primary_metric"]][:, -1]))
     files = final_learners(run_dir, g.index)
     if (config, seed) not in files:
-        raise UserError(f"init_from: {run_dir} has no learner of config {config} seed {seed}")
+        raise UserError(f"{who}: {run_dir} has no learner of config {config} seed {seed}")
     state, runs, _ = _load_batch_learners(g, files[(config, seed)], spec)
     i = runs.index((config, seed))
     return g.trainer, jax.tree.map(lambda x: np.asarray(x)[i], state), (config, seed)

@@ -34,6 +34,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from homing_jax.contract import ReferenceLevel
 from homing_jax.sensors.camera import CameraStatic, make_camera, render
 from homing_jax.sensors.retina import RetinaStatic, retina
 from homing_jax.sim import robot
@@ -51,6 +52,13 @@ ACTION_ANGLES_DEG = (-34.0, 34.0, 0.0, -20.0, 20.0)
 # The paper's evaluation start angles; "and their symmetric" -> see start_angles_deg.
 PAPER_ANGLES_DEG = (0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 25, 30, 35, 40, 45, 50, 90, 180)
 STRIPE_WEIGHTS = (0.7, 1.0, 0.7)
+# The paper's scores of its best hand-made policies over the 42 starts, by number of actions
+# (docs/facing.md); the curves of a facing sweep show them (contract: ``reference_levels``).
+PAPER_HAND_MADE_SCORES = {3: 0.138, 5: 0.39}
+REFERENCE_LEVELS = tuple(
+    ReferenceLevel(v, f"paper: best hand-made policy, {n} actions", ("eval/success",))
+    for n, v in PAPER_HAND_MADE_SCORES.items()
+)
 # The paper's stripes and the 5-stripe retina of perceptual growth: the outer two come *after*
 # the paper's three so that dims 0-2 (what the reward and a 3-stripe learner read) never move.
 # +-28 deg, not wider: the camera's half-fov is 31.1 deg and a stripe is 2 deg wide.
@@ -204,7 +212,9 @@ class FacingTask(RobotTask):
     """MJX facing env. Build with :func:`make_facing` or ``FacingTask(scene, static)``."""
 
     num_actions = len(ACTION_NAMES)
+    action_names = ACTION_NAMES
     obs_spec = ObsSpec(shape=(3,), dtype=jnp.float32)
+    reference_levels = REFERENCE_LEVELS  # the paper's hand-made scores (contract.py)
 
     def __init__(self, scene: Scene, static: FacingStatic = FacingStatic()):
         super().__init__(scene, static)

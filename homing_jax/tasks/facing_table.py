@@ -18,6 +18,8 @@ from flax import struct
 
 from homing_jax.tasks.core import Timestep, tree_where
 from homing_jax.tasks.facing import (
+    ACTION_NAMES,
+    REFERENCE_LEVELS,
     FacingHyper,
     PerceptionTable,
     reward_of,
@@ -57,15 +59,23 @@ class FacingTableEnv:
     """The facing task on a :class:`PerceptionTable` (see the module docstring)."""
 
     num_actions = 5
+    action_names = ACTION_NAMES
     obs_spec = ObsSpec(shape=(3,), dtype=jnp.float32)
+    reference_levels = REFERENCE_LEVELS  # the paper's hand-made scores (contract.py)
     # the task contract (homing_jax/contract.py)
     capabilities = frozenset({"relabel", "inert_hyper"})
     success_metric = "success"
     relabel_reads = ("threshold",)
 
-    def __init__(self, table: PerceptionTable, static: FacingTableStatic = FacingTableStatic()):
+    def __init__(
+        self,
+        table: PerceptionTable,
+        static: FacingTableStatic = FacingTableStatic(),
+        arena: str = "facing_arena",
+    ):
         self.table = table
         self.static = static
+        self.arena = arena  # the scene the table was rendered in (what an episode video films)
         # the table's stripes: 3, or 5 for perceptual growth (tasks/facing.py::RETINA5)
         self.obs_spec = ObsSpec(shape=(int(table.retina.shape[-1]),), dtype=jnp.float32)
 
@@ -154,4 +164,4 @@ def make_facing_table(
         if scene != "facing_arena":
             raise ValueError("only the facing_arena table is cached; pass table= for others")
         table = cached_table(step_deg, stripes=stripes)
-    return FacingTableEnv(table, FacingTableStatic(max_steps=max_steps))
+    return FacingTableEnv(table, FacingTableStatic(max_steps=max_steps), scene)

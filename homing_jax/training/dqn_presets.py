@@ -14,11 +14,26 @@ from __future__ import annotations
 
 from typing import Any
 
+from homing_jax.contract import ReferenceLevel
 from homing_jax.engine.trainer import Trainer
 from homing_jax.learners import exploration as ex
 from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
 
 _REPORT_CNN = {"obs": "camera_lidar", "network": "nature_cnn", "stack": 4}
+# The report's greedy-test successes of its Table 1 / Table 2 models, on the scale of a success
+# rate (the training episodes' ``success_rate`` and a greedy ``eval/success``): curves.png
+# draws them (contract: ``reference_levels``).
+_RATES = ("success_rate", "eval/success")
+TABLE1_REFERENCE = ReferenceLevel(1.0, "report Table 1: 100/100 greedy test successes", _RATES)
+TABLE2_REFERENCE = ReferenceLevel(0.63, "report Table 2: 63/100 greedy test successes", _RATES)
+
+
+def _with_reference(built: tuple[Trainer, dict[str, Any]], ref: ReferenceLevel, scene: bool):
+    """The built preset with the report's level (``scene``: still in the report's room; a
+    preset moved to another scene has no reported level)."""
+    trainer, hyper = built
+    trainer.reference_levels = (ref,) if scene else ()
+    return trainer, hyper
 
 
 def _build(
@@ -55,7 +70,8 @@ def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
         **kw,
     }
     hyper = {"learner.gamma": 0.975, "exploration.eps_start": 0.5, "exploration.eps_end": 0.05}
-    return _build(hyper, n_episodes, n_envs=n_envs, **kw)
+    built = _build(hyper, n_episodes, n_envs=n_envs, **kw)
+    return _with_reference(built, TABLE1_REFERENCE, kw["scene"] == "room8")
 
 
 def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
@@ -75,7 +91,8 @@ def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
         **kw,
     }
     hyper = {"learner.gamma": 0.99, "exploration.eps_start": 0.1, "exploration.eps_end": 0.01}
-    return _build(hyper, n_episodes, n_envs=n_envs, **kw)
+    built = _build(hyper, n_episodes, n_envs=n_envs, **kw)
+    return _with_reference(built, TABLE2_REFERENCE, kw["scene"] == "room10_partitions")
 
 
 def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **kw):

@@ -197,7 +197,7 @@ def build_facing(
         learner_static = {"dim_growth": fc.OUTER_CLONES, **learner_static}
     cal = fc.calibration(calibration)
     table = cached_table(table_step_deg, stripes=stripes, scene=cal.scene)
-    env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves))
+    env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves), cal.scene)
     retina = fc.RETINA3 if stripes == 3 else fc.RETINA5
     online_mjx = regime == "online" and sim == "mjx"
     task = fc.make_facing(cal.scene, max_steps=max_moves, retina=retina) if online_mjx else env

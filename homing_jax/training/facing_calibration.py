@@ -31,12 +31,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from homing_jax.sim.robot import DriveHyper
-from homing_jax.tasks.facing import FacingHyper, PerceptionTable, facing_score, table_retina
+from homing_jax.tasks.facing import (
+    PAPER_HAND_MADE_SCORES,
+    FacingHyper,
+    PerceptionTable,
+    facing_score,
+    table_retina,
+)
 from homing_jax.training import facing_eval as E
 
 Array = jax.Array
 
-PAPER_SCORES = {"3": 0.138, "5": 0.39}
+# the paper's hand-made scores by number of actions: {"3": 0.138, "5": 0.39}
+PAPER_SCORES = {str(n): v for n, v in PAPER_HAND_MADE_SCORES.items()}
 FAMILIES = ("rule3", "rule5", "overshoot5")
 # The 5-action family fitted to the paper's 0.39 (its best member; see docs/facing.md).
 PAPER5_FAMILY = "overshoot5"
