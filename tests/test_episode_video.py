@@ -182,3 +182,42 @@ def test_curves_of_a_facing_sweep_get_the_papers_hand_made_levels(facing_run, mo
         "paper: best hand-made policy, 3 actions",
         "paper: best hand-made policy, 5 actions",
     ]
+
+
+def test_video_greys_out_the_stripes_the_learner_does_not_read_yet():
+    import jax
+
+    from homing_jax.io import video
+    from homing_jax.io.video import EpisodeScene
+    from homing_jax.launch.episode_gif import read_dims, retina_panel
+    from homing_jax.learners.dsom import DSOMStatic
+    from homing_jax.learners.dsom_q import DSOMQ, DSOMQStatic
+    from homing_jax.tasks.facing import OUTER_CLONES, RETINA5, make_facing
+
+    learner = DSOMQ(DSOMQStatic(dsom=DSOMStatic(n_units=4, dim=5), dim_growth=OUTER_CLONES))
+    hyper = learner.default_hyper().replace(n_p=1e9)
+    state = learner.init(jax.random.PRNGKey(0), hyper)
+    read = read_dims(state)
+    np.testing.assert_array_equal(read, [True, True, True, False, False])  # before n_p
+    grown = learner.init(jax.random.PRNGKey(0), hyper.replace(n_p=0.0))
+    assert read_dims(grown).all()
+    assert read_dims(object()) is None  # a learner without an input mask reads everything
+
+    task = make_facing("facing_arena", retina=RETINA5)
+    meta = EpisodeScene(task.scene.mj_model, task.scene.info, None, "run", **retina_panel(task))
+    meta.obs_read = read
+    assert list(meta.obs_order) == [3, 0, 1, 2, 4]  # +28, +16, 0, -16, -28 deg: left to right
+    obs = np.array([[0.2, 0.5, 0.9, 0.3, 0.7]], np.float32)
+    fig = video._Figure(meta, 5)
+    try:
+        fig.draw(_fake_episode(frames=1, obs=obs), 0, 0, (-1.0, 1.0))
+        cells = np.asarray(fig.cells.get_array())[0]
+        order = list(meta.obs_order)
+        for j, d in enumerate(order):
+            lit = video.obs_cell_colours(obs[0, [d]], meta.obs_rgb)[0]
+            want = lit if read[d] else video.MASKED_RGBA[:3]
+            np.testing.assert_allclose(cells[j], want, atol=1e-6)
+        texts = [t.get_text() for t in fig.cell_text]
+        assert [("unread" in t) for t in texts] == [True, False, False, False, True]
+    finally:
+        fig.close()

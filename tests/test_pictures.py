@@ -114,3 +114,13 @@ def test_reference_levels_are_declared_by_the_task_or_preset_for_their_metric_on
     with pytest.raises(ContractError, match="ReferenceLevel"):
         reference_levels(bad, "success_rate")
     assert ReferenceLevel(1.0, "a", ("m",)) == ReferenceLevel(1.0, "a", ("m",))
+
+
+def test_homing_actions_are_named_by_their_motion(homing_env):
+    from homing_jax.tasks.actions import action_names, describe_action
+
+    steer5 = ("fwd right 0.6", "fwd right 0.3", "fwd", "fwd left 0.3", "fwd left 0.6")
+    assert homing_env.action_names == steer5
+    assert action_names("basic") == ("fwd", "back", "turn left 0.6", "turn right 0.6", "stop")
+    assert describe_action(-1.0, 0.25) == "back left 0.25"
+    assert len(homing_env.action_names) == homing_env.num_actions

@@ -40,6 +40,8 @@ class EpisodeScene:
         obs_rgb: the colour of a dim at value 1 (0 is white; a retina: its hue).
         obs_columns: ``(first, last)`` camera-image column of each dim, outlined on the view.
         obs_title: the title of that panel.
+        obs_read: a bool per dim, whether the learner reads it yet (perceptual growth masks
+            the outer stripes until it opens them); an unread dim's cell is greyed out.
     """
 
     mj_model: Any
@@ -51,6 +53,7 @@ class EpisodeScene:
     obs_rgb: tuple[float, float, float] = (0.1, 0.3, 0.9)
     obs_columns: Sequence[tuple[int, int]] | None = None
     obs_title: str = "what the learner reads"
+    obs_read: Sequence[bool] | None = None
 
 
 MASKED_RGBA = (0.82, 0.82, 0.82, 1.0)  # a Q bar of an action the learner may not take yet
@@ -126,18 +129,24 @@ class _Figure:
         self.cells = ax.imshow(np.ones((1, n, 3)), interpolation="nearest", aspect="auto")
         ax.set_xticks(range(n), [scene.obs_labels[d] for d in self.order], fontsize=7)
         ax.set_yticks([])
-        ax.set_title(scene.obs_title, fontsize=9)
+        unread = "" if scene.obs_read is None or all(scene.obs_read) else "\ngrey: unread yet"
+        ax.set_title(scene.obs_title + unread, fontsize=9)
         self.cell_text = [ax.text(j, 0, "", ha="center", va="center", fontsize=8) for j in range(n)]
+        read = np.ones(n, bool) if scene.obs_read is None else np.asarray(scene.obs_read, bool)
+        self.read = read[self.order]  # per cell, left to right
+        for j in np.nonzero(~self.read)[0]:
+            ax.get_xticklabels()[j].set_color("0.55")
         for lo, hi in scene.obs_columns or ():  # where the stripes are read on the camera image
             self.ax_view.axvspan(lo - 0.5, hi + 0.5, fill=False, ec="yellow", lw=0.8)
 
     def _draw_reads(self, obs: np.ndarray) -> None:
         v = np.asarray(obs, np.float64)[self.order]
         rgb = obs_cell_colours(v, self.scene.obs_rgb)
+        rgb[~self.read] = MASKED_RGBA[:3]  # a dim the learner does not read yet
         self.cells.set_data(rgb[None])
         for j, t in enumerate(self.cell_text):
-            t.set_text(f"{v[j]:.2f}")
-            t.set_color("w" if v[j] > 0.55 else "k")
+            t.set_text(f"{v[j]:.2f}" if self.read[j] else f"{v[j]:.2f}\nunread")
+            t.set_color("w" if v[j] > 0.55 and self.read[j] else "k")
 
     def draw(self, ep: Any, e: int, t: int, q_lim: tuple[float, float]) -> np.ndarray:
         pose = np.asarray(ep.pose)

@@ -64,6 +64,15 @@ def retina_panel(task: Any) -> dict[str, Any]:
     }
 
 
+def read_dims(learner_state: Any) -> Any:
+    """Which observation dims a learner reads yet: a DSOM map's active inputs (DSOM-Q with
+    perceptual growth masks the outer stripes until ``n_p``), else None (all of them)."""
+    import numpy as np
+
+    active = getattr(getattr(learner_state, "dsom", None), "active", None)
+    return None if active is None else np.asarray(active) > 0
+
+
 def write_episode_gif(
     run_dir: str | Path,
     out_path: str | Path,
@@ -114,4 +123,7 @@ def write_episode_gif(
         title=f"{Path(run_dir).name}: {filmed} (greedy)",
         **retina_panel(task),
     )
+    if meta.obs_labels is not None:
+        read = read_dims(state)
+        meta.obs_read = None if read is None or len(read) != len(meta.obs_labels) else read
     return write_gif(out_path, meta, episodes, fps=fps)

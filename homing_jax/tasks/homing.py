@@ -59,7 +59,7 @@ from homing_jax.sim import robot
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.sim.scene import Scene, load_scene
 from homing_jax.tasks import layouts as lay
-from homing_jax.tasks.actions import get_action_set
+from homing_jax.tasks.actions import action_names, get_action_set
 from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed
 from homing_jax.tasks.homing_eval import HomingEvaluator, make_evaluator
 from homing_jax.types import ObsSpec
@@ -255,6 +255,7 @@ class HomingTask(RobotTask):
             raise ValueError(f"{scene.info.path}: homing needs >= 2 spawn sites")
         super().__init__(scene, static)
         self.actions = jnp.asarray(get_action_set(static.action_set), jnp.float32)
+        self.action_names = action_names(static.action_set)  # labels (episode videos)
         self.num_actions = int(self.actions.shape[0])
         self.reward_fn = checked_reward(static.reward)  # output checked once, when traced
         mode = OBSERVATIONS.get(static.obs)
