@@ -43,7 +43,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from homing_jax.io.run_store import RunStore
-from homing_jax.launch import sweep
+from homing_jax.launch import programs, sweep
 
 
 def _spec(a) -> dict:
@@ -73,7 +73,7 @@ def _setup(spec: dict):
     sharding = NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs"))
     batches, size = sweep._batches(g, spec["seeds"], None, len(devices))
     keys, hyper = sweep._batch_inputs(g, batches[0], size, 0, sharding)
-    init, chunk = sweep._programs(g.trainer, sharding)  # the launcher's (cached) programs
+    init, chunk = programs._programs(g.trainer, sharding)  # the launcher's (cached) programs
     return g, records, batches[0], keys, hyper, init, chunk
 
 

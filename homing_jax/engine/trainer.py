@@ -48,7 +48,7 @@ from homing_jax.engine.trainer_types import (
     replay_static_for,
     stacked_obs_spec,
 )
-from homing_jax.engine.updates import scalars, scan_updates
+from homing_jax.engine.updates import learn_online, scalars, scan_updates
 from homing_jax.learners import exploration as ex
 from homing_jax.learners import replay as rp
 from homing_jax.learners.base import UPDATE_MODES
@@ -275,7 +275,9 @@ class Trainer:
             next_obs = self._stack_push(carry.obs, ts.final_obs, jnp.zeros_like(ts.first))
             tr = Transition(carry.obs, action, ts.reward, next_obs, ts.terminated, ts.truncated)
             active = self._budget_left(carry)
-            learner, lm = self._learn_online(carry.learner, tr, moved & active, lhyper, k_learn)
+            learner, lm = learn_online(
+                self.learner, self.static, carry.learner, tr, moved & active, lhyper, k_learn
+            )
         n_up = jnp.sum(lm["_applied"])
         succ = tm._metric(ts, self._success) * done
         totals = carry.totals + jnp.stack(
@@ -329,23 +331,6 @@ class Trainer:
             return new, {**m, "_applied": active.astype(jnp.float32)}
 
         return scan_updates(one, learner, key, n)
-
-    def _learn_online(self, learner, tr: Transition, valid, hyper, key):
-        """One update per robot's fresh transition, in robot order, skipping non-transitions."""
-        n_up = self.static.updates_per_step
-
-        def one(ls, xs):
-            k, t, ok = xs
-            new, m = self.learner.update(k, ls, t, hyper)
-            new = jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, ls)
-            return new, {**scalars(m), "_applied": ok.astype(jnp.float32)}
-
-        def sweep_robots(ls, k):
-            keys = jax.random.split(k, self.static.n_envs)
-            return jax.lax.scan(one, ls, (keys, tr, valid))
-
-        learner, m = scan_updates(sweep_robots, learner, key, n_up)
-        return learner, jax.tree.map(lambda x: x.reshape(-1), m)
 
     def _dataset_iteration(self, carry: TrainCarry, hyper: TrainHyper):
         st = self.static
