@@ -144,9 +144,15 @@ def test_recorded_episodes_carry_the_learners_developmental_mask(facing_run):
     # 40 updates, the motor growth at n_b = 5000: still the paper's 3 crude actions
     np.testing.assert_array_equal(np.asarray(state.mask), [True, True, True, False, False])
     episodes = record_episodes(trainer, state, n_episodes=2, seed=0, max_moves=3)  # cached
+    from homing_jax.engine.episode import episode_task
+
+    info = episode_task(trainer)[0].scene.info
+    model = episode_task(trainer)[0].scene.mj_model
     for ep in episodes:
         np.testing.assert_array_equal(ep.allowed, np.asarray(state.mask))
         assert set(ep.action[:-1].tolist()) <= {0, 1, 2}
+        # the facing diamond stays where the model puts it: the recorded target is there
+        np.testing.assert_allclose(ep.target, model.body_pos[info.target_body][:2], atol=1e-6)
 
 
 def test_video_of_a_missing_config_or_seed_is_refused_before_compiling(facing_run, capsys):
@@ -219,5 +225,25 @@ def test_video_greys_out_the_stripes_the_learner_does_not_read_yet():
             np.testing.assert_allclose(cells[j], want, atol=1e-6)
         texts = [t.get_text() for t in fig.cell_text]
         assert [("unread" in t) for t in texts] == [True, False, False, False, True]
+    finally:
+        fig.close()
+
+
+def test_video_map_draws_each_episodes_own_target():
+    from homing_jax.io import video
+    from homing_jax.io.video import EpisodeScene
+    from homing_jax.tasks.homing import make_homing
+
+    env = make_homing("room8", obs="state", reward="simple")
+    meta = EpisodeScene(env.scene.mj_model, env.scene.info, env.action_names, "run")
+    a, b = _fake_episode(frames=2), _fake_episode(frames=2)
+    a.target, b.target = np.array([2.8, -2.8]), np.array([-2.8, 0.0])
+    fig = video._Figure(meta, 5, None, sampled_targets=True)
+    try:
+        discs = lambda: [p for p in fig.ax_map.patches if p.get_gid() == "target"]  # noqa: E731
+        assert len(discs()) == 1  # the model's fixed target geom is not drawn
+        for e, ep in enumerate((a, b)):
+            fig.draw(ep, e, 0, (-3.0, 3.0))
+            np.testing.assert_allclose(discs()[0].center, ep.target, atol=1e-6)
     finally:
         fig.close()

@@ -43,6 +43,8 @@ class Episode:
             ``action_mask``: DSOM-Q's developmental mask before its motor growth), or None
             (every action; the learner declares no mask). The learner does not learn during
             the episodes, so the mask holds for every frame.
+        target: ``[2]`` x, y of the episode's target (where its spawn put the scene's target
+            body; homing samples it per episode), or None (not recorded).
     """
 
     pose: np.ndarray
@@ -54,6 +56,7 @@ class Episode:
     terminated: bool
     ret: float
     allowed: np.ndarray | None = None
+    target: np.ndarray | None = None
 
 
 def _next_step_task(task: Any) -> Any:
@@ -151,9 +154,10 @@ def _program(trainer: Any, n_episodes: int, T: int):
             return (st, t.obs, ps, jnp.zeros_like(first)), out
 
         carry = (state, ts.obs, pstate, ts.first)
+        target0 = state.data.mocap_pos[:, info.target_mocap, :2]  # the episodes' targets
         carry, out = jax.lax.scan(body, carry, jax.random.split(keys[0], T))
         _, ps_last = policy.act(carry[2], carry[1], carry[3])
-        return pose0, ts.obs, view(state.data), out, q_of(ps_last, carry[1])
+        return pose0, ts.obs, view(state.data), out, q_of(ps_last, carry[1]), target0
 
     return run
 
@@ -181,7 +185,7 @@ def record_episodes(
     T = int(max_moves or task.static.max_steps)
     run = _cached_program(trainer, n_episodes, T)
     key = jax.random.PRNGKey(seed)
-    pose0, obs0, view0, out, q_last = jax.device_get(run(key, learner_state, hyper))
+    pose0, obs0, view0, out, q_last, target0 = jax.device_get(run(key, learner_state, hyper))
     camera = getattr(task, "camera", None)
     allowed = None
     if "action_mask" in trainer.learner_contract.capabilities:
@@ -203,6 +207,7 @@ def record_episodes(
                 terminated=bool(term[m - 1, i]),
                 ret=float(reward[:m, i].sum()),
                 allowed=allowed,
+                target=np.asarray(target0[i], np.float64),
             )
         )
     return episodes

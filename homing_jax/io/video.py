@@ -84,7 +84,13 @@ def _view_image(ep: Any, t: int) -> np.ndarray:
 class _Figure:
     """One matplotlib figure whose artists are updated per frame (not redrawn from scratch)."""
 
-    def __init__(self, scene: EpisodeScene, num_actions: int, allowed: np.ndarray | None = None):
+    def __init__(
+        self,
+        scene: EpisodeScene,
+        num_actions: int,
+        allowed: np.ndarray | None = None,
+        sampled_targets: bool = False,
+    ):
         plt = _plt()
         self.plt = plt
         self.scene = scene
@@ -94,7 +100,18 @@ class _Figure:
             1, len(ratios), figsize=(3.1 * len(ratios), 3.9), gridspec_kw={"width_ratios": ratios}
         )
         self.ax_map, self.ax_view, self.ax_q = axes[0], axes[1], axes[-1]
-        scene_patches(self.ax_map, scene.mj_model, scene.info)
+        # each episode's own target (homing samples it per episode), else the model's
+        scene_patches(self.ax_map, scene.mj_model, scene.info, targets=not sampled_targets)
+        self.target = None
+        if sampled_targets and scene.info.target_geoms:
+            from matplotlib.patches import Circle
+
+            g = scene.info.target_geoms[0]
+            m = scene.mj_model.geom_matid[g]
+            rgba = scene.mj_model.mat_rgba[m] if m >= 0 else scene.mj_model.geom_rgba[g]
+            r = float(scene.mj_model.geom_size[g][0])
+            self.target = Circle((0.0, 0.0), r, color=rgba[:3], alpha=0.9, gid="target")
+            self.ax_map.add_patch(self.target)
         x0, x1, y0, y1 = scene.info.extent_xy
         self.ax_map.set(xlim=(x0, x1), ylim=(y0, y1), aspect="equal", xticks=[], yticks=[])
         (self.path,) = self.ax_map.plot([], [], "-", color="tab:red", lw=1.2)
@@ -150,6 +167,8 @@ class _Figure:
 
     def draw(self, ep: Any, e: int, t: int, q_lim: tuple[float, float]) -> np.ndarray:
         pose = np.asarray(ep.pose)
+        if self.target is not None and getattr(ep, "target", None) is not None:
+            self.target.set_center((float(ep.target[0]), float(ep.target[1])))
         self.path.set_data(pose[: t + 1, 0], pose[: t + 1, 1])
         self.start.set_data(pose[:1, 0], pose[:1, 1])
         if self.arrow is not None:
@@ -161,6 +180,10 @@ class _Figure:
             x, y, L * np.cos(yaw), L * np.sin(yaw), width=0.012 * span, color="k"
         )
         img = _view_image(ep, t)
+        if ep.view is None and self.image is None:  # no camera: the panel is the observation
+            vector = np.asarray(ep.obs).ndim == 2  # [F, dim]: drawn as grey stripes
+            words = "what the learner reads" + (":\none grey stripe per entry" if vector else "")
+            self.ax_view.set_title(words, fontsize=9)
         if self.image is None or self.image.get_array().shape != img.shape:
             if self.image is not None:
                 self.image.remove()
@@ -199,7 +222,8 @@ def render_frames(scene: EpisodeScene, episodes: Sequence[Any]) -> list[np.ndarr
     lo, hi = float(np.min(qs)), float(np.max(qs))
     pad = 0.1 * max(hi - lo, 1e-6)
     q_lim = (min(lo - pad, 0.0), max(hi + pad, 0.0))
-    fig = _Figure(scene, num_actions, getattr(episodes[0], "allowed", None))
+    sampled = all(getattr(ep, "target", None) is not None for ep in episodes)
+    fig = _Figure(scene, num_actions, getattr(episodes[0], "allowed", None), sampled)
     try:
         return [
             fig.draw(ep, e, t, q_lim)
