@@ -29,7 +29,7 @@ def facing_run(tmp_path_factory):
     return out
 
 
-def test_episode_gif_has_one_frame_per_move_plus_one(facing_run, tmp_path):
+def test_episode_gif_has_one_frame_per_move_plus_one(facing_run, tmp_path, monkeypatch):
     trainer, state, _ = learner_of_run(facing_run)
     episodes = record_episodes(trainer, state, n_episodes=2, seed=0, max_moves=3)
     assert len(episodes) == 2
@@ -41,9 +41,24 @@ def test_episode_gif_has_one_frame_per_move_plus_one(facing_run, tmp_path):
         assert ep.view is not None and ep.view.shape[0] == f
         # greedy: the action taken is the best allowed one by the learner's Q-values
         assert np.all(np.isfinite(ep.q))
-    gif = write_episode_gif(facing_run, tmp_path / "ep.gif", n_episodes=2, max_moves=3)
+    from homing_jax.io import video
+
+    said, titles = [], []
+    original = video.write_gif
+
+    def keep_title(path, scene, eps, fps=4.0):
+        titles.append(scene.title)
+        return original(path, scene, eps, fps)
+
+    monkeypatch.setattr(video, "write_gif", keep_title)
+    gif = write_episode_gif(
+        facing_run, tmp_path / "ep.gif", n_episodes=2, max_moves=3, say=said.append
+    )
     with PIL.open(gif) as im:
         assert im.n_frames == sum(len(ep.action) for ep in episodes)
+    # which run it filmed: in the printed line and in every frame's caption
+    assert said[0].startswith(f"filming config 0, seed 0 of {facing_run} (turn-right, turn-left,")
+    assert titles == ["run: config 0, seed 0 (greedy)"]
 
 
 def _fake_episode(num_actions=5, frames=3, allowed=None, obs=None):
