@@ -84,7 +84,7 @@ def test_curves_draw_each_reference_level_as_a_labelled_line():
     assert [float(np.unique(ln.get_ydata())[0]) for ln in lines] == [0.63, 1.0]
     assert all(len(np.unique(ln.get_ydata())) == 1 for ln in lines)  # horizontal
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert legend == ["config 0", "report Table 2: 0.63", "report Table 1: 1"]
+    assert legend == ["config 0", "report Table 2 (0.63)", "report Table 1 (1.00)"]
     assert ax.get_ylabel().startswith("success rate")
     # no reference: no such line
     fig = curves_figure([("config 0", x, y)], "success_rate")

@@ -149,7 +149,7 @@ def curves_figure(
     """The matplotlib ``Figure`` of :func:`plot_curves` (object API, no pyplot).
 
     Each reference level (``contract.ReferenceLevel``: ``value``, ``label``) is a dashed
-    horizontal line at its value (``gid="reference"``) labelled in the legend with its value.
+    horizontal line at its value (``gid="reference"``), its label and value in the legend.
     """
     from matplotlib.figure import Figure
 
@@ -168,7 +168,8 @@ def curves_figure(
     styles = ("--", ":", "-.")
     for j, ref in enumerate(references):
         value = float(ref.value)
-        label = f"{ref.label}: {value:g}"
+        shown = f"{value:.2f}" if round(value, 2) == value else f"{value:.3g}"  # 1.00, 0.138
+        label = f"{ref.label} ({shown})"
         ax.axhline(value, color="0.25", ls=styles[j % 3], lw=1.2, label=label, gid="reference")
     ax.set_xlabel("iteration")
     ax.set_ylabel(metric_words(metric))
