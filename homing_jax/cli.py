@@ -175,29 +175,32 @@ def _cmd_show(args) -> int:
 def _cmd_eval(args) -> int:
     from homing_jax.io.checkpoint import atomic_write_bytes
     from homing_jax.io.console import compiling
-    from homing_jax.io.results import SweepResults, format_table
-    from homing_jax.launch.runs import evaluate_sweep
+    from homing_jax.io.results import SweepResults, check_out_file, format_table
+    from homing_jax.launch.runs import eval_plan, evaluate_sweep
 
     run_dir = Path(args.run_dir)
     if not (run_dir / "spec.toml").is_file():
         raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
+    out = check_out_file(args.out if args.out else run_dir / "eval.json")
     overrides = parse_assignments(args.overrides)
     SweepResults(run_dir, complete=False)  # a damaged spec.toml / configs.json: named now
+    planned = eval_plan(run_dir, overrides)  # bad overrides, damaged learners: before compiling
+    if planned is None:  # the trainer offers no evaluate: its summary
+        print(SweepResults(args.run_dir).table())
+        return 0
 
     def progress(line: str) -> None:
         if not args.quiet:
             print(line, file=sys.stderr, flush=True)
 
     with compiling(f"the evaluation of {run_dir}", quiet=args.quiet, and_run=True):
-        rows = evaluate_sweep(run_dir, seed=args.seed, overrides=overrides, progress=progress)
-    if rows is None:
-        print(SweepResults(args.run_dir).table())
-        return 0
+        rows = evaluate_sweep(
+            run_dir, seed=args.seed, overrides=overrides, progress=progress, planned=planned
+        )
     # means only: with every metric's min and max the table was ~26 columns (eval.json has them)
     means = [k for k in rows[0] if k != "per_seed" and not k.endswith(("_min", "_max"))]
     print(format_table(rows, means))
     print("mean over seeds; per-seed values and min/max in the JSON file")
-    out = Path(args.out) if args.out else Path(args.run_dir) / "eval.json"
     import jax
 
     if jax.process_index() == 0:  # every host evaluates; one writes
@@ -218,9 +221,19 @@ def _run_options(s: argparse.ArgumentParser, out_default: str) -> None:
     )
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors, a sub-command's too, end in one ``homing-jax: error:``
+    line naming the sub-command (argparse's own would start ``homing-jax train: error:``)."""
+
+    def error(self, message: str):
+        self.print_usage(sys.stderr)
+        cmd = self.prog.removeprefix("homing-jax").strip()
+        self.exit(2, f"homing-jax: error: {cmd + ': ' if cmd else ''}{message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``homing-jax`` (sub-commands register here)."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="homing-jax",
         description="Vectorised JAX/MJX training of differential-drive robots: list what "
         "exists, show a preset's keys, train a preset or run a sweep spec, evaluate a run.",

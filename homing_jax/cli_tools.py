@@ -95,6 +95,7 @@ def cmd_rollout(args) -> int:
     from homing_jax.io.checkpoint import atomic_write_bytes
     from homing_jax.io.console import compiling
     from homing_jax.io.plots import plot_trajectories
+    from homing_jax.io.results import check_writable_dir
     from homing_jax.tasks.homing import make_homing
 
     for flag, v in (
@@ -106,6 +107,7 @@ def cmd_rollout(args) -> int:
             raise UserError(f"{flag} must be >= 1, got {v}")
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise UserError(f"--out {args.out} is a file; expected a folder for the rollout's files")
+    check_writable_dir(Path(args.out), "--out ")
     env = make_homing(args.scene, reward=args.reward, max_steps=args.max_steps)
     hyper, model = env.default_hyper(), env.scene.mjx_model
     fn = make_rollout(env, args.n_envs, args.steps)
@@ -159,9 +161,14 @@ def cmd_render(args) -> int:
     import math
 
     from homing_jax.io.images import write_view_png
+    from homing_jax.io.results import check_out_file
     from homing_jax.sensors.views import robot_view
     from homing_jax.sim.scene import load_scene
 
+    for flag, v in (("--width", args.width), ("--height", args.height)):
+        if v < 1:
+            raise UserError(f"{flag} must be >= 1 (pixels), got {v}")
+    check_out_file(args.out)
     sc, pose = load_scene(args.scene), None
     if args.pose is not None:
         x0, x1, y0, y1 = sc.info.extent_xy
@@ -178,13 +185,19 @@ def cmd_render(args) -> int:
 
 def cmd_video(args) -> int:
     """``homing-jax video RUN_DIR``: GIF of greedy episodes (map + path, view, Q-values)."""
+    from homing_jax.io.results import check_out_file
     from homing_jax.launch.episode_gif import write_episode_gif
 
     run_dir = Path(args.run_dir)
-    if args.episodes < 1:
-        raise UserError(f"--episodes must be >= 1, got {args.episodes}")
+    moves = 1 if args.max_moves is None else args.max_moves
+    for flag, v in (("--episodes", args.episodes), ("--max-moves", moves)):
+        if v < 1:
+            raise UserError(f"{flag} must be >= 1, got {v}")
+    if not args.fps > 0:
+        raise UserError(f"--fps must be > 0 (frames per second), got {args.fps:g}")
     if not (run_dir / "spec.toml").is_file():
         raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
+    check_out_file(args.out or run_dir / "episode.gif")
     out = write_episode_gif(
         run_dir,
         args.out or run_dir / "episode.gif",

@@ -120,6 +120,24 @@ def check_writable_dir(out: Path, flag: str = "") -> None:
         raise UserError(f"{flag}{out}: {what} (permission denied)")
 
 
+def check_out_file(out: str | Path, flag: str = "--out ") -> Path:
+    """Check, before any work, that file ``out`` can be written: not a folder, its folder
+    creatable and writable.
+
+    Raises:
+        UserError: naming ``out`` and what is wrong.
+    """
+    out = Path(out)
+    check_names(out, flag)
+    if out.is_dir():
+        raise UserError(f"{flag}{out} is a folder; expected a file to write")
+    try:
+        check_writable_dir(out.parent, flag)
+    except UserError as e:  # named by the file asked for, not its folder
+        raise UserError(str(e).replace(f"{flag}{out.parent}:", f"{flag}{out}:", 1)) from None
+    return out
+
+
 def default_run_dir(name: str) -> Path:
     """``runs/<name>`` of a spec's name; a :class:`UserError` unless the name is a plain name
     (no path separators, not ``.``/``..``, at most 100 characters), so it stays in ``runs/``."""

@@ -8,7 +8,8 @@ preset's trainer, before anything compiles:
 * a keyword of the preset function (or, for presets taking ``**kwargs``, a declared static key
   of its trainer) is *static*: one compile per distinct value; it must keep its default's type
   (an integral float becomes the int) and count keys (``n_*``, ``*_every``, ``*_size``,
-  ``*_per_chunk``, ``max_steps``) must be >= 1 (:func:`check_static`);
+  ``*_per_chunk``, ``max_steps``, ``max_moves``, ``eval_episodes``, ``eval_repeats``) must be
+  >= 1 (:func:`check_static`);
 * a traced key the built trainer declares inert (``trainer.inert_hyper(hyper)``, see
   ``engine/inert.py``: e.g. ``learner.lr`` under ``adaptive_lr``) is *refused*, with the reason
   naming both keys (:func:`check_acting`); so is anything unknown, listing the known keys.
@@ -38,7 +39,9 @@ from homing_jax.launch.presets import Preset, get_preset
 from homing_jax.launch.values import apply_hyper, check_static_value
 
 # Static keys that count something: an integer >= 1 (0 or less would make an empty run).
-_COUNT_KEY = re.compile(r"(^|\.)n_|_every$|_size$|_per_chunk$|^max_steps$")
+_COUNT_KEY = re.compile(
+    r"(^|\.)n_|_every$|_size$|_per_chunk$|^max_(steps|moves)$|^eval_(episodes|repeats)$"
+)
 
 
 def resolve_preset(p: str | presets.Preset | Trainer) -> presets.Preset:
@@ -81,9 +84,9 @@ def _default_of(key: str, preset: presets.Preset, trainer: Trainer) -> Any:
     param = inspect.signature(preset.fn).parameters.get(key)
     if param is not None and param.default is not inspect.Parameter.empty:
         return param.default
-    static = getattr(trainer, "static", None)
-    if dataclasses.is_dataclass(static) and key in {f.name for f in dataclasses.fields(static)}:
-        return getattr(static, key)
+    for static in (getattr(trainer, "config", None), getattr(trainer, "static", None)):
+        if dataclasses.is_dataclass(static) and key in {f.name for f in dataclasses.fields(static)}:
+            return getattr(static, key)
     return None
 
 
@@ -92,9 +95,11 @@ def check_static(
 ) -> dict[str, Any]:
     """Check static overrides against their defaults before the preset sees them.
 
-    A key whose default is an int must be an integer (an integral float such as TOML's ``2e4``
-    becomes the int); count keys (``n_*``, ``*_every``, ``*_size``, ``*_per_chunk``,
-    ``max_steps``) must be >= 1; rate-like keys >= 0 (:func:`check_static_value`).
+    A key whose default is a boolean must be ``true`` or ``false``; one whose default is an
+    int must be an integer (an integral float such as TOML's ``2e4`` becomes the int); count
+    keys (``n_*``, ``*_every``, ``*_size``, ``*_per_chunk``, ``max_steps``, ``max_moves``,
+    ``eval_episodes``, ``eval_repeats``) must be >= 1; values in their certain ranges
+    (:func:`check_static_value`).
 
     Returns:
         ``static`` with integral floats of int keys made ints.
@@ -106,6 +111,11 @@ def check_static(
     for key, value in static.items():
         check_static_value(key, value)
         default = _default_of(key, preset, trainer)
+        if isinstance(default, bool) and not isinstance(value, bool):
+            raise UserError(
+                f"static key '{key}' of preset '{preset.name}' must be true or false "
+                f"(default {str(default).lower()}), got {value!r}"
+            )
         int_default = isinstance(default, int) and not isinstance(default, bool)
         count = bool(_COUNT_KEY.search(key))
         # an unknown default (a key a **kwargs preset passes on) is judged by its name
@@ -192,13 +202,40 @@ def settle(
         for k, v in static.items()
     }
     for _ in range(4):
-        trainer = build(static)
+        try:
+            trainer = build(static)
+        except KeyError as e:
+            if (unknown := _unknown_static(e, static, applied, preset, build)) is None:
+                raise
+            raise unknown from e
         new, hyper = split_overrides(applied, preset, trainer)
         new = check_static(new, preset, trainer)
         if new == static:
             return static, hyper
         static = new
     raise KeyError(f"overrides {dict(overrides)} split differently on every build: {static}")
+
+
+def _unknown_key(key: str, preset: Preset, trainer: Trainer) -> KeyError:
+    static_known, _ = static_keys(preset, trainer)
+    return KeyError(
+        f"unknown override key '{key}' for preset '{preset.name}'; "
+        f"hyper keys: {', '.join(sorted(hyper_leaves(trainer.default_hyper()))) or '-'}; "
+        f"static keys: {', '.join(sorted(static_known)) or '-'}"
+    )
+
+
+def _unknown_static(
+    e: KeyError, static: Mapping[str, Any], overrides: Mapping[str, Any], preset: Preset, build
+) -> KeyError | None:
+    """A ``**kwargs`` preset's refusal of a static key it does not take, as the unknown-key
+    error naming the override and the known keys (None for any other error)."""
+    m = re.search(r"unexpected keyword argument '([^']+)'", str(e.__cause__ or ""))
+    if m is None or m.group(1) not in static:
+        return None
+    name = m.group(1)
+    keys = [k for k in overrides if k == name or k.startswith(name + ".")] or [name]
+    return _unknown_key(", ".join(keys), preset, build({}))
 
 
 def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
@@ -268,11 +305,7 @@ def split_overrides(
                 node = node.setdefault(part, {})
             node[leaf] = value
         else:
-            raise KeyError(
-                f"unknown override key '{key}' for preset '{preset.name}'; "
-                f"hyper keys: {', '.join(sorted(hyper_known)) or '-'}; "
-                f"static keys: {', '.join(sorted(static_known)) or '-'}"
-            )
+            raise _unknown_key(key, preset, trainer)
     return static, hyper
 
 

@@ -95,7 +95,8 @@ def learner_of_run(
     or ``seed`` outside the sweep is refused before any trainer is built.
 
     Raises:
-        UserError: not a run directory, or the config/seed is not in it (naming the range).
+        UserError: not a run directory, no learner saved yet, or the config/seed is not in it
+            (naming the range).
     """
     run_dir = Path(run_dir)
     if not (run_dir / "spec.toml").is_file():
@@ -109,15 +110,20 @@ def learner_of_run(
         raise UserError(
             f"{who}: {run_dir} has no seed {seed}; {_span('seed', list(range(spec.seeds)))}"
         )
+    groups, _ = plan(spec)
+    if not any(final_learners(run_dir, g.index) for g in groups):
+        raise UserError(f"{who}: {run_dir} has no learner saved yet (no chunk committed)")
     if config is None:
         rows = [r for r in res.summary if not r.get("diverged_seeds")] or res.summary
-        config = int(max(rows, key=lambda r: r["level"])["config_id"])
-    groups, _ = plan(spec)
+        config = int(max(rows, key=lambda r: r["level"])["config_id"]) if rows else ids[0]
     g = next((g for g in groups if config in g.config_ids), None)
     if g is None:
         raise UserError(f"{who}: {run_dir} has no config {config}")
-    if seed is None:
-        seed = int(np.argmax(res.metrics[config][res.index["primary_metric"]][:, -1]))
+    if seed is None:  # the best last primary metric (seed 0 of a run not finished yet)
+        try:
+            seed = int(np.argmax(res.metrics[config][res.index["primary_metric"]][:, -1]))
+        except (OSError, KeyError, IndexError):  # no metrics/ yet
+            seed = 0
     files = final_learners(run_dir, g.index)
     if (config, seed) not in files:
         raise UserError(f"{who}: {run_dir} has no learner of config {config} seed {seed}")
@@ -158,12 +164,42 @@ def with_init_from(trainer: Any, source: str | Path, data: bytes | None = None) 
     return new
 
 
+def eval_plan(run_dir: str | Path, overrides: Mapping[str, Any] | None = None):
+    """What :func:`evaluate_sweep` will test, checked before anything compiles: ``(spec,
+    [(group, learner file)], runs)``, or None when the trainer offers no ``evaluate``.
+
+    Every learner file is read and verified against its record here.
+
+    Raises:
+        UserError: a damaged run directory or learner file, a bad override, or a run that
+            has no learner saved yet.
+    """
+    run_dir = Path(run_dir)
+    spec = parse_spec(results.SweepResults(run_dir, complete=False).spec)
+    if overrides:
+        spec.overrides = {**spec.overrides, **dict(overrides)}
+    groups, _ = plan(spec)
+    if not callable(getattr(groups[0].trainer, "evaluate", None)):
+        return None
+    batches, total = [], 0
+    for g in groups:
+        files = final_learners(run_dir, g.index)
+        batches += [(g, p) for p in sorted(set(files.values()))]
+        total += len(files)
+    if not batches:
+        raise UserError(f"{run_dir} has no learner saved yet (no chunk committed): nothing to test")
+    for _, path in batches:
+        read_learner(path)
+    return spec, batches, total
+
+
 def evaluate_sweep(
     run_dir: str | Path,
     seed: int = 1,
     overrides: Mapping[str, Any] | None = None,
     progress: Callable[[str], None] | None = None,
     runs_per_call: int | None = None,
+    planned: tuple | None = None,
 ) -> list[dict[str, Any]] | None:
     """Re-run ``trainer.evaluate(learner_state, hyper, key)`` on each run's final learner.
 
@@ -180,24 +216,18 @@ def evaluate_sweep(
         progress: called with a line after every call (``tested 12/36 runs in 41 s``).
         runs_per_call: runs per vmapped call instead of the safe size (``benchmarks/
             eval_chunks.py`` compares them; above the safe size a CPU run may hang).
+        planned: what :func:`eval_plan` returned for this run directory and overrides (else
+            it is called here).
 
     Returns:
         One row per config: metrics averaged over seeds, their per-seed values under
         ``per_seed`` and min/max of each under ``<name>_min`` / ``<name>_max``; None when the
         trainer offers no ``evaluate``.
     """
-    run_dir = Path(run_dir)
-    spec = parse_spec(results.SweepResults(run_dir, complete=False).spec)
-    if overrides:
-        spec.overrides = {**spec.overrides, **dict(overrides)}
-    groups, _ = plan(spec)
-    if not callable(getattr(groups[0].trainer, "evaluate", None)):
+    planned = planned or eval_plan(run_dir, overrides)
+    if planned is None:
         return None
-    batches, total = [], 0
-    for g in groups:
-        files = final_learners(run_dir, g.index)
-        batches += [(g, p) for p in sorted(set(files.values()))]
-        total += len(files)
+    spec, batches, total = planned
     per_config: dict[int, list[dict[str, float]]] = {}
     done, t0, programs = 0, time.perf_counter(), {}
     for g, path in batches:

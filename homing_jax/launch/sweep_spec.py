@@ -170,6 +170,14 @@ def _positive_int(d: Mapping[str, Any], key: str, default: int, minimum: int = 1
     return v
 
 
+def _table(d: Mapping[str, Any], key: str, what: str) -> dict[str, Any]:
+    """``d[key]`` (absent: empty), which must be a TOML table."""
+    v = d.get(key, {})
+    if not isinstance(v, Mapping):
+        raise UserError(f"spec '{what}' must be a table ([{what}]), got {v!r}")
+    return dict(v)
+
+
 def _parse_random(table: Mapping[str, Any]) -> tuple[dict[str, tuple[str, float, float]], int]:
     table = dict(table)
     count = _positive_int(table, "count", 1) if table else 0
@@ -185,7 +193,10 @@ def _parse_random(table: Mapping[str, Any]) -> tuple[dict[str, tuple[str, float,
         if not isinstance(v, Mapping) or len(v) != 1 or next(iter(v)) not in _DISTS:
             raise ValueError(f"random axis '{key}' must be {{uniform = [lo, hi]}} or log_uniform")
         dist, rng = next(iter(v.items()))
-        if len(rng) != 2 or not all(isinstance(x, int | float) for x in rng):
+        numbers = isinstance(rng, list) and all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in rng
+        )
+        if not numbers or len(rng) != 2:
             raise ValueError(f"random axis '{key}': range must be [lo, hi], got {rng!r}")
         lo, hi = float(rng[0]), float(rng[1])
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
@@ -223,8 +234,12 @@ def parse_spec(
     if unknown:
         raise ValueError(f"unknown spec keys {sorted(unknown)}; known: {sorted(_SPEC_KEYS)}")
     if "preset" not in d:
-        raise ValueError("spec needs a 'preset'")
-    axes = dict(d.get("axes", {}))
+        raise ValueError("spec needs a 'preset' (a preset name: homing-jax list)")
+    if not isinstance(d["preset"], str | presets.Preset) and isinstance(
+        d["preset"], int | float | list | Mapping
+    ):
+        raise UserError(f"spec 'preset' must be a preset name, got {d['preset']!r}")
+    axes = _table(d, "axes", "axes")
     kinds = {"grid", "random", "cases"}
     if set(axes) - kinds:
         raise UserError(f"unknown axes kinds {sorted(set(axes) - kinds)}; known: {sorted(kinds)}")
@@ -232,11 +247,11 @@ def parse_spec(
     if not isinstance(cases, list) or not all(isinstance(c, Mapping) and c for c in cases):
         raise UserError("spec 'axes.cases' must be a list of non-empty tables ([[axes.cases]])")
     cases = [_flatten(c, lambda t: False) for c in cases]
-    grid = _flatten(axes.get("grid", {}), lambda t: False)
+    grid = _flatten(_table(axes, "grid", "axes.grid"), lambda t: False)
     for k, v in grid.items():
         if not isinstance(v, list) or not v:
             raise ValueError(f"grid axis '{k}' must be a non-empty list, got {v!r}")
-    rnd, count = _parse_random(axes.get("random", {}))
+    rnd, count = _parse_random(_table(axes, "random", "axes.random"))
     if set(grid) & set(rnd):
         raise ValueError(f"keys on both grid and random axes: {sorted(set(grid) & set(rnd))}")
     max_batch = d.get("max_batch")
@@ -252,9 +267,10 @@ def parse_spec(
         init_from = str((base / init_from).resolve()) if base else init_from
         if not Path(init_from).exists():
             raise UserError(f"spec 'init_from': {init_from} does not exist")
-    overrides = d.get("overrides", {})
-    if not isinstance(overrides, Mapping):
-        raise UserError(f"spec 'overrides' must be a table of key = value, got {overrides!r}")
+    overrides = _table(d, "overrides", "overrides")
+    tensorboard = d.get("tensorboard", False)
+    if not isinstance(tensorboard, bool):
+        raise UserError(f"spec 'tensorboard' must be true or false, got {tensorboard!r}")
     return SweepSpec(
         preset=d["preset"],
         name=str(d.get("name") or name or "sweep"),
@@ -273,7 +289,7 @@ def parse_spec(
         imports=imports,
         max_groups=_positive_int(d, "max_groups", MAX_GROUPS),
         init_from=init_from,
-        tensorboard=bool(d.get("tensorboard", False)),
+        tensorboard=tensorboard,
     )
 
 

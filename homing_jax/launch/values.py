@@ -28,18 +28,34 @@ def _must_be_non_negative(key: str) -> bool:
 
 
 _UNIT_KEYS = ("gamma", "eps_start", "eps_end")  # a discount, exploration epsilons: [0, 1]
+# Widths, radii, periods and norms whose zero or negative value means nothing (a division by
+# it, a target never reached, a period never ending): > 0.
+_POSITIVE_KEYS = ("sigma", "eta", "target_radius_m", "target_period", "max_grad_norm",
+                  "huber_delta", "table_step_deg")  # fmt: skip
+
+
+def _range(key: str, arr: np.ndarray) -> str | None:
+    """What ``key``'s value must be when ``arr`` is outside its certain range, else None."""
+    leaf = key.rsplit(".", 1)[-1]
+    if leaf in _UNIT_KEYS and np.any((arr < 0) | (arr > 1)):
+        return "in [0, 1]"
+    if leaf in _POSITIVE_KEYS and np.any(arr <= 0):
+        return "> 0"
+    if (_must_be_non_negative(key) or leaf.startswith("noise_")) and np.any(arr < 0):
+        return ">= 0"  # rates, epsilons and noise standard deviations
+    return None
 
 
 def check_static_value(key: str, value: Any) -> None:
-    """Generic checks on a static override (rate-like keys must be >= 0)."""
+    """Generic checks on a static override: finite, and within the range its name makes
+    certain (discounts and exploration epsilons in [0, 1]; widths, radii, periods and norms
+    > 0; rates, epsilons and noise levels >= 0)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         return
     if isinstance(value, float) and not math.isfinite(value):
         raise ValueError(f"override '{key}' must be finite, got {value}")
-    if key.rsplit(".", 1)[-1] in _UNIT_KEYS and not 0 <= value <= 1:
-        raise ValueError(f"override '{key}' must be in [0, 1], got {value}")
-    if _must_be_non_negative(key) and value < 0:
-        raise ValueError(f"override '{key}' must be >= 0, got {value}")
+    if (want := _range(key, np.asarray(value))) is not None:
+        raise ValueError(f"override '{key}' must be {want}, got {value}")
 
 
 def coerce_hyper_value(key: str, value: Any, default: Any) -> np.ndarray:
@@ -50,15 +66,14 @@ def coerce_hyper_value(key: str, value: Any, default: Any) -> np.ndarray:
             negative for a rate-like key; the message names the key.
     """
     arr = np.asarray(value)
-    if arr.dtype.kind not in "biuf":
-        raise ValueError(f"override '{key}' must be numeric, got {value!r}")
+    ref = np.asarray(jax.device_get(default))
+    if arr.dtype.kind not in "biuf" or (arr.dtype.kind == "b") != (ref.dtype.kind == "b"):
+        want = "true or false" if ref.dtype.kind == "b" else "numeric"
+        raise ValueError(f"override '{key}' must be {want}, got {value!r}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"override '{key}' must be finite, got {value!r}")
-    if key.rsplit(".", 1)[-1] in _UNIT_KEYS and np.any((arr < 0) | (arr > 1)):
-        raise ValueError(f"override '{key}' must be in [0, 1], got {value!r}")
-    if _must_be_non_negative(key) and np.any(arr < 0):
-        raise ValueError(f"override '{key}' must be >= 0, got {value!r}")
-    ref = np.asarray(jax.device_get(default))
+    if (want := _range(key, arr)) is not None:
+        raise ValueError(f"override '{key}' must be {want}, got {value!r}")
     try:
         arr = np.broadcast_to(arr, ref.shape)
     except ValueError:
