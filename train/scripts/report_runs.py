@@ -53,6 +53,18 @@ REPORT_BATCH = {2: (26, 45), 8: (24, 37), 10: (23, 50), 16: (12, 32), 32: (30, 1
                 128: (32, 25)}  # fmt: skip
 
 
+# The report's comparisons in its Table 1 setting (room8): spec name -> (what, the static key)
+COMPARISONS = {
+    "dqn_adaptive_lr": ("adaptive lr", "adaptive_lr"),
+    "dqn_epsilon_strategies": ("epsilon strategy", "strategy"),
+    "dqn_reward_systems": ("reward system", "reward"),
+}
+REPORT_CLAIM = (
+    "qualitative (section 3.1: the adaptive lr and the episodic + per-action schedule "
+    "were used for the final models; no on/off figure)"
+)
+
+
 def _base(name: str) -> str:
     return name[: -len("_cpu")] if name.endswith("_cpu") else name
 
@@ -65,7 +77,9 @@ def _from_checkpoints(run: Path, group: int) -> tuple[dict, int]:
         raise SystemExit(f"{run}: no committed chunk of group {group} yet")
     n = [len(e["runs"]) for e in extras]
     m = {
-        k: np.concatenate([np.asarray(e["metrics"][k])[:k_n] for e, k_n in zip(extras, n, strict=True)])
+        k: np.concatenate(
+            [np.asarray(e["metrics"][k])[:k_n] for e, k_n in zip(extras, n, strict=True)]
+        )
         for k in extras[0]["metrics"]
     }
     return m, min(int(e["chunk"]) for e in extras)
@@ -165,6 +179,19 @@ def summary_rows(runs: Path, device: str) -> tuple[list[dict], dict[str, dict]]:
                 if i < len(evals):
                     _eval_cells(row, evals[i]["per_seed"])
                 out.append(row)
+        if _base(name) in COMPARISONS:
+            what, key = COMPARISONS[_base(name)]
+            path = r["run"] / "eval_room8.json"
+            evals = json.loads(path.read_text()) if path.exists() else []
+            for i, g in enumerate(r["groups"]):
+                value = g["static"].get(key, "?")
+                row = _base_row(r, g["m"], f"{what} {key}={value}, room8 (Table 1 setting)",
+                                REPORT_CLAIM)  # fmt: skip
+                if i < len(evals):
+                    _eval_cells(row, evals[i]["per_seed"])
+                else:
+                    row["success_rate"] = None
+                out.append(row)
         if name.endswith("_long") and "eval/success_rate" in r["m"]:
             e = r["m"]["eval/success_rate"]
             row = _base_row(r, r["m"], "Table 1 past its budget: greedy test (50 episodes) after "
@@ -187,7 +214,7 @@ def plot_curves(path: Path, info: dict[str, dict], device: str) -> None:
     fig = Figure(figsize=(12, 4.4))
     a1, a2 = fig.subplots(1, 2)
     for i, (name, r) in enumerate(info.items()):
-        if _base(name) == "dqn_batch_size":
+        if _base(name) == "dqn_batch_size" or _base(name) in COMPARISONS:
             continue
         m, secs = r["m"], r["secs"]
         long = name.endswith("_long") and "eval/success_rate" in m
@@ -291,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(rows)
     (out / f"{args.stem}_table.md").write_text(markdown(rows))
-    if any(_base(n) != "dqn_batch_size" for n in info):
+    if any(_base(n) != "dqn_batch_size" and _base(n) not in COMPARISONS for n in info):
         plot_curves(out / f"{args.stem}_curves.png", info, args.device)
     plot_batch(out / f"{args.stem}_batch_size.png", rows, args.device)
     print(markdown(rows))
