@@ -49,10 +49,11 @@ _F = 'name = "f"\npreset = "facing"\n'
 _RUN = _F + 'seeds = 2\n[overrides]\nn_iterations = 2000\n'
 
 
-def _spec(name: str, text: str, words: list[str], *argv: str, files=None) -> Case:
-    """A ``sweep s.toml`` case of a spec text (and other ``files`` beside it)."""
+def _spec(name: str, text: str, words: list[str], *argv: str, files=None, run=None) -> Case:
+    """A ``sweep s.toml`` case of a spec text (and other ``files``, a begun ``run``, beside
+    it)."""
     files = {"s.toml": text, **(files or {})}
-    return Case(f"spec: {name}", ["sweep", "s.toml", *argv], words, files)
+    return Case(f"spec: {name}", ["sweep", "s.toml", *argv], words, files, run)
 
 
 def _train(name: str, preset: str, items: list[str], words: list[str]) -> Case:
@@ -226,6 +227,12 @@ CASES: list[Case] = [
     _spec("init_from empty", _F + 'init_from = ""\n', ["init_from", "''"]),
     _spec("init_from a folder without a run", _F + 'init_from = "e"\n', ["init_from", "e"],
           files={"e/": ""}),
+    _spec("init_from a damaged model file", _DQN + 'init_from = "m.msgpack"\n',
+          ["init_from", "m.msgpack", "not a model"], files={"m.msgpack": b"junk\x00\xff"}),
+    _spec("init_from for a learner without params", _F + 'init_from = "m.msgpack"\n',
+          ["init_from", "cannot load params"], files={"m.msgpack": b"junk"}),
+    _spec("init_from a run without learners", _F + 'init_from = "run"\n',
+          ["init_from", "no learner saved"], run=_RUN),
     _spec("tensorboard a word", _F + 'tensorboard = "yes"\n', ["tensorboard", "'yes'"]),
     _spec("tensorboard a number", _F + "tensorboard = 1\n", ["tensorboard", "true or false"]),
     _spec("max_groups 0", _F + "max_groups = 0\n", ["max_groups", ">= 1"]),

@@ -160,7 +160,10 @@ def with_init_from(trainer: Any, source: str | Path, data: bytes | None = None) 
         hyper = as_arrays(new.default_hyper())
         jax.eval_shape(new.init_learner, jax.random.PRNGKey(0), hyper)
     except ValueError as e:
-        raise UserError(f"init_from {source}: {e}") from None
+        raise UserError(
+            f"init_from {source}: not a model of this learner (msgpack params as "
+            f"params_to_bytes writes them): {e}"
+        ) from None
     return new
 
 
