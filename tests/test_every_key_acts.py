@@ -153,10 +153,11 @@ def test_every_traced_key_acts_or_is_declared_inert(group):
             owners.append((name, point, None))
             for key, value in hyper_leaves(base).items():
                 for v in _perturbed(value):
-                    try:  # a value out of the key's range (a discount of 2) falls back to half
-                        h = overrides.apply_hyper(base, {key: v})
+                    try:  # a value out of the key's range (a discount of 2) falls back to half,
+                        h = overrides.apply_hyper(base, {key: v})  # a refused integer 0 to 1
                     except ValueError:
-                        h = overrides.apply_hyper(base, {key: 0.5 * float(value)})
+                        low = 1 if np.asarray(value).dtype.kind in "iu" and v == 0 else None
+                        h = overrides.apply_hyper(base, {key: low or 0.5 * float(value)})
                     hypers.append(h)
                     owners.append((name, point, key))
     stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *[as_arrays(h, on_host=True) for h in hypers])
