@@ -63,8 +63,9 @@ def _trainer(steps: int, learning_starts: int = 40):
 def _update_times(updates: int) -> dict:
     tr, h = _trainer(20)
     c = jax.jit(tr.init)(jax.random.PRNGKey(0), h)
-    c, _ = jax.jit(tr.run_chunk)(c, h)
-    c, _ = jax.jit(tr.run_chunk)(c, h)
+    chunk = jax.jit(tr.run_chunk)  # one compile: the replay fills over two chunks
+    c, _ = chunk(c, h)
+    c, _ = chunk(c, h)
     batch = rp.replay_sample(tr.replay_static, c.replay, jax.random.PRNGKey(1), 0.975)
     learner = tr.learner
 
