@@ -15,6 +15,9 @@
 #        (one robot per run, 8 seeds), their cross-room tests; ~9 min
 #   bash benchmarks/run_gpu.sh layouts OUT_DIR   # procedural rooms (fixed per robot), tested in
 #        room8 / room10_partitions / house; ~6 min
+#   bash benchmarks/run_gpu.sh rewards OUT_DIR   # issue 25: reward systems / epsilon strategies
+#   bash benchmarks/run_gpu.sh epsilons OUT_DIR  #   (Table 1 setting, 8 seeds), one process per group;
+#   bash benchmarks/run_gpu.sh comparisons OUT_DIR  # both at once (7 processes, ~8 min on an H100)
 #   bash benchmarks/run_gpu.sh round3-cpu OUT_DIR  # the same steps at tiny sizes (CPU dry run,
 #        ~5 min on 2 cores; uses .venv/bin/python when present, or $PY)
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
@@ -166,5 +169,38 @@ case $part in
     eval_part dqn_layouts_camera eval_room8 60 scene=room8 max_steps=60
     eval_part dqn_layouts_camera eval_house 80 scene=house max_steps=100
     pack layouts dqn_layouts_camera
+    ;;
+esac
+case $part in
+  rewards|epsilons|comparisons)  # issue 25: the report's reward systems and/or epsilon
+    # strategies (Table 1 setting): the committed CPU spec with its 4 seeds raised to 8 (vmapped)
+    # and vmap_width removed, one process per static group (one-robot runs are latency-bound:
+    # under MPS, when the machine has it, their kernels overlap), each group tested in room8
+    # (100 greedy episodes per seed). The archive holds results, curves and logs, no model
+    # (7 CNN models would pass the 16 MiB a file that comes back).
+    export XLA_PYTHON_CLIENT_PREALLOCATE=false
+    nvidia-cuda-mps-control -d 2>/dev/null && echo "== MPS on" >&2 || echo "== no MPS" >&2
+    final=$out; out=runs/logs_$part; mkdir -p "$out" train/.gpu
+    todo=()
+    [ "$part" != epsilons ] && todo+=("train/dqn_reward_systems.toml reward simple dynamic in_sight max_distance")
+    [ "$part" != rewards ] && todo+=("train/dqn_epsilon_strategies.toml strategy episodic episodic_action reward")
+    names=()
+    for line in "${todo[@]}"; do
+      set -- $line; spec=$1 key=$2; shift 2
+      for v in "$@"; do
+        name="$(basename "$spec" .toml)@$v"
+        sed -e '/^vmap_width/d' -e 's/^seeds = 4/seeds = 8/' \
+          -e "s/^$key = \[.*\]/$key = [\"$v\"]/" "$spec" > "train/.gpu/$name.toml"
+        ( sweep_part "$name" "${SWEEP_S:-450}" "train/.gpu/$name.toml" 2>/dev/null
+          eval_part "$name" eval_room8 "${EVAL_S:-90}" 2>/dev/null
+          echo "== $name: $(tail -n 1 "$out/$name.log")" >&2 ) &
+        names+=("$name")
+      done
+    done
+    wait
+    for n in "${names[@]}"; do echo "== $n"; tail -n 3 "$out/$n.eval_room8.log"; done
+    tar czf "$final/$part.tgz" -C runs --exclude=ckpt --exclude=learner --exclude=best.msgpack \
+      "${names[@]}" "logs_$part"
+    echo quit | nvidia-cuda-mps-control 2>/dev/null || true
     ;;
 esac
