@@ -352,6 +352,8 @@ def test_fresh_run_clears_dead_temp_files_and_damaged_run_files_are_named(tmp_pa
     (run / f".spec.toml.tmp{dead}").write_bytes(b"torn")  # a first launch killed in its write
     sweep.run_sweep(TOY, run, quiet=True, max_chunks=1)
     assert not list(run.glob(".*.tmp*"))
+    with pytest.raises(results.UserError, match=r"index\.json: missing \(the sweep in .* has not"):
+        _ = results.SweepResults(run, complete=False).metrics  # cut after one chunk: none yet
     (run / "configs.json").write_text('{"configs": [')  # torn: rewritten before any chunk
     capsys.readouterr()
     full = sweep.run_sweep(TOY, run, quiet=True, resume=True)

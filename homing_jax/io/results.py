@@ -206,8 +206,11 @@ class SweepResults:
 
     @property
     def index(self) -> dict[str, Any]:
-        """``metrics/index.json``."""
-        return json.loads((self.run_dir / "metrics" / "index.json").read_text())
+        """``metrics/index.json`` (a :class:`UserError` while the sweep has written none)."""
+        path = self.run_dir / "metrics" / "index.json"
+        if not path.is_file():
+            raise UserError(f"{path}: missing (the sweep in {self.run_dir} has not finished)")
+        return read_json(path)
 
     def group_info(self, g: int) -> dict[str, Any]:
         """The index entry of static group ``g``."""
