@@ -14,7 +14,11 @@ chunk in its checkpoints, and labelled PARTIAL. Greedy tests are the runs' ``eva
   and against wall time, one line per seed, the greedy tests as markers; with a
   ``dqn_room8_table1_long`` run, its greedy test per chunk (``eval/success_rate``);
 * ``<stem>_batch_size.png`` with a ``dqn_batch_size`` run: greedy and training success per
-  batch size beside the report's Success:Unsuccessful ratios.
+  batch size beside the report's Success:Unsuccessful ratios;
+* with runs of the comparison specs (adaptive lr, epsilon strategies, reward systems; one
+  directory for all of a spec's groups, or one ``<spec>@<value>`` directory per group):
+  seed-mean training curves per value and the greedy room8 tests, in ``<stem>_comparisons.png``
+  (``<stem>_curves.png`` when only comparisons were read).
 
     python train/scripts/report_runs.py --runs runs --out docs/figures --stem dqn_report_cpu
 """
@@ -53,19 +57,27 @@ REPORT_BATCH = {2: (26, 45), 8: (24, 37), 10: (23, 50), 16: (12, 32), 32: (30, 1
                 128: (32, 25)}  # fmt: skip
 
 
-# The report's comparisons in its Table 1 setting (room8): spec name -> (what, the static key)
+# The report's comparisons in its Table 1 setting (room8): spec name -> (what, the static key,
+# what the report says of it: none of them has a figure in the report)
 COMPARISONS = {
-    "dqn_adaptive_lr": ("adaptive lr", "adaptive_lr"),
-    "dqn_epsilon_strategies": ("epsilon strategy", "strategy"),
-    "dqn_reward_systems": ("reward system", "reward"),
-}
-REPORT_CLAIM = (
-    "qualitative (section 3.1: the adaptive lr and the episodic + per-action schedule "
-    "were used for the final models; no on/off figure)"
-)
+    "dqn_adaptive_lr": ("adaptive lr", "adaptive_lr",
+                        "qualitative (section 3.1: the adaptive lr was used for the final models; "
+                        "no on/off figure)"),
+    "dqn_epsilon_strategies": ("epsilon strategy", "strategy",
+                               "qualitative (2.2.2.4: reward-based worked better with the more "
+                               "complex reward systems; the final models used episodic + "
+                               "per-action decay, 3.1; no figure)"),
+    "dqn_reward_systems": ("reward system", "reward",
+                           "qualitative (2.1.4: dynamic misleads out of sight, in-sight fixes it, "
+                           "max-distance explores better and was the final system, 3.1; simple "
+                           "converges slowly; no figure)"),
+}  # fmt: skip
 
 
 def _base(name: str) -> str:
+    """The spec name of a run directory: without a ``_cpu`` suffix or an ``@<value>`` tail (one
+    static group of a comparison run on its own, ``benchmarks/run_gpu.sh comparisons``)."""
+    name = name.split("@", 1)[0]
     return name[: -len("_cpu")] if name.endswith("_cpu") else name
 
 
@@ -85,6 +97,15 @@ def _from_checkpoints(run: Path, group: int) -> tuple[dict, int]:
     return m, min(int(e["chunk"]) for e in extras)
 
 
+def _finished_status(spec: dict, done: int, planned: int | None) -> str:
+    if spec.get("overrides", {}).get("stop_at_budget") is False:
+        return f"all {done} chunks (learning past the budget)"
+    if planned and done >= planned:
+        return f"all {planned} chunks (budget not spent by every seed)"
+    # a group ends early only once every seed has spent its budget
+    return f"budget spent by every seed after {done} chunks"
+
+
 def run_metrics(run: Path, device: str) -> dict:
     """Per-chunk metrics of every group, chunks done, status, wall seconds per chunk (group 0)."""
     spec = tomllib.loads((run / "spec.toml").read_text())
@@ -95,13 +116,10 @@ def run_metrics(run: Path, device: str) -> dict:
         for g in index["groups"]:
             with np.load(run / "metrics" / g["file"]) as z:
                 groups.append({"m": {k: z[k] for k in z.files}, "static": g["static"]})
+        for g in groups:
+            g["status"] = _finished_status(spec, int(g["m"]["env_steps"].shape[1]), planned)
         done = int(groups[0]["m"]["env_steps"].shape[1])
-        if spec.get("overrides", {}).get("stop_at_budget") is False:
-            status = f"all {done} chunks (learning past the budget)"
-        elif planned and done >= planned:
-            status = f"all {planned} chunks (budget not spent by every seed)"
-        else:  # the sweep ends early only once every seed has spent its budget
-            status = f"budget spent by every seed after {done} chunks"
+        status = groups[0]["status"]
     else:
         m, done = _from_checkpoints(run, 0)
         groups.append({"m": m, "static": {}})
@@ -117,6 +135,10 @@ def run_metrics(run: Path, device: str) -> dict:
         key=lambda c: c["chunk"],
     )
     secs = np.cumsum([c["seconds"] for c in rows])[:done]
+    groups[0].setdefault("status", status)
+    for i, g in enumerate(groups):  # wall seconds per chunk of each group (its first batch)
+        t = [c["seconds"] for c in timing.get("chunks", []) if c["group"] == i and c["batch"] == 0]
+        g["secs"] = np.cumsum(t)[: g["m"]["env_steps"].shape[1]]
     return {"groups": groups, "m": groups[0]["m"], "done": done, "status": status, "secs": secs,
             "run": run, "device": device, "spec": spec}  # fmt: skip
 
@@ -133,14 +155,15 @@ def _eval_cells(row: dict, seeds: list[dict]) -> None:
     row["per_seed_success"] = [round(s["success_rate"], 3) for s in seeds]
 
 
-def _base_row(r: dict, m: dict, experiment: str, report: str) -> dict:
+def _base_row(r: dict, m: dict, experiment: str, report: str, group: dict | None = None) -> dict:
+    secs = r["secs"] if group is None else group["secs"]
     row = {"experiment": experiment, "sensors": SENSORS, "report": report,
            "seeds": int(m["env_steps"].shape[0]), "device": r["device"],
-           "training_status": r["status"],
+           "training_status": r["status"] if group is None else group["status"],
            "moves_per_seed": float(np.mean(m["env_steps"][:, -1])),
            "counted_episodes_min": float(np.min(m["counted_episodes"][:, -1])),
            "counted_episodes_max": float(np.max(m["counted_episodes"][:, -1])),
-           "train_s": float(r["secs"][-1]) if len(r["secs"]) else None}  # fmt: skip
+           "train_s": float(secs[-1]) if len(secs) else None}  # fmt: skip
     row["s_per_move_all_seeds"] = (
         row["train_s"] / max(row["moves_per_seed"], 1.0) if row["train_s"] else None
     )
@@ -180,13 +203,13 @@ def summary_rows(runs: Path, device: str) -> tuple[list[dict], dict[str, dict]]:
                     _eval_cells(row, evals[i]["per_seed"])
                 out.append(row)
         if _base(name) in COMPARISONS:
-            what, key = COMPARISONS[_base(name)]
+            what, key, claim = COMPARISONS[_base(name)]
             path = r["run"] / "eval_room8.json"
             evals = json.loads(path.read_text()) if path.exists() else []
             for i, g in enumerate(r["groups"]):
                 value = g["static"].get(key, "?")
                 row = _base_row(r, g["m"], f"{what} {key}={value}, room8 (Table 1 setting)",
-                                REPORT_CLAIM)  # fmt: skip
+                                claim, g)  # fmt: skip
                 if i < len(evals):
                     _eval_cells(row, evals[i]["per_seed"])
                 else:
@@ -248,6 +271,64 @@ def plot_curves(path: Path, info: dict[str, dict], device: str) -> None:
                  f"one line per seed; {device}", fontsize=9)  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+def comparison_groups(info: dict[str, dict]) -> dict[str, list[tuple[str, dict, list]]]:
+    """``{comparison spec: [(value, group, greedy room8 tests per seed), ...]}`` of the runs
+    read, whether one directory holds every group or each group has its own (``name@value``)."""
+    out: dict[str, list[tuple[str, dict, list]]] = {}
+    for name, r in info.items():
+        if _base(name) not in COMPARISONS:
+            continue
+        key = COMPARISONS[_base(name)][1]
+        path = r["run"] / "eval_room8.json"
+        evals = json.loads(path.read_text()) if path.exists() else []
+        for i, g in enumerate(r["groups"]):
+            seeds = evals[i]["per_seed"] if i < len(evals) else []
+            out.setdefault(_base(name), []).append((str(g["static"].get(key, "?")), g, seeds))
+    return out
+
+
+def plot_comparisons(path: Path, info: dict[str, dict], device: str) -> bool:
+    """One row per comparison: seed-mean training success per chunk against counted episodes
+    and against wall time, one line per value, and its greedy room8 test (seed mean, min-max
+    bar) at the counted episodes it ended with. False when no comparison run was read."""
+    from matplotlib.figure import Figure
+
+    comps = comparison_groups(info)
+    if not comps:
+        return False
+    fig = Figure(figsize=(12, 3.6 * len(comps)))
+    axes = fig.subplots(len(comps), 2, squeeze=False)
+    for (base, groups), (a1, a2) in zip(comps.items(), axes, strict=True):
+        what = COMPARISONS[base][0]
+        for j, (value, g, seeds) in enumerate(groups):
+            m, kw = g["m"], {"color": f"C{j}", "lw": 1.4}
+            x, y = np.mean(m["counted_episodes"], axis=0), np.mean(m["success_rate"], axis=0)
+            n = m["success_rate"].shape[0]
+            a1.plot(x, y, label=f"{value}: training, mean of {n} seeds", **kw)
+            if len(g["secs"]) == len(y):
+                a2.plot(g["secs"] / 60.0, y, **kw)
+            if seeds:
+                v = np.array([e["success_rate"] for e in seeds])
+                err = [[v.mean() - v.min()], [v.max() - v.mean()]]
+                a1.errorbar([x[-1]], [v.mean()], yerr=err, fmt="*", ms=11, capsize=4,
+                            color=f"C{j}", label=f"{value}: greedy room8 test {v.mean():.2f} "
+                            f"[{v.min():.2f}, {v.max():.2f}]")  # fmt: skip
+        a1.axhline(1.0, color="k", lw=0.8, ls=":", label="report, Table 1 (room8): 100/100")
+        a1.set_title(f"{what} ({base})", fontsize=9)
+        a1.set_xlabel("counted training episodes (seed mean)")
+        a2.set_xlabel(f"minutes of training of the group ({device})")
+        for a in (a1, a2):
+            a.set_ylabel("success rate")
+            a.set_ylim(-0.02, 1.05)
+        a1.legend(fontsize=6, loc="upper left")
+    fig.suptitle("The report's comparisons in its Table 1 setting (room8, report's sensors: camera "
+                 f"with the target marked by colour + lidar, one robot per run); {device}",
+                 fontsize=9)  # fmt: skip
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return True
 
 
 def plot_batch(path: Path, rows: list[dict], device: str) -> None:
@@ -318,9 +399,13 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(rows)
     (out / f"{args.stem}_table.md").write_text(markdown(rows))
-    if any(_base(n) != "dqn_batch_size" and _base(n) not in COMPARISONS for n in info):
+    others = any(_base(n) != "dqn_batch_size" and _base(n) not in COMPARISONS for n in info)
+    if others:
         plot_curves(out / f"{args.stem}_curves.png", info, args.device)
     plot_batch(out / f"{args.stem}_batch_size.png", rows, args.device)
+    # the comparisons' curves: <stem>_curves.png when nothing else was read
+    plot_comparisons(out / f"{args.stem}_{'comparisons' if others else 'curves'}.png", info,
+                     args.device)  # fmt: skip
     print(markdown(rows))
     return 0
 
