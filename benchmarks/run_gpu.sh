@@ -18,6 +18,8 @@
 #   bash benchmarks/run_gpu.sh rewards OUT_DIR   # issue 25: reward systems / epsilon strategies
 #   bash benchmarks/run_gpu.sh epsilons OUT_DIR  #   (Table 1 setting, 8 seeds), one process per group;
 #   bash benchmarks/run_gpu.sh comparisons OUT_DIR  # both at once (7 processes, ~8 min on an H100)
+#   bash benchmarks/run_gpu.sh rewards+camera8 OUT_DIR  # reward systems beside the room8 camera
+#        sweep at GPU scale (1,024 robots per run) and its tests in room8 / room10_partitions
 #   bash benchmarks/run_gpu.sh round3-cpu OUT_DIR  # the same steps at tiny sizes (CPU dry run,
 #        ~5 min on 2 cores; uses .venv/bin/python when present, or $PY)
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
@@ -172,7 +174,7 @@ case $part in
     ;;
 esac
 case $part in
-  rewards|epsilons|comparisons)  # issue 25: the report's reward systems and/or epsilon
+  rewards|epsilons|comparisons|rewards+camera8)  # issue 25: the report's reward systems and/or epsilon
     # strategies (Table 1 setting): the committed CPU spec with its 4 seeds raised to 8 (vmapped)
     # and vmap_width removed, one process per static group (one-robot runs are latency-bound:
     # under MPS, when the machine has it, their kernels overlap), each group tested in room8
@@ -183,7 +185,7 @@ case $part in
     final=$out; out=runs/logs_$part; mkdir -p "$out" train/.gpu
     todo=()
     [ "$part" != epsilons ] && todo+=("train/dqn_reward_systems.toml reward simple dynamic in_sight max_distance")
-    [ "$part" != rewards ] && todo+=("train/dqn_epsilon_strategies.toml strategy episodic episodic_action reward")
+    [ "${part%+*}" != rewards ] && todo+=("train/dqn_epsilon_strategies.toml strategy episodic episodic_action reward")
     names=()
     for line in "${todo[@]}"; do
       set -- $line; spec=$1 key=$2; shift 2
@@ -197,10 +199,18 @@ case $part in
         names+=("$name")
       done
     done
+    cam=()
+    if [ "$part" = rewards+camera8 ]; then  # meanwhile, the report's sensors at GPU scale
+      # (1,024 robots per run, 4 seeds) in room8, tested there and in room10_partitions
+      cam=(dqn_room8_camera)
+      sweep_part dqn_room8_camera "${CAMERA_S:-300}" train/dqn_room8_camera.toml
+      eval_part dqn_room8_camera eval_room8 50 2>/dev/null
+      eval_part dqn_room8_camera eval_room10_partitions 60 scene=room10_partitions max_steps=100
+    fi
     wait
     for n in "${names[@]}"; do echo "== $n"; tail -n 3 "$out/$n.eval_room8.log"; done
-    tar czf "$final/$part.tgz" -C runs --exclude=ckpt --exclude=learner --exclude=best.msgpack \
-      "${names[@]}" "logs_$part"
+    tar czf "$final/${part/+/_}.tgz" -C runs --exclude=ckpt --exclude=learner \
+      --exclude=best.msgpack "${names[@]}" "${cam[@]}" "logs_$part"
     echo quit | nvidia-cuda-mps-control 2>/dev/null || true
     ;;
 esac
