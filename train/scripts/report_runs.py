@@ -106,6 +106,16 @@ def _finished_status(spec: dict, done: int, planned: int | None) -> str:
     return f"budget spent by every seed after {done} chunks"
 
 
+def _chunk_seconds(timing: dict, group: int, done: int) -> np.ndarray:
+    """Cumulative wall seconds after each of a group's first ``done`` chunks; empty when the
+    timing file does not hold every one of them (a resumed sweep records its last session's)."""
+    rows = {c["chunk"]: c["seconds"] for c in timing.get("chunks", [])
+            if c["group"] == group and c["batch"] == 0}  # fmt: skip
+    if any(k not in rows for k in range(done)):
+        return np.zeros(0)
+    return np.cumsum([rows[k] for k in range(done)])
+
+
 def run_metrics(run: Path, device: str) -> dict:
     """Per-chunk metrics of every group, chunks done, status, wall seconds per chunk (group 0)."""
     spec = tomllib.loads((run / "spec.toml").read_text())
@@ -130,15 +140,10 @@ def run_metrics(run: Path, device: str) -> dict:
             else f"PARTIAL: cut after {done} of at most {planned} chunks"
         )
     timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").exists() else {}
-    rows = sorted(
-        (c for c in timing.get("chunks", []) if c["group"] == 0 and c["batch"] == 0),
-        key=lambda c: c["chunk"],
-    )
-    secs = np.cumsum([c["seconds"] for c in rows])[:done]
     groups[0].setdefault("status", status)
     for i, g in enumerate(groups):  # wall seconds per chunk of each group (its first batch)
-        t = [c["seconds"] for c in timing.get("chunks", []) if c["group"] == i and c["batch"] == 0]
-        g["secs"] = np.cumsum(t)[: g["m"]["env_steps"].shape[1]]
+        g["secs"] = _chunk_seconds(timing, i, int(g["m"]["env_steps"].shape[1]))
+    secs = groups[0]["secs"]
     return {"groups": groups, "m": groups[0]["m"], "done": done, "status": status, "secs": secs,
             "run": run, "device": device, "spec": spec}  # fmt: skip
 
@@ -322,7 +327,7 @@ def plot_comparisons(path: Path, info: dict[str, dict], device: str) -> bool:
         for a in (a1, a2):
             a.set_ylabel("success rate")
             a.set_ylim(-0.02, 1.05)
-        a1.legend(fontsize=6, loc="upper left")
+        a2.legend(*a1.get_legend_handles_labels(), fontsize=6, loc="upper left")
     fig.suptitle("The report's comparisons in its Table 1 setting (room8, report's sensors: camera "
                  f"with the target marked by colour + lidar, one robot per run); {device}",
                  fontsize=9)  # fmt: skip
