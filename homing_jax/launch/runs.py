@@ -122,7 +122,7 @@ def learner_of_run(
     if seed is None:  # the best last primary metric (seed 0 of a run not finished yet)
         try:
             seed = int(np.argmax(res.metrics[config][res.index["primary_metric"]][:, -1]))
-        except (OSError, KeyError, IndexError):  # no metrics/ yet
+        except (OSError, KeyError, IndexError, results.UserError):  # no metrics/ yet
             seed = 0
     files = final_learners(run_dir, g.index)
     if (config, seed) not in files:
