@@ -15,7 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
+
+import homing_jax
+
+homing_jax.import_mjx_quietly()  # mujoco.mjx prints import notes: keep the JSON on stdout clean
 
 import jax
 import jax.numpy as jnp
@@ -87,7 +92,11 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=4, help="agent steps (moves) per timing")
     p.add_argument("--variants", nargs="+", default=["pairs", "default"])
     args = p.parse_args()
-    rows = [bench(args.scene, v, n, args.steps) for n in args.n_envs for v in args.variants]
+    rows = []
+    for n in args.n_envs:
+        for v in args.variants:  # progress on stderr; stdout holds the JSON alone
+            print(f"compiling and timing {v} contacts, {n} robots ...", file=sys.stderr, flush=True)
+            rows.append(bench(args.scene, v, n, args.steps))
     ratio = {}
     for n in args.n_envs:
         r = {row["variant"]: row for row in rows if row["n_envs"] == n}
