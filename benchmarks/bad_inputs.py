@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import NamedTuple
@@ -405,7 +406,7 @@ def _begun_run(spec_text: str, learner: bool) -> Path:
     from homing_jax.launch.sweep_spec import parse_spec
 
     root = Path(tempfile.mkdtemp(prefix="bad_inputs_run_")) / "run"
-    spec = parse_spec(dict(__import__("tomllib").loads(spec_text)))
+    spec = parse_spec(tomllib.loads(spec_text))
     groups, records = plan(spec)
     store = RunStore(root)
     store.begin(spec.to_dict(), records, spec.seeds, resume=False)

@@ -21,7 +21,7 @@ _spec = importlib.util.spec_from_file_location(
 bad_inputs = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(bad_inputs)
 
-_BY_NAME = {c.name: c for c in bad_inputs.CASES}
+_BY_NAME = bad_inputs._BY_NAME  # the harness's table by case name (names are distinct)
 
 
 def run_in_process(case, root: Path, monkeypatch, capsys) -> str | None:

@@ -92,7 +92,7 @@ def test_curves_draw_each_reference_level_as_a_labelled_line():
 
 
 def test_reference_levels_are_declared_by_the_task_or_preset_for_their_metric_only():
-    from homing_jax.contract import ContractError, ReferenceLevel, reference_levels
+    from homing_jax.contract import ContractError, reference_levels
     from homing_jax.tasks.facing import FacingTask
     from homing_jax.tasks.facing_table import FacingTableEnv
     from homing_jax.training import dqn_presets
@@ -113,7 +113,6 @@ def test_reference_levels_are_declared_by_the_task_or_preset_for_their_metric_on
     bad = type("T", (), {"reference_levels": (0.5,)})()
     with pytest.raises(ContractError, match="ReferenceLevel"):
         reference_levels(bad, "success_rate")
-    assert ReferenceLevel(1.0, "a", ("m",)) == ReferenceLevel(1.0, "a", ("m",))
 
 
 def test_homing_actions_are_named_by_their_motion(homing_env):

@@ -18,7 +18,8 @@ def _plt():
     return plt
 
 
-def _geom_rgba(mj_model, g: int) -> np.ndarray:
+def geom_rgba(mj_model, g: int) -> np.ndarray:
+    """The RGBA a geom is drawn in: its material's colour, else its own ``geom_rgba``."""
     m = mj_model.geom_matid[g]
     return mj_model.mat_rgba[m] if m >= 0 else mj_model.geom_rgba[g]
 
@@ -34,7 +35,7 @@ def scene_patches(ax, mj_model, info, targets: bool = True) -> None:
     mujoco.mj_forward(mj_model, d)
     for g in (*info.obstacle_geoms, *(info.target_geoms if targets else ())):
         t, size = int(mj_model.geom_type[g]), mj_model.geom_size[g]
-        rgba = _geom_rgba(mj_model, g)
+        rgba = geom_rgba(mj_model, g)
         xy, mat = d.geom_xpos[g][:2], d.geom_xmat[g].reshape(3, 3)
         if t == mujoco.mjtGeom.mjGEOM_BOX:
             corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * size[:2]
@@ -78,7 +79,7 @@ def trajectory_figure(
     n = poses.shape[1]
     colors = plt.cm.viridis(np.linspace(0, 1, max(n, 2)))
     tg = scene.info.target_geoms[0] if scene.info.target_geoms else None
-    t_rgba = _geom_rgba(scene.mj_model, tg)[:3] if tg is not None else (0.1, 0.7, 0.1)
+    t_rgba = geom_rgba(scene.mj_model, tg)[:3] if tg is not None else (0.1, 0.7, 0.1)
     t_r = float(scene.mj_model.geom_size[tg][0]) if tg is not None else 0.2
     breaks = first if first is not None else done
     for i in range(min(n, max_robots)):

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from homing_jax.io.checkpoint import atomic_write_bytes
-from homing_jax.io.plots import _plt, scene_patches
+from homing_jax.io.plots import _plt, geom_rgba, scene_patches
 
 
 @dataclasses.dataclass
@@ -107,8 +107,7 @@ class _Figure:
             from matplotlib.patches import Circle
 
             g = scene.info.target_geoms[0]
-            m = scene.mj_model.geom_matid[g]
-            rgba = scene.mj_model.mat_rgba[m] if m >= 0 else scene.mj_model.geom_rgba[g]
+            rgba = geom_rgba(scene.mj_model, g)
             r = float(scene.mj_model.geom_size[g][0])
             self.target = Circle((0.0, 0.0), r, color=rgba[:3], alpha=0.9, gid="target")
             self.ax_map.add_patch(self.target)
