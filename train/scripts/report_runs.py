@@ -132,15 +132,14 @@ def run_metrics(run: Path, device: str) -> dict:
         status = groups[0]["status"]
     else:
         m, done = _from_checkpoints(run, 0)
-        groups.append({"m": m, "static": {}})
         stopped = sorted((run / "ckpt").glob("g000_b???_budget.json"))
         status = (
             f"budget spent by every seed after {done} chunks"
             if stopped
             else f"PARTIAL: cut after {done} of at most {planned} chunks"
         )
+        groups.append({"m": m, "static": {}, "status": status})
     timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").exists() else {}
-    groups[0].setdefault("status", status)
     for i, g in enumerate(groups):  # wall seconds per chunk of each group (its first batch)
         g["secs"] = _chunk_seconds(timing, i, int(g["m"]["env_steps"].shape[1]))
     secs = groups[0]["secs"]
@@ -160,11 +159,14 @@ def _eval_cells(row: dict, seeds: list[dict]) -> None:
     row["per_seed_success"] = [round(s["success_rate"], 3) for s in seeds]
 
 
-def _base_row(r: dict, m: dict, experiment: str, report: str, group: dict | None = None) -> dict:
-    secs = r["secs"] if group is None else group["secs"]
+def _base_row(r: dict, experiment: str, report: str, group: dict | None = None) -> dict:
+    """The training cells of a row: of ``group`` (one static group of run ``r``), by default
+    the run's first."""
+    g = r["groups"][0] if group is None else group
+    m, secs = g["m"], g["secs"]
     row = {"experiment": experiment, "sensors": SENSORS, "report": report,
            "seeds": int(m["env_steps"].shape[0]), "device": r["device"],
-           "training_status": r["status"] if group is None else group["status"],
+           "training_status": g["status"],
            "moves_per_seed": float(np.mean(m["env_steps"][:, -1])),
            "counted_episodes_min": float(np.min(m["counted_episodes"][:, -1])),
            "counted_episodes_max": float(np.max(m["counted_episodes"][:, -1])),
@@ -184,7 +186,7 @@ def summary_rows(runs: Path, device: str) -> tuple[list[dict], dict[str, dict]]:
         for name, r in info.items():
             if _base(name) != base:
                 continue
-            row = _base_row(r, r["m"], experiment, report)
+            row = _base_row(r, experiment, report)
             path = r["run"] / f"eval_{test}.json"
             if path.exists():
                 _eval_cells(row, json.loads(path.read_text())[0]["per_seed"])
@@ -198,8 +200,8 @@ def summary_rows(runs: Path, device: str) -> tuple[list[dict], dict[str, dict]]:
             for i, g in enumerate(r["groups"]):
                 bs = int(g["static"]["batch_size"])
                 won, lost = REPORT_BATCH.get(bs, (0, 0))
-                row = _base_row(r, g["m"], f"batch size {bs}, room10_partitions (B.2.2)",
-                                f"{won}:{lost} ({won / max(won + lost, 1):.2f})")  # fmt: skip
+                row = _base_row(r, f"batch size {bs}, room10_partitions (B.2.2)",
+                                f"{won}:{lost} ({won / max(won + lost, 1):.2f})", g)  # fmt: skip
                 m = g["m"]
                 succ, eps = m["successes"][:, -1], np.maximum(m["episodes"][:, -1], 1)
                 row["training_success_ratio"] = f"{np.sum(succ):.0f}:{np.sum(eps - succ):.0f}"
@@ -207,22 +209,9 @@ def summary_rows(runs: Path, device: str) -> tuple[list[dict], dict[str, dict]]:
                 if i < len(evals):
                     _eval_cells(row, evals[i]["per_seed"])
                 out.append(row)
-        if _base(name) in COMPARISONS:
-            what, key, claim = COMPARISONS[_base(name)]
-            path = r["run"] / "eval_room8.json"
-            evals = json.loads(path.read_text()) if path.exists() else []
-            for i, g in enumerate(r["groups"]):
-                value = g["static"].get(key, "?")
-                row = _base_row(r, g["m"], f"{what} {key}={value}, room8 (Table 1 setting)",
-                                claim, g)  # fmt: skip
-                if i < len(evals):
-                    _eval_cells(row, evals[i]["per_seed"])
-                else:
-                    row["success_rate"] = None
-                out.append(row)
         if name.endswith("_long") and "eval/success_rate" in r["m"]:
             e = r["m"]["eval/success_rate"]
-            row = _base_row(r, r["m"], "Table 1 past its budget: greedy test (50 episodes) after "
+            row = _base_row(r, "Table 1 past its budget: greedy test (50 episodes) after "
                             "the last chunk", "100/100 at the budget")  # fmt: skip
             last = [{"success_rate": float(v), "collision_rate": float(c), "timeout_rate": 0.0,
                      "spl": float(s), "mean_steps": 0.0}
@@ -231,6 +220,15 @@ def summary_rows(runs: Path, device: str) -> tuple[list[dict], dict[str, dict]]:
             _eval_cells(row, last)
             row["best_chunk_mean"] = float(np.max(np.mean(e, axis=0)))
             row["best_seed_value"] = float(np.max(e))
+            out.append(row)
+    for base, groups in comparison_groups(info).items():
+        what, key, claim = COMPARISONS[base]
+        for value, r, g, seeds in groups:
+            row = _base_row(r, f"{what} {key}={value}, room8 (Table 1 setting)", claim, g)
+            if seeds:
+                _eval_cells(row, seeds)
+            else:
+                row["success_rate"] = None
             out.append(row)
     return out, info
 
@@ -278,10 +276,11 @@ def plot_curves(path: Path, info: dict[str, dict], device: str) -> None:
     fig.savefig(path, dpi=110)
 
 
-def comparison_groups(info: dict[str, dict]) -> dict[str, list[tuple[str, dict, list]]]:
-    """``{comparison spec: [(value, group, greedy room8 tests per seed), ...]}`` of the runs
-    read, whether one directory holds every group or each group has its own (``name@value``)."""
-    out: dict[str, list[tuple[str, dict, list]]] = {}
+def comparison_groups(info: dict[str, dict]) -> dict[str, list[tuple[str, dict, dict, list]]]:
+    """``{comparison spec: [(value, run, group, greedy room8 tests per seed), ...]}`` of the
+    runs read, whether one directory holds every group or each group has its own
+    (``name@value``)."""
+    out: dict[str, list[tuple[str, dict, dict, list]]] = {}
     for name, r in info.items():
         if _base(name) not in COMPARISONS:
             continue
@@ -290,7 +289,8 @@ def comparison_groups(info: dict[str, dict]) -> dict[str, list[tuple[str, dict, 
         evals = json.loads(path.read_text()) if path.exists() else []
         for i, g in enumerate(r["groups"]):
             seeds = evals[i]["per_seed"] if i < len(evals) else []
-            out.setdefault(_base(name), []).append((str(g["static"].get(key, "?")), g, seeds))
+            value = str(g["static"].get(key, "?"))
+            out.setdefault(_base(name), []).append((value, r, g, seeds))
     return out
 
 
@@ -307,7 +307,7 @@ def plot_comparisons(path: Path, info: dict[str, dict], device: str) -> bool:
     axes = fig.subplots(len(comps), 2, squeeze=False)
     for (base, groups), (a1, a2) in zip(comps.items(), axes, strict=True):
         what = COMPARISONS[base][0]
-        for j, (value, g, seeds) in enumerate(groups):
+        for j, (value, _, g, seeds) in enumerate(groups):
             m, kw = g["m"], {"color": f"C{j}", "lw": 1.4}
             x, y = np.mean(m["counted_episodes"], axis=0), np.mean(m["success_rate"], axis=0)
             n = m["success_rate"].shape[0]
