@@ -17,7 +17,7 @@
 #        room8 / room10_partitions / house; ~6 min
 #   bash benchmarks/run_gpu.sh rewards OUT_DIR   # issue 25: reward systems / epsilon strategies
 #   bash benchmarks/run_gpu.sh epsilons OUT_DIR  #   (Table 1 setting, 8 seeds), one process per group;
-#   bash benchmarks/run_gpu.sh comparisons OUT_DIR  # both at once (7 processes, ~8 min on an H100)
+#   bash benchmarks/run_gpu.sh comparisons OUT_DIR  # both at once (7 processes; not yet run as one call)
 #   bash benchmarks/run_gpu.sh rewards+camera8 OUT_DIR  # reward systems beside the room8 camera
 #        sweep at GPU scale (1,024 robots per run) and its tests in room8 / room10_partitions
 #   bash benchmarks/run_gpu.sh round3-cpu OUT_DIR  # the same steps at tiny sizes (CPU dry run,
