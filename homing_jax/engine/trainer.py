@@ -232,7 +232,7 @@ class Trainer:
         st = self.static
         if st.exploration is None:
             return None
-        if self.replay_static is None:
+        if self.replay_static is None or not st.random_warmup:
             return carry.explore.epsilon
         warm = carry.replay.count * st.n_envs >= max(st.learning_starts, st.batch_size)
         return jnp.where(warm, carry.explore.epsilon, 1.0)  # uniform random until learning

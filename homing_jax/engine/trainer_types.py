@@ -33,6 +33,10 @@ class TrainStatic:
         batch_size: transitions per replay update; n_step: steps per replay transition.
         updates_per_step: learner updates per iteration.
         learning_starts: transitions stored before replay updates begin.
+        random_warmup: act uniformly at random (epsilon 1) until ``learning_starts``
+            transitions are stored (a common DQN warm-up); False follows the exploration
+            schedule from the first move, as the DQN report did (its successes during that
+            time count toward the budget either way).
         exploration: the report's epsilon strategy and schedule, or None for the learner's
             own exploration rate.
         adaptive_lr: set the learner's ``lr`` from the schedule's collision/success counts.
@@ -69,6 +73,7 @@ class TrainStatic:
     n_step: int = 1
     updates_per_step: int = 1
     learning_starts: int = 1000
+    random_warmup: bool = True
     exploration: ex.ExplorationStatic | None = None
     adaptive_lr: bool = False
     stop_at_budget: bool = False

@@ -67,6 +67,7 @@ class DQNHomingStatic:
         batch_size: transitions per gradient update.
         updates_per_step: gradient updates per move of all robots.
         learning_starts: transitions stored before updates begin.
+        random_warmup: epsilon 1 until ``learning_starts`` (``TrainStatic.random_warmup``).
         steps_per_chunk: moves per ``run_chunk``; n_chunks: chunks in the run.
         exploration: epsilon strategy, schedule length and the counted-episodes option.
         adaptive_lr: learning rate from collisions/successes (else ``hyper.learner.lr``).
@@ -101,6 +102,7 @@ class DQNHomingStatic:
     batch_size: int = 32
     updates_per_step: int = 1
     learning_starts: int = 500
+    random_warmup: bool = True
     steps_per_chunk: int = 100
     n_chunks: int = 10
     exploration: ex.ExplorationStatic = ex.ExplorationStatic()
@@ -180,6 +182,7 @@ def build_dqn_homing(
         n_step=static.n_step,
         updates_per_step=static.updates_per_step,
         learning_starts=static.learning_starts,
+        random_warmup=static.random_warmup,
         exploration=static.exploration,
         adaptive_lr=static.adaptive_lr,
         stop_at_budget=static.stop_at_budget,
