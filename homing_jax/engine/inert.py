@@ -95,7 +95,7 @@ def inert_static(trainer: Any) -> dict[str, str]:
     if trainer.replay_static is None:
         why = (f"is read only with a replay ring, and {name} (update_mode="
                f"'{trainer.learner.update_mode}', data='{st.data}') has none")
-        for f in ("replay_size", "learning_starts", "n_step"):
+        for f in ("replay_size", "learning_starts", "n_step", "random_warmup"):
             out[f] = f"{f} {why}"
         if trainer.learner.update_mode == "online":
             out["batch_size"] = f"batch_size {why}"
