@@ -184,7 +184,8 @@ def _cmd_eval(args) -> int:
     out = check_out_file(args.out if args.out else run_dir / "eval.json")
     overrides = parse_assignments(args.overrides)
     SweepResults(run_dir, complete=False)  # a damaged spec.toml / configs.json: named now
-    planned = eval_plan(run_dir, overrides)  # bad overrides, damaged learners: before compiling
+    # bad overrides, damaged learners, an unfinished sweep (without --partial): before compiling
+    planned = eval_plan(run_dir, overrides, partial=args.partial)
     if planned is None:  # the trainer offers no evaluate: its summary
         print(SweepResults(args.run_dir).table())
         return 0
@@ -311,6 +312,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no compile messages")
     s.add_argument(
         "--out", default=None, help="JSON file of the results (default: RUN_DIR/eval.json)"
+    )
+    s.add_argument(
+        "--partial",
+        action="store_true",
+        help="test a sweep that has not finished, its learners as they are (else refused)",
     )
     s.set_defaults(fn=_cmd_eval)
 

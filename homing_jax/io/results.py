@@ -94,7 +94,51 @@ def check_run_dir(out: str | Path, resume: bool, cli: bool = False) -> Path:
         raise UserError(f"nothing to resume in {out} (no spec.toml); drop {res} to start it")
     if not resume and has_run:
         raise UserError(f"{out} already holds a sweep; pass {res} or another {other}")
+    if resume:
+        check_run_folders(out, res)
     return out
+
+
+RUN_FOLDERS = ("ckpt", "learner", "metrics", "tensorboard")
+"""The folders of a run directory that a resume writes into (besides the directory itself)."""
+RUN_FILES = ("spec.toml", "configs.json", "summary.csv", "summary.json", "curves.png",
+             "timing.json", ".lock")  # fmt: skip
+"""The files of a run directory that belong to the sweep (its own, which nothing else may
+replace; the checkpoint folders' files are the sweep's as well)."""
+
+
+def check_run_folders(out: Path, res: str = "--resume") -> None:
+    """Raise a :class:`UserError` naming the folder of run directory ``out`` that a resume
+    would write into but cannot (not writable, or a file in its place), before anything runs.
+    """
+    for name in RUN_FOLDERS:
+        sub = out / name
+        if sub.exists() and not sub.is_dir():
+            raise UserError(f"{sub} is a file; a run directory keeps a folder there ({res})")
+        if sub.is_dir() and not os.access(sub, os.W_OK | os.X_OK):
+            raise UserError(
+                f"{sub} is not writable (permission denied): {res} writes its checkpoints "
+                "there; make it writable (chmod u+w) or copy the run elsewhere"
+            )
+
+
+def run_file_owner(path: str | Path) -> Path | None:
+    """The run directory ``path`` is one of the files of (spec, configs, summaries, curves,
+    timing, lock, or anything under its checkpoint folders), else None."""
+    path = Path(os.path.abspath(path))
+    real = Path(os.path.realpath(path))
+    for p in dict.fromkeys((path, real)):
+        for root in p.parents:
+            if (root / "spec.toml").is_file() and any(
+                (root / n).exists() for n in ("configs.json", "ckpt", "learner")
+            ):
+                rel = p.relative_to(root).parts
+                if (len(rel) == 1 and (rel[0] in RUN_FILES or rel[0].startswith("summary."))) or (
+                    len(rel) > 1 and rel[0] in RUN_FOLDERS
+                ):
+                    return root
+                break
+    return None
 
 
 def check_names(out: Path, flag: str = "") -> None:
@@ -131,6 +175,11 @@ def check_out_file(out: str | Path, flag: str = "--out ") -> Path:
     check_names(out, flag)
     if out.is_dir():
         raise UserError(f"{flag}{out} is a folder; expected a file to write")
+    if (owner := run_file_owner(out)) is not None:
+        raise UserError(
+            f"{flag}{out} is a file of the run in {owner}; writing it would destroy that run: "
+            f"name another file (e.g. {owner / 'eval.json'})"
+        )
     try:
         check_writable_dir(out.parent, flag)
     except UserError as e:  # named by the file asked for, not its folder
@@ -153,7 +202,7 @@ def default_run_dir(name: str) -> Path:
 def read_toml(path: Path) -> dict[str, Any]:
     """A TOML file of a run directory; a :class:`UserError` naming it when unreadable."""
     try:
-        return tomllib.loads(Path(path).read_text())
+        return tomllib.loads(Path(path).read_bytes().decode("utf-8-sig"))  # a BOM is no TOML
     except FileNotFoundError:
         raise UserError(f"{path}: missing (is {Path(path).parent} a run directory?)") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:

@@ -37,6 +37,7 @@ import jax
 import numpy as np
 
 from homing_jax.contract import reference_levels
+from homing_jax.errors import UserError
 from homing_jax.io import checkpoint
 from homing_jax.io.results import SweepResults, read_toml, run_id, stale_configs, to_toml
 from homing_jax.io.run_outputs import write_metrics, write_summary
@@ -60,6 +61,40 @@ class Unit:
     learner: Path
     replay: dict[str, Any] | None
     files: tuple[dict[str, Any], ...]
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(d, dict):
+        return {prefix: d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, dict) and v:
+            out.update(_flat(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def spec_diff(saved: dict[str, Any], new: dict[str, Any], most: int = 4) -> str | None:
+    """The keys in which spec ``new`` differs from the ``saved`` one, each with both values
+    (``overrides.learner.lr = 0.001 here, 0.0003 in the run``), or None when they are equal."""
+    if saved == new:
+        return None
+    a, b = _flat(saved), _flat(new)
+    missing = object()
+    parts = []
+    for key in sorted(set(a) | set(b)):
+        old, now = a.get(key, missing), b.get(key, missing)
+        if old == now:
+            continue
+        here = "absent here" if now is missing else f"{now!r} here"
+        there = "absent in the run" if old is missing else f"{old!r} in the run"
+        parts.append(f"{key} = {here}, {there}")
+    if not parts:  # equal leaves, other nesting: name the whole
+        return "its structure"
+    more = f" (and {len(parts) - most} more)" if len(parts) > most else ""
+    return "; ".join(parts[:most]) + more
 
 
 def _say(message: str) -> None:  # one line on stderr, also in quiet mode: a recovery is news
@@ -110,8 +145,11 @@ class RunStore:
         if resume:
             if not spec_path.exists():
                 raise ValueError(f"nothing to resume in {self.root} (no spec.toml)")
-            if read_toml(spec_path) != tomllib.loads(text):
-                raise ValueError(f"spec differs from the one in {spec_path}; use another --out")
+            if (diff := spec_diff(read_toml(spec_path), tomllib.loads(text))) is not None:
+                raise UserError(
+                    f"spec differs from the one in {spec_path}: {diff}; resume with the same "
+                    "spec and overrides, or use another --out"
+                )
             if self.writer:
                 checkpoint.remove_stale_tmp(self.root)
                 if (why := stale_configs(configs, doc)) is not None:  # rewritten before a chunk

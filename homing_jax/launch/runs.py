@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import copy
+import sys
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -167,15 +168,57 @@ def with_init_from(trainer: Any, source: str | Path, data: bytes | None = None) 
     return new
 
 
-def eval_plan(run_dir: str | Path, overrides: Mapping[str, Any] | None = None):
+def unfinished(run_dir: str | Path, groups, seeds: int) -> str | None:
+    """What is not finished in ``run_dir`` (None when its sweep finished): how many runs
+    have a learner and at which chunks of how many, and which configs never started."""
+    run_dir = Path(run_dir)
+    if (run_dir / "metrics" / "index.json").is_file():  # written only once every chunk ran
+        return None
+    have, short, chunks, n_chunks, missing = 0, 0, set(), set(), []
+    for g in groups:
+        n = int(g.trainer.n_chunks)
+        n_chunks.add(n)
+        started = set()
+        for ckpt in sorted((run_dir / "ckpt").glob(f"g{g.index:03d}_b???.msgpack")):
+            extra = checkpoint.load_extra(ckpt)
+            done = int(extra["chunk"])
+            budget = ckpt.with_name(f"{ckpt.stem}_budget.json")
+            if budget.is_file() and results.read_json(budget).get("chunk") == done:
+                done = n  # stopped at its budget: finished
+            chunks.add(done)
+            short += done < n
+            started |= {int(c) for c, _ in extra["runs"]}
+            have += len(extra["runs"])
+        missing += [c for c in g.config_ids if c not in started]
+    total = sum(len(g.config_ids) for g in groups) * seeds
+    if have == total and not short:
+        return None  # every batch at its last chunk; only the result files are not written
+    at = "..".join(str(c) for c in sorted({min(chunks), max(chunks)})) if chunks else "-"
+    of = "/".join(str(n) for n in sorted(n_chunks))
+    why = f"{have} of {total} runs have a learner, at chunk {at} of {of}"
+    if missing:
+        shown = ", ".join(str(c) for c in missing[:8]) + (", ..." if len(missing) > 8 else "")
+        why += f"; configs {shown} never started"
+    return why
+
+
+def eval_plan(
+    run_dir: str | Path, overrides: Mapping[str, Any] | None = None, partial: bool = False
+):
     """What :func:`evaluate_sweep` will test, checked before anything compiles: ``(spec,
     [(group, learner file)], runs)``, or None when the trainer offers no ``evaluate``.
 
     Every learner file is read and verified against its record here.
 
+    Args:
+        run_dir: the run directory.
+        overrides: spec overrides of the test.
+        partial: test the learners of a sweep that has not finished as they are (else such
+            a run is refused, naming what is missing).
+
     Raises:
-        UserError: a damaged run directory or learner file, a bad override, or a run that
-            has no learner saved yet.
+        UserError: a damaged run directory or learner file, a bad override, a run that has
+            no learner saved yet, or (unless ``partial``) one that has not finished.
     """
     run_dir = Path(run_dir)
     spec = parse_spec(results.SweepResults(run_dir, complete=False).spec)
@@ -193,6 +236,14 @@ def eval_plan(run_dir: str | Path, overrides: Mapping[str, Any] | None = None):
         raise UserError(f"{run_dir} has no learner saved yet (no chunk committed): nothing to test")
     for _, path in batches:
         read_learner(path)
+    if (why := unfinished(run_dir, groups, spec.seeds)) is not None:
+        if not partial:
+            raise UserError(
+                f"{run_dir}: the sweep has not finished ({why}); continue it with --resume, "
+                "or pass --partial to test its learners as they are"
+            )
+        print(f"homing-jax: {run_dir}: the sweep has not finished ({why}); testing its "
+              "learners as they are (--partial)", file=sys.stderr, flush=True)  # fmt: skip
     return spec, batches, total
 
 
@@ -203,6 +254,7 @@ def evaluate_sweep(
     progress: Callable[[str], None] | None = None,
     runs_per_call: int | None = None,
     planned: tuple | None = None,
+    partial: bool = False,
 ) -> list[dict[str, Any]] | None:
     """Re-run ``trainer.evaluate(learner_state, hyper, key)`` on each run's final learner.
 
@@ -221,13 +273,14 @@ def evaluate_sweep(
             eval_chunks.py`` compares them; above the safe size a CPU run may hang).
         planned: what :func:`eval_plan` returned for this run directory and overrides (else
             it is called here).
+        partial: test a sweep that has not finished (see :func:`eval_plan`).
 
     Returns:
         One row per config: metrics averaged over seeds, their per-seed values under
         ``per_seed`` and min/max of each under ``<name>_min`` / ``<name>_max``; None when the
         trainer offers no ``evaluate``.
     """
-    planned = planned or eval_plan(run_dir, overrides)
+    planned = planned or eval_plan(run_dir, overrides, partial)
     if planned is None:
         return None
     spec, batches, total = planned

@@ -246,6 +246,11 @@ def parse_spec(
     cases = axes.get("cases", [])
     if not isinstance(cases, list) or not all(isinstance(c, Mapping) and c for c in cases):
         raise UserError("spec 'axes.cases' must be a list of non-empty tables ([[axes.cases]])")
+    if "cases" in axes and not cases:  # else the base config would run alone, silently
+        raise UserError(
+            "spec 'axes.cases' is an empty list: give at least one [[axes.cases]] table, "
+            "or remove 'cases'"
+        )
     cases = [_flatten(c, lambda t: False) for c in cases]
     grid = _flatten(_table(axes, "grid", "axes.grid"), lambda t: False)
     for k, v in grid.items():
@@ -299,8 +304,8 @@ def _load_toml(path: Path) -> dict[str, Any]:
     if not path.is_file():
         raise UserError(f"spec {path} is not a file (expected a TOML sweep spec)")
     try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
+        # "utf-8-sig": a byte-order mark (as some editors save UTF-8) is not part of the TOML
+        return tomllib.loads(path.read_bytes().decode("utf-8-sig"))
     except tomllib.TOMLDecodeError as e:
         raise UserError(f"spec file {path} is not valid TOML: {e}") from None
     except UnicodeDecodeError:

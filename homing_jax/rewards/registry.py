@@ -49,18 +49,50 @@ def register_reward(
             observation mode without a lidar).
 
     Raises:
-        ValueError: ``name`` is already registered and ``overwrite`` is False, or
-            ``lidar_reads`` names a field not in ``reads``.
+        UserError (a ``ValueError``): ``name`` is already registered and ``overwrite`` is
+            False; ``name`` is not a string (``@register_reward`` without ``("name")``);
+            ``reads`` or ``lidar_reads`` names a field that :class:`RewardHyper` lacks, or
+            ``lidar_reads`` one not in ``reads``; the decorated object is not callable.
     """
+    if callable(name) or not isinstance(name, str) or not name:
+        what = getattr(name, "__name__", None)
+        got = f"the function {what}" if callable(name) and what else repr(name)
+        raise UserError(
+            f"register_reward needs a name: write @register_reward(\"my_reward\") (got {got}; "
+            "a bare @register_reward registers nothing)"
+        )
+    if isinstance(reads, str) or isinstance(lidar_reads, str):
+        raise UserError(f"reward '{name}': reads and lidar_reads must be tuples of field names")
+    if reads is not None:
+        fields = _reward_fields()
+        unknown = [f for f in (*reads, *lidar_reads) if f not in fields]
+        if unknown:
+            raise UserError(
+                f"reward '{name}': reads names {', '.join(map(repr, unknown))}, not fields of "
+                f"the reward weights; known: {', '.join(fields)}"
+            )
     if reads is not None and set(lidar_reads) - set(reads):
-        raise ValueError(f"reward '{name}': lidar_reads {lidar_reads} must be among reads")
+        raise UserError(f"reward '{name}': lidar_reads {lidar_reads} must be among reads")
 
     def deco(fn: RewardFn) -> RewardFn:
+        if not callable(fn):
+            raise UserError(
+                f"reward '{name}': register_reward decorates a function "
+                f"fn(inputs, hyper) -> (reward, terms), got {_describe(fn)}"
+            )
         _REWARDS.register(name, fn, replace=overwrite or replace)
         _READS[name] = None if reads is None else (tuple(reads), tuple(lidar_reads))
         return fn
 
     return deco
+
+
+def _reward_fields() -> tuple[str, ...]:
+    # the traced reward weights a reward may read (imported late: library registers through
+    # this module, and its RewardHyper is defined before its first registration)
+    from homing_jax.rewards.library import RewardHyper
+
+    return tuple(RewardHyper.__dataclass_fields__)
 
 
 def reward_reads(name: str) -> tuple[tuple[str, ...], tuple[str, ...]] | None:

@@ -154,9 +154,8 @@ def cached_samples(
     if stripes not in (3, 5):
         raise ValueError(f"stripes must be 3 or 5, got {stripes}")
     path = resources.cache_file(_sample_file(source, n, seed, stripes, calibration_name), cache_dir)
-    if path.is_file():
-        with np.load(path) as z:
-            return Transition(**{k: z[k] for k in z.files})
+    if path.is_file() and (cached := _load_samples(path)) is not None:
+        return cached
     key = jax.random.PRNGKey(seed)
     if calibration_name is None:
         scene, hyper = "facing_arena", task_hyper("paper2")
@@ -183,6 +182,27 @@ def cached_samples(
     out = jax.tree.map(np.asarray, out)
     _save(path, out)
     return out
+
+
+def _load_samples(path: Path) -> Transition | None:
+    """The sample set cached at ``path``, or None when the file is damaged (truncated, not an
+    ``.npz``, fields missing): one line on stderr names it, and the caller records the set
+    again (writing it atomically over the damaged file, or naming why it cannot)."""
+    import sys
+    import zipfile
+
+    fields = [f.name for f in dataclasses.fields(Transition)]
+    try:
+        with np.load(path) as z:
+            missing = [k for k in fields if k not in z.files]
+            if missing:
+                raise ValueError(f"no {', '.join(missing)}")
+            return Transition(**{k: z[k] for k in fields})
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as e:
+        why = " ".join(str(e).split()) or type(e).__name__
+        print(f"homing-jax: {path}: damaged sample cache ({why}); recording the set again",
+              file=sys.stderr, flush=True)  # fmt: skip
+        return None
 
 
 def _save(path: Path, out: Transition) -> None:
