@@ -20,6 +20,10 @@
 #   bash benchmarks/run_gpu.sh comparisons OUT_DIR  # both at once (7 processes; not yet run as one call)
 #   bash benchmarks/run_gpu.sh rewards+camera8 OUT_DIR  # reward systems beside the room8 camera
 #        sweep at GPU scale (1,024 robots per run) and its tests in room8 / room10_partitions
+#   bash benchmarks/run_gpu.sh ablation OUT_DIR  # issue 32: train/dqn_report_ablation.toml, one
+#        process per case (9 x 8 seeds, Table 1 setting) beside train/dqn_room8_table1_long.toml
+#        (greedy success against counted successes), each tested in room8; ~9 min
+#   bash benchmarks/run_gpu.sh cases OUT_DIR SPEC...  # any specs' cases, one process each
 #   bash benchmarks/run_gpu.sh round3-cpu OUT_DIR  # the same steps at tiny sizes (CPU dry run,
 #        ~5 min on 2 cores; uses .venv/bin/python when present, or $PY)
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
@@ -211,6 +215,45 @@ case $part in
     for n in "${names[@]}"; do echo "== $n"; tail -n 3 "$out/$n.eval_room8.log"; done
     tar czf "$final/${part/+/_}.tgz" -C runs --exclude=ckpt --exclude=learner \
       --exclude=best.msgpack "${names[@]}" "${cam[@]}" "logs_$part"
+    echo quit | nvidia-cuda-mps-control 2>/dev/null || true
+    ;;
+esac
+case $part in
+  ablation|cases)  # one process per [[axes.cases]] entry of each spec (split_cases.py), all at
+    # once under MPS where the machine has it, each tested in its own room (100 greedy episodes
+    # per seed); the report case of the ablation also in room10_partitions. The archive holds
+    # results, curves, logs and the report case's best model (init_from of a later call).
+    export XLA_PYTHON_CLIENT_PREALLOCATE=false
+    nvidia-cuda-mps-control -d 2>/dev/null && echo "== MPS on" >&2 || echo "== no MPS" >&2
+    final=$out; out=runs/logs_$part; mkdir -p "$out" train/.gpu
+    if [ "$part" = ablation ]; then specs=(train/dqn_report_ablation.toml); else specs=("${@:3}"); fi
+    names=()
+    for spec in "${specs[@]}"; do
+      for f in $("$PY" train/scripts/split_cases.py "$spec" train/.gpu); do
+        names+=("$(basename "$f" .toml)")
+      done
+    done
+    for name in "${names[@]}"; do
+      ( sweep_part "$name" "${SWEEP_S:-420}" "train/.gpu/$name.toml" 2>/dev/null
+        eval_part "$name" eval_room8 "${EVAL_S:-70}" 2>/dev/null
+        echo "== $name: $(tail -n 1 "$out/$name.log")" >&2 ) &
+    done
+    long=()
+    if [ "$part" = ablation ]; then  # greedy success against counted successes (no budget stop)
+      long=(dqn_room8_table1_long)
+      ( sweep_part dqn_room8_table1_long "${SWEEP_S:-420}" train/dqn_room8_table1_long.toml \
+          2>/dev/null ) &
+    fi
+    wait
+    rep="dqn_report_ablation@report"
+    if [ "$part" = ablation ] && [ -d "runs/$rep" ]; then
+      eval_part "$rep" eval_room10_partitions 60 scene=room10_partitions max_steps=100
+      "$PY" -c "from homing_jax.launch.runs import params_bytes as p; import sys
+open(sys.argv[2], 'wb').write(p(sys.argv[1]))" "runs/$rep" "runs/$rep/best.msgpack" || true
+    fi
+    for n in "${names[@]}"; do echo "== $n"; tail -n 3 "$out/$n.eval_room8.log"; done
+    tar czf "$final/$part.tgz" -C runs --exclude=ckpt --exclude=learner "${names[@]}" \
+      "${long[@]}" "logs_$part"
     echo quit | nvidia-cuda-mps-control 2>/dev/null || true
     ;;
 esac

@@ -19,6 +19,9 @@ STATIC = DQNHomingStatic(
     scene="room8",
     obs="state",
     reward="simple",
+    # fresh starts after a collision (the report restarts from the collided start: training
+    # success then rises more slowly, 0.02 -> 0.15 over these 4 chunks, seed 0, 2 CPU cores)
+    collision_reset="new",
     network_kwargs={"hidden_sizes": (64, 64)},
     n_envs=16,
     steps_per_chunk=200,

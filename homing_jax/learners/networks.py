@@ -30,6 +30,10 @@ Initializer = Callable[..., jax.Array]
 NetworkBuilder = Callable[..., nn.Module]
 
 INIT_NAMES = ("flax", "uniform")
+INPUT_SCALES = ("unit", "report")
+"""How ``nature_cnn`` turns a uint8 frame into its float input: ``"unit"`` divides every byte
+by 255; ``"report"`` decodes the homing ``camera_lidar`` frame into the DQN report's values
+(section 3.1): grey in [0, 1], target pixels 255, the lidar row in metres."""
 
 
 def symmetric_uniform(scale: float) -> Initializer:
@@ -60,6 +64,21 @@ def _to_float(x: jax.Array) -> jax.Array:
     if jnp.issubdtype(x.dtype, jnp.integer):
         return x.astype(jnp.float32) / 255.0
     return x.astype(jnp.float32)
+
+
+def report_input(x: jax.Array) -> jax.Array:
+    """The report's network input from homing ``camera_lidar`` frames ``[..., H + 1, W, C]``.
+
+    Row 0 is the lidar in 0.1 m units (``sensors/observation.py``; the homing task puts it on
+    top) and becomes metres (3 m range, 10 beyond: "lengths that are too large to estimate are
+    assigned a value of 10"); the image rows hold ``round(254 g)`` with target pixels 255 and
+    become ``g`` in [0, 1] with targets 255 ("Colour information ranges from 0 to 1 excluding
+    pixels with the colour matching the target which are assigned values of 255").
+    """
+    f = x.astype(jnp.float32)
+    lidar, img = f[..., :1, :, :], f[..., 1:, :, :]
+    img = jnp.where(img == 255.0, 255.0, img / 254.0)
+    return jnp.concatenate([lidar * 0.1, img], axis=-3)
 
 
 _NHWC = ("NHWC", "HWIO", "NHWC")
@@ -131,12 +150,14 @@ class NatureCNN(nn.Module):
     hidden: int = 512
     weight_init: str = "flax"
     init_scale: float = 0.01
+    input_scale: str = "unit"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
         inits = _initializers(self.weight_init, self.init_scale)
         batch_shape = obs.shape[:-3]
-        x = _to_float(obs).reshape((-1, *obs.shape[-3:]))  # flax conv wants one batch axis
+        x = report_input(obs) if self.input_scale == "report" else _to_float(obs)
+        x = x.reshape((-1, *obs.shape[-3:]))  # flax conv wants one batch axis
         layers = zip(self.features, self.kernels, self.strides, strict=True)
         for i, (feat, k, s) in enumerate(layers):
             x = Conv(feat, k, s, name=f"Conv_{i}", **inits)(x)
@@ -198,6 +219,13 @@ def _build_nature_cnn(obs_shape: tuple[int, ...], num_actions: int, **kwargs: An
     if len(obs_shape) != 3:
         raise ValueError(f"nature_cnn wants an [H, W, C] observation, got shape {obs_shape}")
     net = NatureCNN(num_actions=num_actions, **kwargs)
+    if net.input_scale not in INPUT_SCALES:
+        raise ValueError(f"unknown input_scale {net.input_scale!r}; known: {list(INPUT_SCALES)}")
+    if net.input_scale == "report" and obs_shape[0] != obs_shape[1] + 1:
+        raise ValueError(
+            f"input_scale='report' decodes the homing camera_lidar frame [W + 1, W, C] (lidar "
+            f"row on top), got an observation of shape {obs_shape}"
+        )
     if not len(net.features) == len(net.kernels) == len(net.strides):
         raise ValueError("nature_cnn: features, kernels and strides must have equal lengths")
     conv_output_hw(obs_shape[0], obs_shape[1], net.kernels, net.strides)

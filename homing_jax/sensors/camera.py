@@ -3,7 +3,9 @@
 The camera sits at the robot's ``camera`` site looking along the site's +x axis (y left, z up).
 Pixel ``(r, c)`` (row 0 at the top, column 0 at the left) looks along
 ``forward + u_c * left + v_r * up`` with ``u_c = (W/2 - c - 0.5) / f``, ``v_r = (H/2 - r - 0.5)
-/ f`` and ``f = (W/2) / tan(hfov/2)`` (square pixels, so the vertical fov follows from H/W).
+/ f_v`` with ``f = (W/2) / tan(hfov/2)`` and ``f_v = f`` (square pixels, so the vertical fov
+follows from H/W) or, with ``vfov_deg``, ``f_v = (H/2) / tan(vfov/2)`` (a sensor of another
+aspect ratio resized to W x H, as the DQN report's 640x480 Pi camera resized to 84x84).
 
 * ``depth`` is the *z-depth* (distance along the optical axis, as a depth camera or MuJoCo's
   renderer reports) by default, or the along-ray range with ``depth="ray"``; pixels with no hit
@@ -41,7 +43,12 @@ from mujoco import mjx
 from homing_jax.sensors._grid import cast_grid
 from homing_jax.sensors._grid_shading import cast_grid_coded, cast_grid_lit, cast_grid_payload
 from homing_jax.sensors.raycast import CasterSpec, Hits, cast_rays, make_caster_spec
-from homing_jax.sensors.target_colour import TARGET_MARKS, colour_match, reference_chroma
+from homing_jax.sensors.target_colour import (
+    TARGET_MARKS,
+    chromaticity,
+    colour_match,
+    reference_chroma,
+)
 from homing_jax.sim.scene import Scene
 
 Array = jax.Array
@@ -56,6 +63,9 @@ class CameraStatic:
         width / height: image size in pixels.
         hfov_deg: horizontal field of view (62.2 deg: TurtleBot3 waffle_pi's Raspberry Pi
             camera v2).
+        vfov_deg: vertical field of view; ``None``: square pixels (``2 atan(H/W tan(hfov/2))``,
+            62.2 deg at 84x84). The Pi camera v2's 4:3 sensor (640x480) has 48.8 deg, which a
+            resize to 84x84 keeps.
         near_m / far_m: depth clamp and far clipping plane (see module docstring).
         depth: ``"z"`` (optical-axis distance) or ``"ray"`` (along-ray distance).
         level: level camera (heading only, see module docstring).
@@ -67,6 +77,10 @@ class CameraStatic:
         floor_rgb: colour of the floor geom; ``None`` keeps its material colour.
         target_mark: ``"colour"`` (the report's: pixels of the target's colour) or
             ``"identity_privileged"`` (PRIVILEGED: pixels showing a target geom).
+        target_rgb: the colour the ``"colour"`` mark compares with, as the report compared with
+            "the colour of the target" it knew. ``None`` reads the target geoms' own material
+            colours at every render instead, so the mark follows the target geom when it is
+            recoloured (the camera then knows which geom is the target).
         target_chroma_tol / target_min_value: the colour match's chromaticity tolerance per
             channel and minimum brightest channel (see :mod:`~homing_jax.sensors.target_colour`).
     """
@@ -74,6 +88,7 @@ class CameraStatic:
     width: int = 84
     height: int = 84
     hfov_deg: float = 62.2
+    vfov_deg: float | None = None
     near_m: float = 0.01
     far_m: float = 20.0
     depth: str = "z"
@@ -85,6 +100,7 @@ class CameraStatic:
     sky_rgb: tuple[float, float, float] = (0.62, 0.76, 0.92)
     floor_rgb: tuple[float, float, float] | None = None
     target_mark: str = "colour"
+    target_rgb: tuple[float, float, float] | None = None
     target_chroma_tol: float = 0.1
     target_min_value: float = 0.2
 
@@ -93,6 +109,16 @@ class CameraStatic:
             raise ValueError(f"camera size must be positive, got {self.width}x{self.height}")
         if not 0.0 < self.hfov_deg < 180.0:
             raise ValueError(f"hfov_deg must be in (0, 180), got {self.hfov_deg}")
+        if self.vfov_deg is not None and not 0.0 < self.vfov_deg < 180.0:
+            raise ValueError(f"vfov_deg must be None or in (0, 180), got {self.vfov_deg}")
+        if self.target_rgb is not None:
+            rgb = tuple(float(c) for c in self.target_rgb)
+            if len(rgb) != 3 or not all(0.0 <= c <= 1.0 for c in rgb) or max(rgb) <= 0.0:
+                raise ValueError(
+                    f"target_rgb must be None or 3 values in [0, 1], not all 0; got "
+                    f"{self.target_rgb!r}"
+                )
+            object.__setattr__(self, "target_rgb", rgb)
         if not 0.0 <= self.near_m < self.far_m:
             raise ValueError(f"need 0 <= near_m < far_m, got {self.near_m}, {self.far_m}")
         if self.depth not in ("z", "ray"):
@@ -108,6 +134,13 @@ class CameraStatic:
     def focal_px(self) -> float:
         """Focal length in pixels."""
         return 0.5 * self.width / math.tan(math.radians(0.5 * self.hfov_deg))
+
+    @property
+    def focal_v_px(self) -> float:
+        """Vertical focal length in pixels (``focal_px`` for square pixels)."""
+        if self.vfov_deg is None:
+            return self.focal_px
+        return 0.5 * self.height / math.tan(math.radians(0.5 * self.vfov_deg))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,9 +211,9 @@ def make_camera(
 
 def pixel_slopes(static: CameraStatic) -> tuple[np.ndarray, np.ndarray]:
     """``(u [W], v [H])``: left and up offsets of the pixel rays per unit of forward distance."""
-    f = static.focal_px
+    f, fv = static.focal_px, static.focal_v_px
     u = (0.5 * static.width - np.arange(static.width) - 0.5) / f
-    v = (0.5 * static.height - np.arange(static.height) - 0.5) / f
+    v = (0.5 * static.height - np.arange(static.height) - 0.5) / fv
     return u.astype(np.float32), v.astype(np.float32)
 
 
@@ -313,9 +346,13 @@ def _is_target_geom(cam: Camera, geom: Array) -> Array:
 
 
 def _matches(cam: Camera, model: mjx.Model, rgb: Array) -> Array:
-    """Colour mask of shaded colours ``rgb [..., 3]`` against the target geoms' colours."""
+    """Colour mask of shaded colours ``rgb [..., 3]`` against the target's colour: the
+    configured ``target_rgb``, or the target geoms' own colours where it is ``None``."""
     st = cam.static
-    refs = reference_chroma(_base_rgb(cam, model), cam.target_geoms)
+    if st.target_rgb is not None:
+        refs = chromaticity(jnp.asarray([st.target_rgb], jnp.float32))
+    else:
+        refs = reference_chroma(_base_rgb(cam, model), cam.target_geoms)
     return colour_match(rgb, refs, st.target_chroma_tol, st.target_min_value)
 
 

@@ -228,6 +228,12 @@ class RobotTask:
         data, task = self.spawn(key, hyper, model, self._data0)
         return mjx.kinematics(model, data), task
 
+    def next_spawn(self, key: Array, hyper: Any, model: mjx.Model, ended: Any):
+        """``(data, task_state)`` of the episode that follows one whose last task state was
+        ``ended`` (after kinematics). The default draws a fresh spawn; a task may start again
+        where the ended episode started (the homing task after a collision)."""
+        return self._fresh(key, hyper, model)
+
     def _respond(self, key, state, data, task, action, collided, hyper, model):
         """Sense ``data`` once and judge it: ``(sensed, task, reward, terminated, metrics)``."""
         sensed = self.sense(key, model, data, task, hyper)
@@ -276,7 +282,7 @@ class RobotTask:
         reset = state.done
         live = ~reset
         moved, collided = self.move(k_move, model, state.data, action, hyper)
-        fresh, task0 = self._fresh(k_spawn, hyper, model)
+        fresh, task0 = self.next_spawn(k_spawn, hyper, model, state.task)
         data = tree_where(reset, fresh, moved)
         task_in = tree_where(reset, task0, state.task)
         sensed, task, reward, terminated, metrics = self._respond(
@@ -314,7 +320,7 @@ class RobotTask:
         done = terminated | truncated
         ep_return = state.episode_return + reward
         metrics = self._episode_metrics(metrics, done, ep_return, n)
-        fresh, task0 = self._fresh(k_spawn, hyper, model)
+        fresh, task0 = self.next_spawn(k_spawn, hyper, model, task)
         obs0 = self.observe(k_sense0, model, fresh, task0, hyper)
         new = EnvState(
             data=tree_where(done, fresh, moved),

@@ -60,11 +60,17 @@ from homing_jax.sim.robot import DriveHyper
 from homing_jax.sim.scene import Scene, load_scene
 from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.actions import action_names, get_action_set
-from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed
+from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed, tree_where
 from homing_jax.tasks.homing_eval import HomingEvaluator, make_evaluator
 from homing_jax.types import ObsSpec
 
 Array = jax.Array
+
+TARGET_GREEN = (0.1, 0.85, 0.1)
+"""The scenes' target colour (material ``target_green`` of ``envs_mjcf/common.xml``): the fixed
+colour the homing camera marks by default."""
+COLLISION_RESETS = ("initial", "new")
+
 
 @dataclasses.dataclass(frozen=True)
 class HomingStatic(RobotTaskStatic):
@@ -75,8 +81,22 @@ class HomingStatic(RobotTaskStatic):
         action_set: name in ``tasks.actions.ACTION_SETS``.
         reward: registered reward system name.
         obs: observation mode (see module docstring).
-        fov_deg: horizontal field of view used for ``in_sight`` in the ``state`` mode.
+        fov_deg: horizontal field of view of the camera, and of ``in_sight`` in the
+            ``state`` mode (the Pi camera v2's 62.2 deg).
+        vfov_deg: vertical field of view of the camera. The report resized the Pi camera's
+            640x480 image (48.8 deg vertical) to 84x84, which keeps 48.8 deg (the default);
+            ``None`` renders square pixels (62.2 deg vertical at 84x84).
         image_px: camera width = height = lidar beams of the rendering modes (report: 84).
+        target_rgb: the colour the camera marks as target (the report compared pixels with
+            "the colour of the target", a fixed green: the scenes' ``target_green``);
+            ``None`` reads the target geom's own colour at every render (the camera then
+            follows the target geom when it is recoloured).
+        lidar_range_m: the lidar's valid range ("up to 3m away in the simulation", report
+            2.1.2.2); beams beyond read 10 m.
+        collision_reset: after an episode that ended in a collision, ``"initial"`` starts
+            the next episode from the same robot pose and target as the one that collided
+            ("Upon colliding the robot is reset to its initial position", report 2.1.3);
+            ``"new"`` draws a new start and target, as after any other episode end.
     """
 
     scene: str = "room8"
@@ -84,12 +104,22 @@ class HomingStatic(RobotTaskStatic):
     reward: str = "max_distance"
     obs: str = "state"
     fov_deg: float = 62.2
+    vfov_deg: float | None = 48.8
     image_px: int = 84
+    target_rgb: tuple[float, float, float] | None = TARGET_GREEN
+    lidar_range_m: float = 3.0
+    collision_reset: str = "initial"
 
     def __post_init__(self):
         super().__post_init__()
         get_action_set(self.action_set)
         get_reward(self.reward)
+        if self.collision_reset not in COLLISION_RESETS:
+            raise ValueError(
+                f"collision_reset must be one of {COLLISION_RESETS}, got {self.collision_reset!r}"
+            )
+        if self.target_rgb is not None:
+            object.__setattr__(self, "target_rgb", tuple(float(c) for c in self.target_rgb))
         if self.obs not in OBSERVATIONS:
             known = ", ".join(OBSERVATIONS.names())
             raise KeyError(f"unknown obs mode '{self.obs}'; known: {known}")
@@ -114,10 +144,14 @@ class HomingHyper:
 
 @struct.dataclass
 class HomingState:
-    """Task state: the target position and the distance before the last move."""
+    """Task state: the target position, the distance before the last move, the episode's start
+    pose ``[x, y, yaw]`` and whether the last move collided (``collision_reset="initial"``
+    restarts from that pose after a collision)."""
 
     target_xy: Array
     prev_distance_m: Array
+    start_pose: Array
+    collided: Array
 
 
 def _wrap(a: Array) -> Array:
@@ -185,9 +219,10 @@ def _sense_camera_lidar(task_obj, key, model, data, task, hyper) -> Sensed:
     return Sensed(frame, HomingReadings(jnp.any(target), ranges))
 
 
-def report_lidar(n_beams: int = 84) -> LidarStatic:
-    """The report's lidar: full circle, 3.5 m range, 10 m beyond, rounded to 0.1 m."""
-    return LidarStatic(n_beams=n_beams, out_of_range=10.0, round_m=0.1)
+def report_lidar(n_beams: int = 84, range_m: float = 3.0) -> LidarStatic:
+    """The report's lidar: full circle, ``range_m`` range (report: 3 m), 10 m beyond, rounded
+    to 0.1 m."""
+    return LidarStatic(n_beams=n_beams, max_range_m=range_m, out_of_range=10.0, round_m=0.1)
 
 
 # modes that scan the lidar without the camera (HomingTask builds its own lidar for them)
@@ -218,7 +253,12 @@ OBSERVATIONS = Registry("observation")
 
 
 def register_observation(
-    name: str, sense: Any, spec: Any, *, renders: bool = False, replace: bool = False,
+    name: str,
+    sense: Any,
+    spec: Any,
+    *,
+    renders: bool = False,
+    replace: bool = False,
     target_mark: str = "colour",
 ) -> ObservationMode:
     """Register a homing observation mode (see :class:`ObservationMode`).
@@ -240,7 +280,10 @@ register_observation(
 _frame_spec = lambda s: ObsSpec(shape=(s.image_px + 1, s.image_px), dtype=jnp.uint8)  # noqa: E731
 register_observation("camera_lidar", _sense_camera_lidar, _frame_spec, renders=True)
 register_observation(  # PRIVILEGED: target pixels from the target geom's identity
-    "camera_lidar_idmask_privileged", _sense_camera_lidar, _frame_spec, renders=True,
+    "camera_lidar_idmask_privileged",
+    _sense_camera_lidar,
+    _frame_spec,
+    renders=True,
     target_mark="identity_privileged",
 )
 
@@ -272,15 +315,19 @@ class HomingTask(RobotTask):
             np.int32,
         )
         px = static.image_px
-        self.lidar = make_lidar(scene, report_lidar(px)) if static.obs in LIDAR_MODES else None
+        lidar = report_lidar(px, static.lidar_range_m)
+        self.lidar = make_lidar(scene, lidar) if static.obs in LIDAR_MODES else None
         self.observer = None
         if self.renders:
             cam = CameraStatic(
-                width=px, height=px, hfov_deg=static.fov_deg, target_mark=mode.target_mark
+                width=px,
+                height=px,
+                hfov_deg=static.fov_deg,
+                vfov_deg=static.vfov_deg,
+                target_mark=mode.target_mark,
+                target_rgb=static.target_rgb,
             )
-            self.observer = make_dqn_observer(
-                scene, DqnObsStatic(camera=cam, lidar=report_lidar(px))
-            )
+            self.observer = make_dqn_observer(scene, DqnObsStatic(camera=cam, lidar=lidar))
             self.camera, self.lidar = self.observer.camera, self.observer.lidar
 
     def default_hyper(self) -> HomingHyper:
@@ -308,7 +355,35 @@ class HomingTask(RobotTask):
         data = robot.set_pose(data, self.info, xy[0], xy[1], yaw, jnp.float32(0.0))
         mocap = data.mocap_pos.at[self.info.target_mocap].set(jnp.stack([txy[0], txy[1], 0.0]))
         data = data.replace(mocap_pos=mocap)
-        return data, HomingState(target_xy=txy, prev_distance_m=jnp.linalg.norm(txy - xy))
+        return data, self._start(xy, yaw, txy)
+
+    def _start(self, xy: Array, yaw: Array, txy: Array) -> HomingState:
+        return HomingState(
+            target_xy=txy,
+            prev_distance_m=jnp.linalg.norm(txy - xy),
+            start_pose=jnp.stack([xy[0], xy[1], yaw]),
+            collided=jnp.bool_(False),
+        )
+
+    def place(self, data: mjx.Data, start_pose: Array, target_xy: Array):
+        """``(data, task_state)`` of an episode that starts at ``start_pose`` ``[x, y, yaw]``
+        with the target at ``target_xy`` (before kinematics)."""
+        x, y, yaw = start_pose[0], start_pose[1], start_pose[2]
+        data = robot.set_pose(data, self.info, x, y, yaw, jnp.float32(0.0))
+        t3 = jnp.stack([target_xy[0], target_xy[1], 0.0])
+        data = data.replace(mocap_pos=data.mocap_pos.at[self.info.target_mocap].set(t3))
+        return data, self._start(start_pose[:2], yaw, target_xy)
+
+    def next_spawn(self, key, hyper, model, ended: HomingState):
+        """A fresh spawn, or, with ``collision_reset="initial"`` after an episode that ended in
+        a collision, the start pose and target of that episode again (report 2.1.3)."""
+        fresh, task0 = self._fresh(key, hyper, model)
+        if self.static.collision_reset == "new":
+            return fresh, task0
+        again, task1 = self.place(self._data0, ended.start_pose, ended.target_xy)
+        again = mjx.kinematics(model, again)
+        retry = ended.collided
+        return tree_where(retry, again, fresh), tree_where(retry, task1, task0)
 
     def sense(self, key, model, data, task_state, hyper) -> Sensed:
         """The observation of ``data`` and its :class:`HomingReadings`, one render each."""
@@ -362,6 +437,11 @@ class HomingTask(RobotTask):
         so this needs the ``next_step`` autoreset."""
         if self.static.autoreset != "next_step":
             raise ValueError("renewing layouts per episode needs autoreset='next_step'")
+        if self.static.collision_reset == "initial":
+            raise ValueError(
+                "resample_layouts gives every episode a new room, so the robot cannot be reset "
+                "to its initial position after a collision: set collision_reset='new'"
+            )
         sample = lambda k, n: self.sample_layouts(k, layouts, n)  # noqa: E731
         return lay.resample_ended(key, layout, ended, sample, pool)
 
@@ -377,7 +457,8 @@ class HomingTask(RobotTask):
         metrics = {f"reward/{k}": v for k, v in terms.items()}
         metrics["success"] = x.reached.astype(jnp.float32)
         metrics["target_distance_m"] = x.target_distance_m
-        return task.replace(prev_distance_m=x.target_distance_m), reward, terminated, metrics
+        task = task.replace(prev_distance_m=x.target_distance_m, collided=x.collision & ~x.reached)
+        return task, reward, terminated, metrics
 
 
 def make_homing(scene: str = "room8", contact: str = "pairs", **static_kwargs) -> HomingTask:

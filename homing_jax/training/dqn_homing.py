@@ -47,7 +47,7 @@ from homing_jax.engine.trainer import Trainer, TrainStatic, make_trainer, stacke
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dqn import build_dqn
 from homing_jax.tasks import layouts as lay
-from homing_jax.tasks.homing import HomingTask, make_homing
+from homing_jax.tasks.homing import TARGET_GREEN, HomingTask, make_homing
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +60,13 @@ class DQNHomingStatic:
         action_set: homing action set.
         reward: reward system name.
         max_steps: moves per episode (60 room8, 100 room10_partitions).
+        vfov_deg: camera vertical field of view (report: the Pi camera's 48.8 deg; "square"
+            for square pixels, 62.2 deg); ``HomingStatic.vfov_deg``.
+        target_rgb: the fixed colour the camera marks as target (report: the target's green;
+            "geom" reads the target geom's own colour); ``HomingStatic.target_rgb``.
+        lidar_range_m: lidar range, 10 m beyond (report: 3 m); ``HomingStatic``.
+        collision_reset: "initial" restarts from the collided episode's start and target
+            (report 2.1.3), "new" draws a new one; ``HomingStatic.collision_reset``.
         network: 'mlp' or 'nature_cnn'; network_kwargs as in ``DQNStatic``.
         n_envs: parallel robots (replay streams).
         stack: frames per observation (4 for camera_lidar, 1 for vector obs).
@@ -94,6 +101,10 @@ class DQNHomingStatic:
     action_set: str = "steer5"
     reward: str = "max_distance"
     max_steps: int = 60
+    vfov_deg: Any = 48.8
+    target_rgb: Any = TARGET_GREEN
+    lidar_range_m: float = 3.0
+    collision_reset: str = "initial"
     network: str = "mlp"
     network_kwargs: Any = ()
     n_envs: int = 16
@@ -136,6 +147,18 @@ class DQNHomingStatic:
         items = sorted(kw.items()) if isinstance(kw, dict) else list(kw)
         frozen = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in items)
         object.__setattr__(self, "network_kwargs", frozen)
+        if self.target_rgb == "geom":
+            object.__setattr__(self, "target_rgb", None)
+        elif self.target_rgb is not None:  # TOML gives a list: keep the config hashable
+            if isinstance(self.target_rgb, str) or len(self.target_rgb) != 3:
+                raise ValueError(
+                    f"target_rgb must be 3 values in [0, 1] or 'geom', got {self.target_rgb!r}"
+                )
+            object.__setattr__(self, "target_rgb", tuple(float(c) for c in self.target_rgb))
+        if self.vfov_deg == "square":
+            object.__setattr__(self, "vfov_deg", None)
+        elif isinstance(self.vfov_deg, str):
+            raise ValueError(f"vfov_deg must be a number or 'square', got {self.vfov_deg!r}")
         if min(self.n_envs, self.stack, self.batch_size, self.steps_per_chunk) < 1:
             raise ValueError("n_envs, stack, batch_size and steps_per_chunk must be >= 1")
         if self.n_step < 1:
@@ -168,6 +191,10 @@ def build_dqn_homing(
         action_set=static.action_set,
         reward=static.reward,
         max_steps=static.max_steps,
+        vfov_deg=static.vfov_deg,
+        target_rgb=static.target_rgb,
+        lidar_range_m=static.lidar_range_m,
+        collision_reset=static.collision_reset,
     )
     kw = {f: getattr(static, f) for f in _DQN_FIELDS}
     learner = build_dqn(stacked_obs_spec(env, static.stack), env.num_actions, **kw)

@@ -20,6 +20,24 @@ from homing_jax.learners import exploration as ex
 from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
 
 _REPORT_CNN = {"obs": "camera_lidar", "network": "nature_cnn", "stack": 4}
+# What the report states of its network and training loop (section 3.1), for its own
+# experiments: weights (biases too) uniform in [-0.01, 0.01], the input on the report's scale
+# (grey 0-1, target pixels 255, lidar metres), and no warm-up: epsilon follows the schedule
+# from the first move and learning starts once a batch is stored. The task keeps its
+# report defaults (HomingStatic: Pi camera fov, fixed target green, 3 m lidar, a collision
+# restarts from the episode's start).
+_REPORT_NET = {"weight_init": "uniform", "input_scale": "report"}
+
+
+def _report(batch_size: int) -> dict[str, Any]:
+    """The report's network and loop settings for a run of ``batch_size``."""
+    return {
+        **_REPORT_CNN,
+        "network_kwargs": _REPORT_NET,
+        "batch_size": batch_size,
+        "learning_starts": batch_size,
+        "random_warmup": False,
+    }
 # The report's greedy-test successes of its Table 1 / Table 2 models, on the scale of a success
 # rate (the training episodes' ``success_rate`` and a greedy ``eval/success``): curves.png
 # draws them (contract: ``reference_levels``).
@@ -56,12 +74,10 @@ def _build(
 def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
     """Table 1 (room8): gamma .975, eps .5->.05, replay 1e4, batch 32, 50 successes."""
     kw = {
-        **_REPORT_CNN,
+        **_report(32),
         "scene": "room8",
         "max_steps": 60,
         "replay_size": 10_000,
-        "batch_size": 32,
-        "learning_starts": 500,
         "steps_per_chunk": 500,
         "n_chunks": 40,
         "stop_at_budget": True,
@@ -77,12 +93,10 @@ def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
 def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
     """Table 2 retrain (room10_partitions): gamma .99, eps .1->.01, replay 1e5, batch 64."""
     kw = {
-        **_REPORT_CNN,
+        **_report(64),
         "scene": "room10_partitions",
         "max_steps": 100,
         "replay_size": 100_000,
-        "batch_size": 64,
-        "learning_starts": 1000,
         "steps_per_chunk": 1000,
         "n_chunks": 60,
         "stop_at_budget": True,
@@ -99,11 +113,10 @@ def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **
     """Section 2.2.2.1, in the report's environment B.2.2 (room10_partitions, 100 moves):
     gamma .99, eps 1->.05, 100 episodes, batch size varied."""
     kw = {
-        **_REPORT_CNN,
+        **_report(batch_size),
         "scene": "room10_partitions",
         "max_steps": 100,
         "replay_size": 10_000,
-        "learning_starts": 256,
         "steps_per_chunk": 500,
         "n_chunks": 40,
         "count_only_successes": False,
@@ -113,7 +126,7 @@ def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **
         **kw,
     }
     hyper = {"learner.gamma": 0.99, "exploration.eps_start": 1.0, "exploration.eps_end": 0.05}
-    return _build(hyper, n_episodes, batch_size=batch_size, n_envs=n_envs, **kw)
+    return _build(hyper, n_episodes, n_envs=n_envs, **kw)
 
 
 def fast(scene: str = "room8", n_envs: int = 1024, n_episodes: int = 20_000, **kw):
