@@ -173,9 +173,8 @@ def _cmd_show(args) -> int:
 
 
 def _cmd_eval(args) -> int:
-    from homing_jax.io.checkpoint import atomic_write_bytes
     from homing_jax.io.console import compiling
-    from homing_jax.io.results import SweepResults, check_out_file, format_table
+    from homing_jax.io.results import SweepResults, check_out_file
     from homing_jax.launch.runs import eval_plan, evaluate_sweep
 
     run_dir = Path(args.run_dir)
@@ -194,16 +193,34 @@ def _cmd_eval(args) -> int:
         if not args.quiet:
             print(line, file=sys.stderr, flush=True)
 
-    with compiling(f"the evaluation of {run_dir}", quiet=args.quiet, and_run=True):
-        rows = evaluate_sweep(
-            run_dir, seed=args.seed, overrides=overrides, progress=progress, planned=planned
-        )
+    import jax
+
+    from homing_jax.io.run_lock import RunLock
+
+    lock = RunLock(run_dir)  # writing into the run: not while a sweep writes it
+    inside = Path(os.path.abspath(out)).is_relative_to(Path(os.path.abspath(run_dir)))
+    if inside and jax.process_index() == 0:
+        lock.acquire()
+    try:
+        with compiling(f"the evaluation of {run_dir}", quiet=args.quiet, and_run=True):
+            rows = evaluate_sweep(
+                run_dir, seed=args.seed, overrides=overrides, progress=progress, planned=planned
+            )
+        return _write_eval(rows, out)
+    finally:
+        lock.release()
+
+
+def _write_eval(rows, out: Path) -> int:
+    import jax
+
+    from homing_jax.io.checkpoint import atomic_write_bytes
+    from homing_jax.io.results import format_table
+
     # means only: with every metric's min and max the table was ~26 columns (eval.json has them)
     means = [k for k in rows[0] if k != "per_seed" and not k.endswith(("_min", "_max"))]
     print(format_table(rows, means))
     print("mean over seeds; per-seed values and min/max in the JSON file")
-    import jax
-
     if jax.process_index() == 0:  # every host evaluates; one writes
         atomic_write_bytes(out, json.dumps(rows, indent=1).encode())
     print(f"wrote {out}")
@@ -375,7 +392,12 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, KeyError, ValueError) as e:
         print(f"homing-jax: error: {_error_text(e)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        from homing_jax.launch.stop import Terminated
+
+        if isinstance(e, Terminated):  # SIGTERM (a scheduler, a preemption): as Ctrl-C
+            print(f"homing-jax: {e}: rerun with --resume", file=sys.stderr, flush=True)
+            return 128 + e.signum
         print("\ninterrupted; every finished chunk is saved: rerun with --resume", file=sys.stderr)
         return 130
 

@@ -194,3 +194,170 @@ def test_resume_with_a_changed_override_names_the_key(tmp_path, toy_spec, capsys
     assert main(["sweep", toy_spec, "eps=0.3", "--out", str(out), "--resume", "--quiet"]) == 2
     err = _error(capsys)
     assert "spec differs" in err and "overrides.eps = 0.3 here, 0.1 in the run" in err
+
+
+# --------------------------------------------------------------------------- 8. the lock
+HOLD = """
+import sys, time
+from homing_jax.io.run_lock import RunLock
+RunLock(sys.argv[1]).acquire()
+print("held", flush=True)
+time.sleep(600)
+"""
+
+
+def _holder(root: Path):
+    import subprocess
+
+    p = subprocess.Popen([sys.executable, "-c", HOLD, str(root)], stdout=subprocess.PIPE,
+                         text=True)  # fmt: skip
+    assert p.stdout.readline().strip() == "held"
+    return p
+
+
+def test_a_run_directory_has_one_writer_and_a_dead_ones_lock_is_taken_over(
+    tmp_path, toy_spec, capsys
+):
+    import signal
+
+    out = tmp_path / "run"
+    holder = _holder(out)  # another launch, between its check and its first write
+    try:
+        capsys.readouterr()
+        assert main(["sweep", toy_spec, "--out", str(out), "--quiet"]) == 2
+        err = _error(capsys)
+        assert f"{out} is in use by process {holder.pid}" in err and f"{out / '.lock'}" in err
+        assert not (out / "spec.toml").exists()  # refused before writing anything
+    finally:
+        os.kill(holder.pid, signal.SIGKILL)  # a killed writer: its lock file stays
+        holder.wait()
+    assert (out / ".lock").read_text().startswith(f"{holder.pid}\n")
+    assert main(["sweep", toy_spec, "--out", str(out), "--quiet", "--max-chunks", "1"]) == 3
+    err = capsys.readouterr().err
+    assert f"a lock of process {holder.pid} (no longer running) taken over" in err
+    assert not (out / ".lock").exists()  # released on exit
+    holder = _holder(out)
+    try:
+        assert main(["sweep", toy_spec, "--out", str(out), "--resume", "--quiet"]) == 2
+        assert f"in use by process {holder.pid}" in _error(capsys)
+        assert main(["eval", str(out), "--quiet", "--partial"]) == 2  # would write eval.json
+        assert f"in use by process {holder.pid}" in _error(capsys)
+        elsewhere = tmp_path / "e.json"  # reading only: allowed
+        assert main(["eval", str(out), "--quiet", "--partial", "--out", str(elsewhere)]) == 0
+        assert elsewhere.is_file()
+    finally:
+        holder.kill()
+        holder.wait()
+    assert main(["sweep", toy_spec, "--out", str(out), "--resume", "--quiet"]) == 0
+
+
+# --------------------------------------------------------------------------- 8. SIGTERM
+TERM_CHILD = """
+import sys
+sys.path.insert(0, {tests!r})
+import test_sweep  # registers the toy preset
+from homing_jax.cli import main
+sys.exit(main(["sweep", {spec!r}, "--out", {out!r}, "--quiet"]))
+"""
+
+
+def test_sigterm_stops_like_ctrl_c_and_the_resume_is_bit_identical(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    from homing_jax.io.checkpoint import load_extra
+
+    spec = tmp_path / "term.toml"
+    spec.write_text(TOY.replace("eps = 0.1", "eps = 0.1\nn_chunks = 6\nsleep_s = 0.1"))
+    out = tmp_path / "term"
+    code = TERM_CHILD.format(tests=str(Path(__file__).parent), spec=str(spec), out=str(out))
+    child = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+    ckpt = out / "ckpt" / "g000_b000.msgpack"
+    deadline = time.monotonic() + 120
+    while not ckpt.exists() and child.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    child.send_signal(signal.SIGTERM)
+    _, err = child.communicate(timeout=60)
+    assert child.returncode == 143, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("homing-jax: stopped by SIGTERM; every finished chunk is saved in")
+    assert last.endswith("rerun with --resume") and "Traceback" not in err
+    assert 1 <= load_extra(ckpt)["chunk"] < 6, "the child should stop mid-sweep"
+    assert not (out / ".lock").exists() and not list(out.rglob(".*.tmp*"))
+    timing = json.loads((out / "timing.json").read_text())
+    assert len(timing["chunks"]) >= load_extra(ckpt)["chunk"]
+    resumed = sweep.run_sweep(sweep.parse_spec(spec), out, quiet=True, resume=True)
+    full = sweep.run_sweep(sweep.parse_spec(spec), tmp_path / "full", quiet=True)
+    test_sweep._assert_same(test_sweep._npz(full), test_sweep._npz(resumed))
+    assert resumed.summary == full.summary
+
+
+# --------------------------------------------------------------------------- 8. a full disk
+class _FullDisk:
+    """``open`` for the run directory's atomic writes that fills the disk at write ``at``
+    (half the bytes written, then ENOSPC, as a real full disk does); counts the writes."""
+
+    def __init__(self, at: int | None = None):
+        self.at, self.n, self.where = at, 0, None
+
+    def __call__(self, path, mode="r", *args, **kw):
+        f = open(path, mode, *args, **kw)
+        if "w" not in mode:
+            return f
+        self.n += 1
+        if self.n - 1 != self.at:
+            return f
+        self.where = path
+        real_write = f.write
+
+        def write(data):
+            real_write(data[: len(data) // 2])
+            raise OSError(28, "No space left on device")
+
+        f.write = write
+        return f
+
+
+def test_a_full_disk_at_every_write_point_leaves_the_run_resumable(tmp_path, monkeypatch):
+    from homing_jax.io import checkpoint
+
+    spec = sweep.parse_spec(
+        {"name": "full", "preset": "toy", "seeds": 2, "overrides": {"n_chunks": 2},
+         "axes": {"grid": {"lr": [0.1, 0.4]}}}
+    )  # fmt: skip
+    counter = _FullDisk()
+    monkeypatch.setattr(checkpoint, "open", counter, raising=False)
+    full = sweep.run_sweep(spec, tmp_path / "full", quiet=True)
+    n = counter.n
+    assert n >= 10  # begin 2, a unit per chunk 2 x 2, then metrics, summaries, curves, timing
+    for at in range(n):
+        out = tmp_path / f"at{at}"
+        fault = _FullDisk(at)
+        monkeypatch.setattr(checkpoint, "open", fault, raising=False)
+        with pytest.raises(UserError) as e:
+            sweep.run_sweep(spec, out, quiet=True)
+        monkeypatch.setattr(checkpoint, "open", open, raising=False)
+        msg = str(e.value)
+        target = Path(fault.where).name.removeprefix(".").rsplit(".tmp", 1)[0]
+        assert target in msg and "No space left on device" in msg, msg
+        assert not list(out.rglob(".*.tmp*")) and not (out / ".lock").exists()
+        resumable = (out / "spec.toml").is_file()
+        assert ("rerun with --resume" if resumable else "rerun the command") in msg, msg
+        done = sweep.run_sweep(spec, out, quiet=True, resume=resumable)
+        test_sweep._assert_same(test_sweep._npz(full), test_sweep._npz(done))
+        assert done.summary == full.summary, at
+
+
+def test_a_full_disk_is_one_clean_line_on_the_command_line(tmp_path, toy_spec, capsys,
+                                                           monkeypatch):  # fmt: skip
+    from homing_jax.io import checkpoint
+
+    out = tmp_path / "run"
+    monkeypatch.setattr(checkpoint, "open", _FullDisk(2), raising=False)  # the first learner
+    assert main(["sweep", toy_spec, "--out", str(out), "--quiet"]) == 2
+    err = _error(capsys)
+    assert "learner/g000_b000_c0001.msgpack: No space left on device" in err
+    assert f"every finished chunk is saved in {out}: free space, then rerun with --resume" in err
+    monkeypatch.setattr(checkpoint, "open", open, raising=False)
+    assert main(["sweep", toy_spec, "--out", str(out), "--quiet", "--resume"]) == 0

@@ -83,7 +83,12 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:  # a full disk, a directory in the way, Ctrl-C: no temp file stays
+    except OSError as e:  # a full disk, a directory in the way: no temp file stays
+        tmp.unlink(missing_ok=True)
+        if e.filename is None:  # a failed write() names no file: name the one being written
+            raise OSError(e.errno, e.strerror or str(e), str(path)) from e
+        raise
+    except BaseException:  # Ctrl-C, SIGTERM's second signal: no temp file stays
         tmp.unlink(missing_ok=True)
         raise
     _fsync_dir(path.parent)

@@ -40,6 +40,7 @@ from homing_jax.contract import reference_levels
 from homing_jax.errors import UserError
 from homing_jax.io import checkpoint
 from homing_jax.io.results import SweepResults, read_toml, run_id, stale_configs, to_toml
+from homing_jax.io.run_lock import RunLock
 from homing_jax.io.run_outputs import write_metrics, write_summary
 from homing_jax.io.summary import pad_points
 
@@ -114,6 +115,11 @@ class RunStore:
         # unit before it (the fallback, whose learner file pruning keeps)
         self._units: dict[tuple[int, int], Unit | None] = {}
         self._fallbacks: dict[tuple[int, int], Unit | None] = {}
+        self.lock = RunLock(self.root)
+
+    def close(self) -> None:
+        """Release the run directory's lock (taken by :meth:`begin`)."""
+        self.lock.release()
 
     def _ckpt(self, g: int, b: int) -> Path:
         return self.root / "ckpt" / f"g{g:03d}_b{b:03d}.msgpack"
@@ -131,11 +137,20 @@ class RunStore:
         return path.relative_to(self.root).as_posix()
 
     def begin(self, spec: dict[str, Any], records: list[dict], seeds: int, resume: bool) -> None:
-        """Create the directory (or check it matches ``spec`` when resuming, and delete the
-        temporary files of killed writers)."""
+        """Take the directory's lock (:mod:`homing_jax.io.run_lock`; released by
+        :meth:`close`), then create the directory (or check it matches ``spec`` when
+        resuming, and delete the temporary files of killed writers).
+
+        Raises:
+            RunLockedError: another live process writes the directory (its pid named).
+            UserError: a run is there already (not ``resume``), none is (``resume``), or
+                its spec differs from ``spec`` (naming the keys).
+        """
         text = to_toml(spec)
         spec_path, configs = self.root / "spec.toml", self.root / "configs.json"
         self.resume = resume
+        if self.writer:  # held until close(): the checks below and every write are ours alone
+            self.lock.acquire()
         runs = [
             {"run_id": run_id(r["config_id"], s), "config_id": r["config_id"], "seed": s}
             for r in records

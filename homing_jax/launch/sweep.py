@@ -41,8 +41,10 @@ whose peer hangs.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import functools
 import math
+import signal
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -59,6 +61,7 @@ from homing_jax.io import results
 from homing_jax.io.console import compiling
 from homing_jax.io.progress import ProgressBar
 from homing_jax.io.run_store import RunStore
+from homing_jax.launch import stop
 from homing_jax.launch.budget import budget_spent, chunks_done, mark_budget_spent, progress_line
 from homing_jax.launch.distributed import (
     _get,
@@ -150,6 +153,35 @@ def run_sweep(
         check = functools.partial(_check_metric, g, metric, sharding, size, spec.vmap_width)
         _cached(_CHECKED, (id(g.trainer), metric, sharding, size, spec.vmap_width), check)
     store = RunStore(run_dir)
+    try:  # the run directory's lock, taken in begin, is released however this ends
+        with stop.graceful_stop():  # SIGTERM: stop at the next chunk boundary (launch/stop.py)
+            return _run_all(store, spec, records, resume, groups, layouts, sharding, metric,
+                            trainer, quiet, max_chunks, t_start)  # fmt: skip
+    except OSError as e:
+        if e.errno not in _DISK_FULL:
+            raise
+        raise _disk_full(e, store.root) from None
+    finally:
+        store.close()
+
+
+_DISK_FULL = {errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)}
+
+
+def _disk_full(e: OSError, root: Path) -> UserError:
+    # Every write is atomic and a unit commits last: a write cut short leaves the previous
+    # unit in force, so the run is resumable (or, before its spec was written, restartable).
+    where = e.filename or root
+    again = (
+        f"every finished chunk is saved in {root}: free space, then rerun with --resume"
+        if (root / "spec.toml").is_file()
+        else f"nothing of the run was kept in {root}: free space, then rerun the command"
+    )
+    return UserError(f"{where}: {e.strerror or 'no space left on the device'}; {again}")
+
+
+def _run_all(store, spec, records, resume, groups, layouts, sharding, metric, trainer, quiet,
+             max_chunks, t_start) -> results.SweepResults:  # fmt: skip
     _begin(store, spec, records, resume)
     results.preload_plotting()  # hidden behind the compile; the summary plots at the end
     store.add_phase("setup_s", time.perf_counter() - t_start)
@@ -159,6 +191,14 @@ def run_sweep(
         complete &= _run_group(g, layout, spec, store, sharding, quiet, budget)
         if not complete:
             break
+    if not complete and (signum := stop.requested()) is not None:
+        store.add_phase("total_s", time.perf_counter() - t_start)
+        store.write_timing()
+        raise stop.Terminated(
+            signum,
+            f"stopped by {signal.Signals(signum).name}; every finished chunk is saved in "
+            f"{store.root}",
+        )
     t_finish = time.perf_counter()
     if store.writer:
         res = store.finish(groups, metric, trainer, complete, quiet=quiet)
@@ -237,6 +277,8 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
         for b, runs in enumerate(batches):
             if done[b] >= tr.n_chunks:
                 continue
+            if stop.requested() is not None:  # SIGTERM: no new batch (its init compiles)
+                return False
             t_inputs = time.perf_counter()
             keys, hyper = _batch_inputs(g, runs, size, spec.seed, sharding)
             store.add_phase("inputs_s", time.perf_counter() - t_inputs)
@@ -251,8 +293,8 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
             flight = InFlight(g.index, b, size, len(runs), metrics, store, bar)
             try:
                 for k in range(done[b], tr.n_chunks):
-                    if budget[0] <= 0:
-                        flight.collect()
+                    if budget[0] <= 0 or stop.requested() is not None:
+                        flight.collect()  # chunks since the last checkpoint are abandoned
                         return False
                     # hand chunk k-1's metrics to the worker, then dispatch chunk k: the
                     # worker's host work overlaps the device instead of idling it
