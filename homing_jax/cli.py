@@ -119,7 +119,8 @@ def _run(spec, out: Path, args) -> int:
 
     if args.max_chunks is not None and args.max_chunks < 1:
         raise UserError(f"--max-chunks must be >= 1, got {args.max_chunks}")
-    res = run_sweep(spec, out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks)
+    res = run_sweep(spec, out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks,
+                    yes=getattr(args, "yes", False))  # fmt: skip
     return _finish(res)
 
 
@@ -165,10 +166,13 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_show(args) -> int:
     from homing_jax.launch.describe import describe_preset, format_rows
+    from homing_jax.launch.memory import preset_estimate
 
     rows = describe_preset(args.preset)
     print(f"preset {args.preset}: the values it runs with (key=value to override)")
     print(format_rows(rows, long=args.long))
+    est = preset_estimate(args.preset)  # shapes only: nothing compiles
+    print(f"memory of one run at these values: {est.line().split(': ', 1)[1]}")
     return 0
 
 
@@ -294,6 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seeds", type=int, default=1, help="independent runs (>= 1)")
     s.add_argument("--seed", type=int, default=0, help="base PRNG seed")
     _run_options(s, "runs/<preset>_<YYYYmmdd-HHMMSS>, a new one per call")
+    s.add_argument(
+        "--yes", action="store_true", help="run even if the memory estimate exceeds the device's"
+    )
     s.set_defaults(fn=_cmd_train)
 
     s = sub.add_parser("sweep", help="run a TOML sweep spec (one compile per static group)")
@@ -308,7 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--yes",
         action="store_true",
-        help=f"run a spec of more than {_MAX_GROUPS} static groups (one compile each)",
+        help=f"run a spec of more than {_MAX_GROUPS} static groups (one compile each), or "
+        "one whose memory estimate exceeds the device's",
     )
     s.add_argument(
         "--tensorboard",

@@ -361,3 +361,39 @@ def test_a_full_disk_is_one_clean_line_on_the_command_line(tmp_path, toy_spec, c
     assert f"every finished chunk is saved in {out}: free space, then rerun with --resume" in err
     monkeypatch.setattr(checkpoint, "open", open, raising=False)
     assert main(["sweep", toy_spec, "--out", str(out), "--quiet", "--resume"]) == 0
+
+
+# --------------------------------------------------------------------------- 8. memory
+def test_a_plan_that_cannot_fit_is_refused_before_compiling_with_its_estimate(
+    tmp_path, monkeypatch, capsys
+):
+    import test_crash_safety  # noqa: F401  (registers the toy with a replay ring)
+
+    from homing_jax.launch import memory
+
+    spec = {"preset": "toy_replay", "seeds": 2, "overrides": {"buffer_size": 1_000_000}}
+    monkeypatch.setattr(memory, "device_limit", lambda device=None: (4_000_000, "test memory"))
+    out = tmp_path / "big"
+    with pytest.raises(UserError) as e:
+        sweep.run_sweep(spec, out, quiet=True)
+    # 2 runs padded to 4 lanes over 4 devices: one run per device, an int32 and a float32
+    # per replay slot (8 MB), the learner's 3 float32 q-values (12 B)
+    assert str(e.value) == (
+        "the plan does not fit: group 0: about 7.6 MiB per device (1 run: replay 7.6 MiB, "
+        "params 12 B, robots 12 B), more than the 3.8 MiB of test memory; lower buffer_size "
+        "(now 1000000) (its replay is the largest part), or pass --yes to try anyway"
+    )
+    assert not out.exists()  # refused before anything was written (or compiled)
+    small = {**spec, "overrides": {"buffer_size": 1000}}
+    assert sweep.run_sweep(small, tmp_path / "small", quiet=True).complete
+    assert sweep.run_sweep(spec, out, quiet=False, yes=True).complete  # --yes: tried anyway
+    printed = capsys.readouterr().out
+    assert "memory: group 0: about 7.6 MiB per device (1 run: replay 7.6 MiB" in printed
+    assert "of 3.8 MiB (test memory)" in printed
+
+
+def test_show_prints_the_memory_of_one_run(capsys):
+    assert main(["show", "toy"]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last == ("memory of one run at these values: about 24 B per device "
+                    "(1 run: params 12 B, robots 12 B)")  # fmt: skip

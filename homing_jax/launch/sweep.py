@@ -61,7 +61,7 @@ from homing_jax.io import results
 from homing_jax.io.console import compiling
 from homing_jax.io.progress import ProgressBar
 from homing_jax.io.run_store import RunStore
-from homing_jax.launch import stop
+from homing_jax.launch import memory, stop
 from homing_jax.launch.budget import budget_spent, chunks_done, mark_budget_spent, progress_line
 from homing_jax.launch.distributed import (
     _get,
@@ -120,7 +120,8 @@ def run_sweep(
             clusters; the returned results are then partial (``complete`` is False).
         devices: devices of the mesh (default: all of ``jax.devices()``).
         yes: run however many static groups (compiles) the spec makes (else more than the
-            spec's ``max_groups`` is an error).
+            spec's ``max_groups`` is an error), and a plan whose memory estimate exceeds the
+            device's (``launch/memory.py``; else refused before any compile).
 
     Raises:
         KeyError, ValueError: bad spec or override, before anything is compiled.
@@ -149,6 +150,7 @@ def run_sweep(
     devices = list(devices) if devices is not None else jax.devices()
     sharding = NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs"))
     layouts = [_layout(g, spec, len(devices)) for g in groups]
+    _check_memory(groups, layouts, spec, sharding, devices, yes, quiet)
     for g, (_, size) in zip(groups, layouts, strict=True):
         check = functools.partial(_check_metric, g, metric, sharding, size, spec.vmap_width)
         _cached(_CHECKED, (id(g.trainer), metric, sharding, size, spec.vmap_width), check)
@@ -228,6 +230,25 @@ def _begin(store, spec: SweepSpec, records, resume: bool) -> None:
             [seen],
             f"--out {store.root} must be storage that every host sees (process 0 writes it)",
         )
+
+
+def _check_memory(groups, layouts, spec: SweepSpec, sharding, devices, yes: bool, quiet: bool):
+    # The plan's memory per group from the carry's shapes (traced, not compiled: the trace is
+    # the one _check_metric reuses), printed, and refused before any compile when it cannot
+    # fit the device (see launch/memory.py).
+    estimates = []
+    for g, (_, size) in zip(groups, layouts, strict=True):
+        init, _ = _programs(g.trainer, sharding, spec.vmap_width)
+        carry = init.eval_shape(*_abstract_inputs(g, size, sharding))
+        estimates.append(memory.estimate_group(g, carry, size, len(devices), spec.vmap_width))
+    limit = memory.device_limit(devices[0])
+    if not quiet:
+        of = f" of {memory.human(limit[0])} ({limit[1]})" if limit[0] else ""
+        for e in estimates[:4]:
+            print(f"memory: {e.line()}{of}")
+        if len(estimates) > 4:
+            print(f"memory: ... {len(estimates) - 4} more groups")
+    memory.check(estimates, yes, limit)
 
 
 def _abstract_inputs(g: Group, size: int, sharding: NamedSharding):
