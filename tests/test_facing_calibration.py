@@ -116,7 +116,13 @@ def test_pick_rule():
 
 
 def test_calibrations_selectable():
-    assert set(F.CALIBRATIONS) == {"paper_rule", "paper2", "legacy_noise_free"}
+    assert set(F.CALIBRATIONS) == {
+        "paper_rule", "paper_rule_narrow", "paper_rule_wide", "paper2", "legacy_noise_free"
+    }  # fmt: skip
+    # the robustness neighbours: one noise step (0.01) and one table row of zone either side
+    narrow, wide = F.calibration("paper_rule_narrow"), F.calibration("paper_rule_wide")
+    assert (narrow.train_noise_w, wide.train_noise_w) == (0.08, 0.10)
+    assert narrow.threshold > 1.4 > wide.threshold
     rule = F.calibration("paper_rule")  # the paper's threshold, one noise for data and test
     assert rule.threshold == 1.4 and rule.eval_noise_w == rule.train_noise_w
     assert float(F.task_hyper("paper_rule").drive.noise_w) == rule.train_noise_w

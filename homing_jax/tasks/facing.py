@@ -101,6 +101,15 @@ CALIBRATIONS = {
     "paper_rule": Calibration(
         threshold=1.4, eval_noise_w=0.09, scene="facing_arena_paper", train_noise_w=0.09
     ),
+    # the robustness neighbours of paper_rule (docs/facing.md, "Robustness"): the rewarded zone
+    # one grid row (0.25 deg) narrower / wider (3 / 5 rewarded rows of the table instead of 4:
+    # the threshold stands for the zone) and the turn noise one step (0.01) lower / higher
+    "paper_rule_narrow": Calibration(
+        threshold=1.402, eval_noise_w=0.08, scene="facing_arena_paper", train_noise_w=0.08
+    ),
+    "paper_rule_wide": Calibration(
+        threshold=1.399, eval_noise_w=0.10, scene="facing_arena_paper", train_noise_w=0.10
+    ),
     # fitted to both hand-made scores with hand-written rule families (0.138, 0.39;
     # docs/facing.md): threshold moved to 1.48, zone [-1.30, +1.53] deg, 2 % turn noise in
     # evaluation, 10 % in the sample sets

@@ -1,9 +1,20 @@
 """Data of the facing study: the perception table and the fixed sample set, cached on disk.
 
-The paper trains on one set of 2,000 transitions recorded once on the robot with a random
-policy. :func:`collect_samples_mjx` records such a set in MJX (physics, camera, retina);
-:func:`collect_samples_table` draws one from the table simulator (cheap, for tests). Both are
-host-side helpers run once; :func:`cached_table` and :func:`cached_samples` keep the results in
+The paper trains on one set of 2,000 transitions recorded once on the robot ("the same set of
+2,000 samples generated on the robot"); it does not say how the robot chose its moves while
+recording. Which policy recorded a set is a declared setting, ``collect``
+(:data:`COLLECT_POLICIES`):
+
+* ``"uniform"`` -- a uniformly random action of the 5 (the project's first reading);
+* ``"rule"`` -- the paper's epsilon-greedy behaviour policy (``eps_pi`` = :data:`COLLECT_EPS`,
+  0.25) around the best hand-made 5-action rule (``rule5``, ``slow_below`` 0.65: stop when the
+  reward test passes, turn toward the brighter side stripe, slowly near the centre);
+* ``"learner"`` -- the learner's own epsilon-greedy 0.25 acting while the set is recorded: a
+  DSOM-Q at the paper's parameters (5 actions, eps_L 0.1) learns online from each move it makes,
+  and the recorded moves are then frozen and reused like any other set.
+
+:func:`collect_samples_mjx` records a set in MJX (physics, camera, retina);
+:func:`collect_samples_table` on the table simulator. Both are host-side helpers run once; :func:`cached_table` and :func:`cached_samples` keep the results in
 ``.npz`` files so a study on CPU does not re-render (``train/facing_cache/``); the table itself
 is cached by ``tasks/facing_cache.py::cached_table``.
 """
@@ -11,7 +22,9 @@ is cached by ``tasks/facing_cache.py::cached_table``.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -26,6 +39,7 @@ from homing_jax.tasks.facing import (
     PerceptionTable,
     calibration,
     make_facing,
+    reward_of,
     task_hyper,
 )
 from homing_jax.tasks.facing_cache import CACHE_DIR, cached_table
@@ -34,13 +48,99 @@ from homing_jax.types import Transition
 
 Array = jax.Array
 
+COLLECT_POLICIES = ("uniform", "rule", "learner")
+# The sets' default recording policy (docs/facing.md, "How the sample set is recorded"): the
+# reading of the paper under which its account holds together, chosen by the measured study.
+DEFAULT_COLLECT = "rule"
+COLLECT_EPS = 0.25  # the paper's epsilon-greedy exploration, eps_pi
+RULE_SLOW_BELOW = 0.65  # the best rule5 under paper_rule (0.383 +- 0.004; docs/facing.md)
+
+
+class Collector(NamedTuple):
+    """A recording policy: ``init(key) -> state``, ``act(key, state, obs) -> action`` (int32),
+    ``observe(key, state, transition) -> state`` (what it learns from its own move)."""
+
+    init: Callable[[Array], Any]
+    act: Callable[[Array, Any, Array], Array]
+    observe: Callable[[Array, Any, Transition], Any]
+
+
+def collector(policy: str, threshold: float, num_actions: int = 5, eps: float = COLLECT_EPS):
+    """The recording policy ``policy`` (:data:`COLLECT_POLICIES`) as a :class:`Collector`.
+
+    Every policy reads the retina's dims 0-2 only, so a 5-stripe set makes the same moves as
+    the 3-stripe set of its seed.
+
+    Args:
+        policy: ``"uniform"``, ``"rule"`` or ``"learner"`` (see the module docstring).
+        threshold: the reward threshold the hand-made rule's stop test uses.
+        num_actions: the task's actions (5).
+        eps: exploration of ``"rule"`` and ``"learner"`` (the paper's eps_pi, 0.25).
+
+    Raises:
+        ValueError: an unknown policy.
+    """
+    if policy not in COLLECT_POLICIES:
+        raise ValueError(f"collect must be one of {COLLECT_POLICIES}, got {policy!r}")
+
+    def stateless(key):
+        del key
+        return ()
+
+    def keep(key, state, transition):
+        del key, transition
+        return state
+
+    if policy == "uniform":
+        return Collector(
+            stateless, lambda k, s, obs: jax.random.randint(k, (), 0, num_actions), keep
+        )
+    if policy == "rule":
+        from homing_jax.training.facing_eval import rule_policy
+
+        rule = rule_policy(5, RULE_SLOW_BELOW, threshold)
+
+        def act_rule(key, state, obs):
+            del state
+            k_coin, k_a = jax.random.split(key)
+            explore = jax.random.uniform(k_coin) < eps
+            a = jax.random.randint(k_a, (), 0, num_actions)
+            return jnp.where(explore, a, rule(obs[:3])).astype(jnp.int32)
+
+        return Collector(stateless, act_rule, keep)
+
+    from homing_jax.learners.dsom_q import DSOMQHyper, build_dsom_q
+    from homing_jax.types import ObsSpec
+
+    learner = build_dsom_q(ObsSpec(shape=(3,), dtype=jnp.float32), num_actions)
+    hyper = DSOMQHyper(eps_l=0.1, eps_l_after=0.1, n_b=0.0, eps_pi=eps)  # 5 actions, paper
+
+    def observe(key, state, t):
+        three = t.replace(obs=t.obs[:3], next_obs=t.next_obs[:3])
+        return learner.update(key, state, three, hyper)[0]
+
+    return Collector(
+        lambda k: learner.init(k, hyper),
+        lambda k, s, obs: learner.act_one(k, s, obs[:3], hyper, hyper.eps_pi),
+        observe,
+    )
+
 
 def collect_samples_table(
-    key: Array, table: PerceptionTable, hyper: FacingHyper, n: int = 2000, max_moves: int = 12
+    key: Array,
+    table: PerceptionTable,
+    hyper: FacingHyper,
+    n: int = 2000,
+    max_moves: int = 12,
+    collect: str = "uniform",
 ) -> Transition:
-    """``n`` transitions of a uniform random 5-action policy on the table simulator."""
+    """``n`` consecutive transitions of one robot on the table simulator, its moves chosen by
+    the recording policy ``collect`` (:func:`collector`; ``"uniform"``: a uniform random
+    action, as the first sets were drawn)."""
     env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves))
     k_env, k_run = jax.random.split(key)
+    if collect != "uniform":
+        return _collect_table_policy(key, env, hyper, n, collector(collect, hyper.threshold))
 
     def random_move(c, k):
         state, obs = c
@@ -57,19 +157,49 @@ def collect_samples_table(
     )
 
 
+def _collect_table_policy(key, env, hyper, n, pol: Collector) -> Transition:
+    """One robot, ``n`` moves chosen (and, for a learner, learned from) by ``pol``."""
+    k_env, k_pol, k_run = jax.random.split(key, 3)
+
+    def move(c, k):
+        state, obs, ps = c
+        k_a, k_s, k_o = jax.random.split(k, 3)
+        a = pol.act(k_a, ps, obs)
+        state, ts = env.step(k_s, state, a, hyper)
+        tr = Transition(obs, a, ts.reward, ts.final_obs, ts.terminated, ts.truncated)
+        return (state, ts.obs, pol.observe(k_o, ps, tr)), tr
+
+    def run(k_env, k_pol, ks):
+        state0, ts0 = env.reset(k_env, hyper)
+        return jax.lax.scan(move, (state0, ts0.obs, pol.init(k_pol)), ks)[1]
+
+    return jax.jit(run)(k_env, k_pol, jax.random.split(k_run, n))
+
+
 def collect_samples_mjx(
-    key: Array, task: FacingTask, hyper: FacingHyper, n: int = 2000, n_envs: int = 50
+    key: Array,
+    task: FacingTask,
+    hyper: FacingHyper,
+    n: int = 2000,
+    n_envs: int = 50,
+    collect: str = "uniform",
 ) -> Transition:
-    """``n`` transitions of a uniform random policy in MJX (``n_envs`` robots in parallel).
+    """``n`` transitions in MJX (``n_envs`` robots in parallel), moves chosen by ``collect``.
 
     Host-side helper (jit inside); the set is made once and reused, as the paper's 2,000 samples
     recorded on the robot. ``key`` may be a stack of keys ``[sets, 2]``: then one compiled call
-    records every set (leading axis ``sets``), each as a single key would.
+    records every set (leading axis ``sets``), each as a single key would. With ``"learner"``
+    one learner drives all ``n_envs`` robots and learns from their moves in robot order after
+    every round of moves.
     """
     model = task.scene.mjx_model
     n_moves = -(-n // n_envs)
     keys = jnp.asarray(key)
     single = keys.ndim == 1
+    if collect != "uniform":
+        return _collect_mjx_policy(
+            keys, single, task, hyper, n, n_envs, collector(collect, hyper.threshold)
+        )
 
     def robot_run(k):
         k0, k_run = jax.random.split(k)
@@ -97,35 +227,91 @@ def collect_samples_mjx(
     return sets[0] if single else sets
 
 
-def collect_mjx_sets(seeds, calibration_name: str, n: int = 2000, cache_dir: Path = CACHE_DIR):
+def _collect_mjx_policy(keys, single, task, hyper, n, n_envs, pol: Collector):
+    """MJX robots in lock step (a round of moves, vmapped), one shared recording policy."""
+    model = task.scene.mjx_model
+    n_moves = -(-n // n_envs)
+
+    def one_set(k):
+        k_env, k_pol, k_run = jax.random.split(k, 3)
+        env0, ts0 = jax.vmap(lambda kk: task.reset(kk, hyper, model))(
+            jax.random.split(k_env, n_envs)
+        )
+
+        def round_(c, k):
+            env, obs, ps = c
+            k_a, k_s, k_o = jax.random.split(k, 3)
+            a = jax.vmap(pol.act, (0, None, 0))(jax.random.split(k_a, n_envs), ps, obs)
+            step = jax.vmap(lambda kk, e, aa: task.step(kk, e, aa, hyper, model))
+            env, ts = step(jax.random.split(k_s, n_envs), env, a)
+            tr = Transition(obs, a, ts.reward, ts.final_obs, ts.terminated, ts.truncated)
+
+            def learn(p, xs):
+                kk, t = xs
+                return pol.observe(kk, p, t), None
+
+            ps = jax.lax.scan(learn, ps, (jax.random.split(k_o, n_envs), tr))[0]
+            return (env, ts.obs, ps), tr
+
+        out = jax.lax.scan(round_, (env0, ts0.obs, pol.init(k_pol)), jax.random.split(k_run, n_moves))[1]
+        # [moves, robots, ...] -> robot-major like the uniform collection: [robots, moves, ...]
+        return jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), out)
+
+    out = jax.jit(jax.vmap(one_set))(keys[None] if single else keys)
+    flat = jax.tree.map(lambda x: np.asarray(x).reshape((x.shape[0], -1) + x.shape[3:])[:, :n], out)
+    sets = [
+        Transition(**{f.name: getattr(flat, f.name)[i] for f in dataclasses.fields(Transition)})
+        for i in range(keys.shape[0] if not single else 1)
+    ]
+    return sets[0] if single else sets
+
+
+def collect_mjx_sets(
+    seeds,
+    calibration_name: str,
+    n: int = 2000,
+    cache_dir: Path = CACHE_DIR,
+    collect: str = "uniform",
+):
     """Record the MJX sets of ``seeds`` for a calibration in one compiled call and cache them
     under the names :func:`cached_samples` reads (5 stripes, and dims 0-2 as the 3-stripe
-    set), as :func:`cached_samples` would one by one."""
+    set), as :func:`cached_samples` would one by one; ``collect``: the recording policy."""
     seeds = list(seeds)
     cal = calibration(calibration_name)
     keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
     sets = collect_samples_mjx(
-        keys, make_facing(cal.scene, retina=RETINA5), task_hyper(calibration_name), n
-    )
+        keys, make_facing(cal.scene, retina=RETINA5), task_hyper(calibration_name), n,
+        collect=collect,
+    )  # fmt: skip
     for seed, out in zip(seeds, sets, strict=True):
-        _save(
-            resources.cache_file(_sample_file("mjx", n, seed, 5, calibration_name), cache_dir), out
-        )
-        three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
-        _save(
-            resources.cache_file(_sample_file("mjx", n, seed, 3, calibration_name), cache_dir),
-            three,
-        )
+        for stripes in (5, 3):
+            name = _sample_file("mjx", n, seed, stripes, calibration_name, collect)
+            sub = out if stripes == 5 else out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
+            _save(resources.cache_file(name, cache_dir), sub)
     return sets
 
 
-def _sample_file(source: str, n: int, seed: int, stripes: int, cal_name: str | None) -> str:
+def _sample_file(
+    source: str, n: int, seed: int, stripes: int, cal_name: str | None, collect: str = "uniform"
+) -> str:
     stem = "samples" if stripes == 3 else "samples5"
     if cal_name is None:  # the sets of the earlier calibrations (facing_arena, 10 % noise)
+        if collect != "uniform":
+            raise ValueError(
+                f"collect={collect!r}: the earlier calibrations' sets were recorded uniformly "
+                "only; name a calibration (calibration_name) to record with another policy"
+            )
         return f"{stem}_{source}_{n}_seed{seed}.npz"
     cal = calibration(cal_name)
     tag = f"{cal.scene}_w{cal.train_noise_w:g}_t{cal.threshold:g}"
-    return f"{stem}_{tag}_{source}_{n}_seed{seed}.npz"
+    pol = "" if collect == "uniform" else f"_{collect}"  # uniform keeps the first sets' names
+    return f"{stem}_{tag}{pol}_{source}_{n}_seed{seed}.npz"
+
+
+def rewarded_count(samples: Transition, threshold: float) -> int:
+    """Rewarded transitions of a set under ``threshold`` (stops the reward test passes)."""
+    return int(np.sum(np.asarray(reward_of(jnp.asarray(samples.next_obs),
+                                           jnp.asarray(samples.action), threshold))))  # fmt: skip
 
 
 def cached_samples(
@@ -135,8 +321,12 @@ def cached_samples(
     cache_dir: Path = CACHE_DIR,
     stripes: int = 3,
     calibration_name: str | None = None,
+    collect: str = "uniform",
 ) -> Transition:
     """The fixed sample set (``source`` ``"mjx"`` or ``"table"``), collected once and cached.
+
+    ``collect``: the recording policy (:data:`COLLECT_POLICIES`; files of a policy other than
+    ``"uniform"`` carry its name, ``samples_<calibration tag>_<policy>_<source>_...``).
 
     ``stripes=5`` records the 5-stripe retina (``tasks.facing.RETINA5``; files
     ``samples5_...``) with the same seed, hence the same random actions: its dims 0-2 are the
@@ -153,7 +343,10 @@ def cached_samples(
         raise ValueError(f"source must be 'mjx' or 'table', got {source!r}")
     if stripes not in (3, 5):
         raise ValueError(f"stripes must be 3 or 5, got {stripes}")
-    path = resources.cache_file(_sample_file(source, n, seed, stripes, calibration_name), cache_dir)
+    if collect not in COLLECT_POLICIES:
+        raise ValueError(f"collect must be one of {COLLECT_POLICIES}, got {collect!r}")
+    name = _sample_file(source, n, seed, stripes, calibration_name, collect)
+    path = resources.cache_file(name, cache_dir)
     if path.is_file() and (cached := _load_samples(path)) is not None:
         return cached
     key = jax.random.PRNGKey(seed)
@@ -162,23 +355,21 @@ def cached_samples(
     else:
         scene, hyper = calibration(calibration_name).scene, task_hyper(calibration_name)
     if source == "mjx" and calibration_name is not None:
-        out = collect_samples_mjx(key, make_facing(scene, retina=RETINA5), hyper, n)
+        out = collect_samples_mjx(
+            key, make_facing(scene, retina=RETINA5), hyper, n, collect=collect
+        )
         out = jax.tree.map(np.asarray, out)
-        _save(
-            resources.cache_file(_sample_file(source, n, seed, 5, calibration_name), cache_dir), out
-        )
         three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
-        _save(
-            resources.cache_file(_sample_file(source, n, seed, 3, calibration_name), cache_dir),
-            three,
-        )
+        for k, sub in ((5, out), (3, three)):
+            f = _sample_file(source, n, seed, k, calibration_name, collect)
+            _save(resources.cache_file(f, cache_dir), sub)
         return out if stripes == 5 else three
     if source == "mjx":
         task = make_facing(scene) if stripes == 3 else make_facing(scene, retina=RETINA5)
         out = collect_samples_mjx(key, task, hyper, n)
     else:
         table = cached_table(cache_dir=cache_dir, stripes=stripes, scene=scene)
-        out = collect_samples_table(key, table, hyper, n)
+        out = collect_samples_table(key, table, hyper, n, collect=collect)
     out = jax.tree.map(np.asarray, out)
     _save(path, out)
     return out
@@ -203,6 +394,46 @@ def _load_samples(path: Path) -> Transition | None:
         print(f"homing-jax: {path}: damaged sample cache ({why}); recording the set again",
               file=sys.stderr, flush=True)  # fmt: skip
         return None
+
+
+def record_sets(
+    source: str,
+    seeds,
+    calibration_name: str,
+    collect: str,
+    out_dir: Path,
+    n: int = 2000,
+) -> dict[int, int]:
+    """Record the 3- and 5-stripe sets of ``seeds`` into ``out_dir`` (files named as
+    :func:`cached_samples` reads them; existing files are kept) -> seed: rewarded transitions.
+
+    The 5-stripe set is recorded and its dims 0-2 are the 3-stripe set (the moves read dims
+    0-2 only), on the table as in MJX (where one compiled call records every missing seed).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cal = calibration(calibration_name)
+    hyper = task_hyper(calibration_name)
+    names = {s: [_sample_file(source, n, s, k, calibration_name, collect) for k in (5, 3)]
+             for s in seeds}  # fmt: skip
+    todo = [s for s in seeds if not all((out_dir / f).is_file() for f in names[s])]
+    if source == "mjx" and todo:
+        keys = jnp.stack([jax.random.PRNGKey(s) for s in todo])
+        task = make_facing(cal.scene, retina=RETINA5)
+        made = dict(zip(todo, collect_samples_mjx(keys, task, hyper, n, collect=collect), strict=True))
+    else:
+        table = cached_table(stripes=5, scene=cal.scene)
+        made = {s: jax.tree.map(np.asarray, collect_samples_table(
+            jax.random.PRNGKey(s), table, hyper, n, collect=collect)) for s in todo}  # fmt: skip
+    for s, out in made.items():
+        three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
+        _save(out_dir / names[s][0], out)
+        _save(out_dir / names[s][1], three)
+    counts = {}
+    for s in seeds:
+        with np.load(out_dir / names[s][1]) as z:
+            counts[s] = rewarded_count(Transition(**{k: z[k] for k in z.files}), cal.threshold)
+    return counts
 
 
 def _save(path: Path, out: Transition) -> None:

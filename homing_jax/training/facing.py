@@ -3,10 +3,11 @@
 :func:`build_facing` binds a facing task, a learner and a data regime into one
 :class:`~homing_jax.engine.trainer.Trainer`:
 
-* ``regime="fixed"`` -- the paper's: a set of transitions collected once with a random policy
-  (``tasks/facing_data.py``: in MJX, or on the perception table), reused; each iteration is one
-  update on one sample drawn uniformly among those whose action the learner currently allows
-  (DSOM-Q's developmental mask);
+* ``regime="fixed"`` -- the paper's: a set of transitions recorded once (``tasks/facing_data.py``:
+  in MJX, or on the perception table; the recording policy is the static key ``collect``),
+  reused; each iteration is one update on one sample drawn uniformly among those whose action
+  the learner currently allows (DSOM-Q's developmental mask). A set without a rewarded
+  transition under the run's threshold is refused before compile (``trainer.validate``);
 * ``regime="online"`` -- the robot acts in the simulator, one update per move; the simulator
   is the perception table (``sim="table"``, cheap) or the full MJX task (``sim="mjx"``).
 
@@ -49,7 +50,7 @@ from homing_jax.registry import make_learner
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as fc
 from homing_jax.tasks.facing_cache import cached_table
-from homing_jax.tasks.facing_data import cached_samples
+from homing_jax.tasks.facing_data import COLLECT_POLICIES, DEFAULT_COLLECT, cached_samples
 from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
 from homing_jax.training.facing_eval import evaluate as paper_protocol
 
@@ -74,14 +75,25 @@ class FacingPaperEval:
         repeats: noisy episodes per start angle.
         max_moves: moves per test episode (paper: 12).
         noise_w: default evaluation turn noise (the calibration's).
+        replicate: also score the same policy on a second, independent set of test episodes
+            (``success_replicate``): the mean ``|success - success_replicate|`` over tests is
+            the test-noise floor that a jitter between consecutive tests must exceed.
     """
 
     # the task hyper fields the protocol reads: its turn noise is eval.noise_w, not task.drive
     task_reads = ("threshold",)
 
-    def __init__(self, table, repeats: int = 1, max_moves: int = 12, noise_w: float = 0.0):
+    def __init__(
+        self,
+        table,
+        repeats: int = 1,
+        max_moves: int = 12,
+        noise_w: float = 0.0,
+        replicate: bool = False,
+    ):
         self.table, self.repeats, self.max_moves = table, repeats, max_moves
         self.noise_w = float(noise_w)
+        self.replicate = bool(replicate)
 
     def eval_hyper(self) -> FacingEvalHyper:
         """The evaluation's traced parameters at their defaults."""
@@ -96,8 +108,14 @@ class FacingPaperEval:
             action, _ = policy.act(policy.init(obs[None]), obs[None], jnp.ones((1,), bool))
             return action[0]
 
-        out = paper_protocol(key, one, self.table, task, self.repeats, self.max_moves)
-        return {k: v for k, v in out.items() if k != "per_start"}
+        if not self.replicate:
+            out = paper_protocol(key, one, self.table, task, self.repeats, self.max_moves)
+            return {k: v for k, v in out.items() if k != "per_start"}
+        k_test, k_rep = jax.random.split(key)
+        out = paper_protocol(k_test, one, self.table, task, self.repeats, self.max_moves)
+        rep = paper_protocol(k_rep, one, self.table, task, self.repeats, self.max_moves)
+        out = {k: v for k, v in out.items() if k != "per_start"}
+        return {**out, "success_replicate": rep["success"]}
 
 
 def scenario_hyper(
@@ -123,13 +141,15 @@ def build_facing(
     regime: str = "fixed",
     sim: str = "table",
     learner: str = "dsom_q",
-    samples: str = "mjx",
+    samples: str = "table",
+    collect: str | None = None,
     n_samples: int = 2000,
     sample_seed: int = 0,
     n_sample_sets: int = 1,
     n_iterations: int = 20_000,
     eval_every: int = 1000,
     eval_repeats: int = 1,
+    eval_replicate: bool = False,
     max_moves: int = 12,
     calibration: str = fc.DEFAULT_CALIBRATION,
     table_step_deg: float = 0.25,
@@ -153,12 +173,19 @@ def build_facing(
         learner: registered learner name (``"dsom_q"``, ``"dqn"``, ...).
         samples: source of the fixed set, ``"mjx"`` or ``"table"``; ``n_samples`` of them,
             collected with ``sample_seed``.
+        collect: the policy that recorded the fixed set (``tasks/facing_data.py``:
+            ``"uniform"``, ``"rule"`` -- eps-greedy 0.25 around the hand-made 5-action rule,
+            ``"learner"`` -- the learner's own eps-greedy 0.25 while it learns online); None:
+            ``DEFAULT_COLLECT`` for the calibrations with their own sets (``paper_rule``),
+            ``"uniform"`` for the earlier ones. Refused in the online regime (no set).
         n_sample_sets: independently collected sets (seeds ``sample_seed``,
             ``sample_seed + 1``, ...), all held by the program; the traced ``data.index``
             chooses a run's set, so a sweep spreads seeds over data sets in one compile.
         n_iterations: learner updates per run (a multiple of ``eval_every``).
         eval_every: iterations between evaluations (paper: 1000).
         eval_repeats: noisy test episodes per start angle.
+        eval_replicate: score each test twice on independent episodes (metric
+            ``eval/success_replicate``): the measured test-noise floor.
         max_moves: moves per episode (paper: 12).
         calibration: rewarded zone and evaluation noise (``tasks/facing.py::CALIBRATIONS``).
         table_step_deg: yaw step of the perception table.
@@ -176,8 +203,10 @@ def build_facing(
             ...; DQN: ``network``, ``network_kwargs``, ...).
 
     Raises:
-        ValueError: unknown regime/sim, or ``n_iterations`` not a positive multiple of
-            ``eval_every``.
+        ValueError: unknown regime/sim/collect, ``collect`` set in the online regime, or
+            ``n_iterations`` not a positive multiple of ``eval_every``. ``trainer.validate``
+            (called by the launcher before compiling) raises ValueError for a run whose sample
+            set holds no rewarded transition under its threshold.
     """
     if regime not in REGIMES:
         raise ValueError(f"regime must be one of {REGIMES}, got {regime!r}")
@@ -188,6 +217,13 @@ def build_facing(
             f"n_iterations ({n_iterations}) must be a positive multiple of eval_every "
             f"({eval_every} >= 1)"
         )
+    if regime == "online" and collect is not None:
+        raise ValueError(
+            f"collect={collect!r} does not act: the online regime records no sample set "
+            "(the learner acts itself); leave collect unset or use regime='fixed'"
+        )
+    if collect is not None and collect not in COLLECT_POLICIES:
+        raise ValueError(f"collect must be one of {COLLECT_POLICIES}, got {collect!r}")
     if perception not in ("fixed", "grow"):
         raise ValueError(f"perception must be 'fixed' or 'grow', got {perception!r}")
     if perception == "grow":
@@ -223,21 +259,54 @@ def build_facing(
         # the earlier calibrations share the facing_arena sets (10 % noise); others have sets
         # recorded by their own robot (scene, threshold, turn noise)
         own = None if cal.scene == "facing_arena" else calibration
+        if collect is None:
+            collect = "uniform" if own is None else DEFAULT_COLLECT
         dataset = [
-            cached_samples(samples, n_samples, s, stripes=stripes, calibration_name=own)
+            cached_samples(
+                samples, n_samples, s, stripes=stripes, calibration_name=own, collect=collect
+            )
             for s in seeds
         ]
-    evaluator = FacingPaperEval(table, eval_repeats, max_moves, cal.eval_noise_w)
+    evaluator = FacingPaperEval(
+        table, eval_repeats, max_moves, cal.eval_noise_w, replicate=eval_replicate
+    )
     trainer = make_trainer(
         task, agent, static, dataset=dataset, evaluator=evaluator, primary_metric="eval/success"
     )
     trainer.calibration = cal
+    if dataset is not None:
+        trainer.validate = _rewarded_check(
+            dataset, list(seeds), f"{samples}/{collect}", calibration
+        )
     # the static keys a preset built on this function takes (`homing-jax show`, overrides)
     params = inspect.signature(build_facing).parameters
     trainer.static_keys = set(params) - {"learner_static"}
     trainer.static_defaults = {k: p.default for k, p in params.items() if k != "learner_static"}
     trainer.builder = build_facing  # its Args: document the keys (`homing-jax show`)
     return trainer
+
+
+def _rewarded_check(dataset, seeds, source: str, cal_name: str):
+    """``validate(hyper)``: refuse a run whose sample set has no rewarded transition at its
+    threshold (every TD target would be 0, Q stays 0 and the greedy policy never stops)."""
+    from homing_jax.tasks.facing_data import rewarded_count
+
+    cache: dict[tuple[int, float], int] = {}
+
+    def validate(hyper) -> None:
+        index = 0 if hyper.data is None else int(jnp.clip(hyper.data.index, 0, len(seeds) - 1))
+        thr = float(hyper.task.threshold)
+        if (index, thr) not in cache:
+            cache[(index, thr)] = rewarded_count(dataset[index], thr)
+        if cache[(index, thr)] == 0:
+            raise ValueError(
+                f"sample set {index} (seed {seeds[index]}, {source}, calibration {cal_name!r}, "
+                f"threshold {thr:g}) holds no rewarded transition: every TD target is 0 and "
+                "the learner cannot learn to stop; pick another set (data.index / sample_seed) "
+                "or a recording policy that reaches the rewarded zone (collect)"
+            )
+
+    return validate
 
 
 def facing_hyper(trainer: Trainer, **scenario: Any) -> TrainHyper:
