@@ -139,7 +139,8 @@ sweep_part() {  # sweep_part NAME TIMEOUT_S SPEC [key=value ...]: run dir runs/N
 eval_part() {  # eval_part RUN NAME TIMEOUT_S key=value ...: greedy tests in another setting
   local run=$1 name=$2 t=$3; shift 3
   echo "== eval $run $*" >&2
-  timeout "$t" "$PY" -m homing_jax.cli eval "runs/$run" "$@" --out "runs/$run/$name.json" \
+  # --partial: a sweep cut by its time limit is tested as it stands (its summary says PARTIAL)
+  timeout "$t" "$PY" -m homing_jax.cli eval "runs/$run" "$@" --partial --out "runs/$run/$name.json" \
     > "$out/$run.$name.log" 2>&1
   echo "== eval $run/$name rc=$?" >&2
   tail -n 8 "$out/$run.$name.log" >&2

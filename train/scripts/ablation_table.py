@@ -42,7 +42,9 @@ def read_cases(runs: Path, spec: str, room: str) -> dict[str, dict[str, np.ndarr
     for d in sorted(runs.glob(f"{spec}@*")):
         f = d / f"eval_{room}.json"
         if f.is_file():
-            out[d.name.split("@", 1)[1]] = _per_seed(json.loads(f.read_text())[0])
+            row = _per_seed(json.loads(f.read_text())[0])
+            row["status"] = "finished" if (d / "metrics" / "index.json").is_file() else "PARTIAL"
+            out[d.name.split("@", 1)[1]] = row
     one = runs / spec
     if (one / f"eval_{room}.json").is_file():
         configs = json.loads((one / "configs.json").read_text())
@@ -85,7 +87,8 @@ def summarise(cases: dict, base: str) -> dict:
     rows = []
     for name in [base, *sorted(c for c in cases if c != base)]:
         c = cases[name]
-        row = {"case": name, "seeds": int(len(c["success_rate"]))}
+        row = {"case": name, "seeds": int(len(c["success_rate"])),
+               "status": c.get("status", "finished")}  # fmt: skip
         for m in METRICS:
             v = c[m]
             row[m] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()),
@@ -105,8 +108,9 @@ def table_md(s: dict, title: str) -> str:
     lines = [
         f"{title}",
         "",
-        "| case | greedy success | collision | timeout | success vs base (paired, 95 % CI, p) |",
-        "|---|---|---|---|---|",
+        "| case | greedy success | collision | timeout | success vs base (paired, 95 % CI, p) "
+        "| run |",
+        "|---|---|---|---|---|---|",
     ]
     for r in s["rows"]:
         vs = r.get("vs_base", {}).get("success_rate")
@@ -114,7 +118,7 @@ def table_md(s: dict, title: str) -> str:
             f"{vs['diff']:+.3f} [{vs['lo']:+.3f}, {vs['hi']:+.3f}], p = {vs['p']:.3f}")  # fmt: skip
         lines.append(
             f"| {r['case']} | {_fmt(r, 'success_rate')} | {_fmt(r, 'collision_rate')} | "
-            f"{_fmt(r, 'timeout_rate')} | {cmp} |"
+            f"{_fmt(r, 'timeout_rate')} | {cmp} | {r['status']} |"
         )
     lines += ["", f"Test-noise floor of a seed-mean success (binomial, base rate, all its test "
               f"episodes): {s['noise_floor_success']:.3f}."]  # fmt: skip

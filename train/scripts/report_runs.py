@@ -177,6 +177,19 @@ def _base_row(r: dict, experiment: str, report: str, group: dict | None = None) 
     return row
 
 
+def report_ratio(m: dict, n_episodes: int) -> tuple[float, float]:
+    """The report's Success:Unsuccessful of a run's training (section 2.2.2.1: successes to
+    negative terminal states, i.e. collisions; timeouts count in neither), over its first
+    ``n_episodes`` training episodes, seed mean. Chunks are whole: the chunk in which a seed
+    passes ``n_episodes`` counts in proportion to the episodes it had left."""
+    eps = m["episodes_chunk"]  # [seeds, chunks]
+    succ, coll = m["success_rate"] * eps, m["collision_rate"] * eps
+    before = np.cumsum(eps, axis=1) - eps  # episodes before each chunk
+    share = np.clip((n_episodes - before) / np.maximum(eps, 1.0), 0.0, 1.0)
+    won, lost = np.sum(succ * share, axis=1), np.sum(coll * share, axis=1)
+    return float(np.mean(won)), float(np.mean(lost))
+
+
 def summary_rows(runs: Path, device: str) -> tuple[list[dict], dict[str, dict]]:
     """One row per test that exists (TESTS, the batch sizes, the long run); metrics by name."""
     out, info = [], {}
@@ -204,8 +217,10 @@ def summary_rows(runs: Path, device: str) -> tuple[list[dict], dict[str, dict]]:
                                 f"{won}:{lost} ({won / max(won + lost, 1):.2f})", g)  # fmt: skip
                 m = g["m"]
                 succ, eps = m["successes"][:, -1], np.maximum(m["episodes"][:, -1], 1)
-                row["training_success_ratio"] = f"{np.sum(succ):.0f}:{np.sum(eps - succ):.0f}"
                 row["training_success"] = float(np.mean(succ / eps))
+                won_t, lost_t = report_ratio(m, 100)
+                row["training_success_ratio"] = f"{won_t:.0f}:{lost_t:.0f}"
+                row["training_ratio"] = won_t / max(won_t + lost_t, 1.0)
                 if i < len(evals):
                     _eval_cells(row, evals[i]["per_seed"])
                 out.append(row)
@@ -349,8 +364,8 @@ def plot_batch(path: Path, rows: list[dict], device: str) -> None:
     ax = fig.subplots()
     rep = [REPORT_BATCH[s][0] / sum(REPORT_BATCH[s]) for s in sizes]
     ax.bar(x - 0.27, rep, 0.27, color="grey", label="report: success / (success + unsuccessful)")
-    ax.bar(x, [r["training_success"] for r in rows], 0.27, color="C0",
-           label="ours: training episodes (epsilon-greedy)")  # fmt: skip
+    ax.bar(x, [r["training_ratio"] for r in rows], 0.27, color="C0",
+           label="ours: the same ratio over our first 100 training episodes")  # fmt: skip
     g = [r.get("success_rate") or 0.0 for r in rows]
     err = [[v - r.get("success_rate_min", v) for v, r in zip(g, rows, strict=True)],
            [r.get("success_rate_max", v) - v for v, r in zip(g, rows, strict=True)]]  # fmt: skip
@@ -373,16 +388,22 @@ def _cell(r: dict, key: str) -> str:
 
 def markdown(rows: list[dict]) -> str:
     """The summary as a markdown table (README_dqn)."""
+    batch = any("training_success_ratio" in r for r in rows)
+    extra = " training Success:Unsuccessful, first 100 episodes, seed mean |" if batch else ""
     out = ["| experiment | report | greedy success, mean [min, max] over seeds | collision | SPL "
-           "| seeds | moves per seed | counted episodes [min, max] | training |",
-           "|---|---|---|---|---|---:|---:|---|---|"]  # fmt: skip
+           "| seeds | moves per seed | counted episodes [min, max] | training |" + extra,
+           "|---|---|---|---|---|---:|---:|---|---|" + ("---|" if batch else "")]  # fmt: skip
     for r in rows:
+        cell = ""
+        if batch:
+            ratio = r.get("training_success_ratio")
+            cell = f" {ratio} ({r['training_ratio']:.2f}) |" if ratio else " |"
         out.append(
             f"| {r['experiment']} | {r['report']} | {_cell(r, 'success_rate')} "
             f"| {_cell(r, 'collision_rate')} | {_cell(r, 'spl')} | {r['seeds']} "
             f"| {r['moves_per_seed']:,.0f} "
             f"| {r['counted_episodes_min']:.0f}-{r['counted_episodes_max']:.0f} "
-            f"| {r['training_status']} |"
+            f"| {r['training_status']} |" + cell
         )
     return "\n".join(out) + "\n"
 
