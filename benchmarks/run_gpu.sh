@@ -24,6 +24,10 @@
 #        process per case (9 x 8 seeds, Table 1 setting) beside train/dqn_room8_table1_long.toml
 #        (greedy success against counted successes), each tested in room8; ~9 min
 #   bash benchmarks/run_gpu.sh cases OUT_DIR SPEC...  # any specs' cases, one process each
+#   bash benchmarks/run_gpu.sh rows OUT_DIR      # issue 32 item 3 with the final defaults: Table 2
+#        from a room8 model (MODEL=file, else the Table 1 sweep first), the reward systems, epsilon
+#        strategies, adaptive lr on/off and the batch-size table, 8 seeds each, one process per
+#        group, each tested (room8; the batch table and Table 2 in room10_partitions too)
 #   bash benchmarks/run_gpu.sh round3-cpu OUT_DIR  # the same steps at tiny sizes (CPU dry run,
 #        ~5 min on 2 cores; uses .venv/bin/python when present, or $PY)
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
@@ -255,6 +259,49 @@ open(sys.argv[2], 'wb').write(p(sys.argv[1]))" "runs/$rep" "runs/$rep/best.msgpa
     for n in "${names[@]}"; do echo "== $n"; tail -n 3 "$out/$n.eval_room8.log"; done
     tar czf "$final/$part.tgz" -C runs --exclude=ckpt --exclude=learner "${names[@]}" \
       "${long[@]}" "logs_$part"
+    echo quit | nvidia-cuda-mps-control 2>/dev/null || true
+    ;;
+esac
+case $part in
+  rows)
+    export XLA_PYTHON_CLIENT_PREALLOCATE=false
+    nvidia-cuda-mps-control -d 2>/dev/null && echo "== MPS on" >&2 || echo "== no MPS" >&2
+    final=$out; out=runs/logs_$part; mkdir -p "$out" train/.gpu
+    names=()
+    split() {  # split SPEC AXIS: one spec per value, 8 seeds, side by side on the GPU
+      for f in $("$PY" train/scripts/split_cases.py "$1" train/.gpu --axis "$2" seeds=8 \
+          vmap_width=); do names+=("$(basename "$f" .toml)"); done
+    }
+    split train/dqn_reward_systems.toml reward
+    split train/dqn_epsilon_strategies.toml strategy
+    split train/dqn_adaptive_lr.toml adaptive_lr
+    split train/dqn_batch_size.toml batch_size
+    for name in "${names[@]}"; do
+      ( sweep_part "$name" "${SWEEP_S:-420}" "train/.gpu/$name.toml" 2>/dev/null
+        case $name in
+          dqn_batch_size@*) eval_part "$name" eval_room10_partitions "${EVAL_S:-70}" 2>/dev/null ;;
+          *) eval_part "$name" eval_room8 "${EVAL_S:-70}" 2>/dev/null ;;
+        esac
+        echo "== $name: $(tail -n 1 "$out/$name.log")" >&2 ) &
+    done
+    (  # Table 2 (room10_partitions) retrained from the room8 model, tested in both rooms
+      t2=(train/dqn_partitions_table2.toml)
+      if [ -n "${MODEL:-}" ]; then
+        sed "s|^init_from = .*|init_from = \"$(realpath "$MODEL")\"|" train/dqn_partitions_table2.toml \
+          > train/.gpu/dqn_partitions_table2.toml
+        t2=(train/.gpu/dqn_partitions_table2.toml)
+      else
+        sweep_part dqn_room8_table1 200 train/dqn_room8_table1.toml 2>/dev/null
+        sed "s|^init_from = .*|init_from = \"$(realpath runs/dqn_room8_table1)\"|" \
+          train/dqn_partitions_table2.toml > train/.gpu/dqn_partitions_table2.toml
+        t2=(train/.gpu/dqn_partitions_table2.toml)
+      fi
+      sweep_part dqn_partitions_table2 "${T2_S:-430}" "${t2[@]}" 2>/dev/null
+      eval_part dqn_partitions_table2 eval_room10_partitions 50 2>/dev/null
+      eval_part dqn_partitions_table2 eval_room8 40 scene=room8 max_steps=60 2>/dev/null ) &
+    wait
+    tar czf "$final/$part.tgz" -C runs --exclude=ckpt --exclude=learner "${names[@]}" \
+      dqn_partitions_table2 "logs_$part" $( [ -d runs/dqn_room8_table1 ] && echo dqn_room8_table1 )
     echo quit | nvidia-cuda-mps-control 2>/dev/null || true
     ;;
 esac

@@ -20,6 +20,7 @@ def test_partitions_pose_model_reaches_90_percent():
         "n_envs": 1, "replay_size": 1000, "network_kwargs": {"hidden_sizes": [256, 256]},
         "init_params_path": str(MODEL / "partitions_lidar_pose_mlp256.msgpack"),
         "eval_episodes": 100,
+        "lidar_range_m": 3.5,  # the lidar it was trained with (0.90 with the report's 3 m)
     }  # fmt: skip
     trainer, hyper, _, _ = overrides.resolve("dqn_fast", ov)
     assert trainer.task.static.max_steps == 100
