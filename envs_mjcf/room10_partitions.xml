@@ -1,5 +1,7 @@
 <mujoco model="room10_partitions">
-  <!-- Report B.2.2: a 10 x 10 m room whose partitions can hide the target. -->
+  <!-- Report B.2.2: a 10 x 10 m room whose partitions can hide the target. The report gives
+       only a picture of it (no dimensions, no target or start points): the partitions and the
+       12 spawn sites below are an interpretation of that picture, not the report's layout. -->
   <include file="common.xml"/>
   <include file="robot_waffle.xml"/>
   <worldbody>

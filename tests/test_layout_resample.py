@@ -29,7 +29,8 @@ def _static(**kw) -> DQNHomingStatic:
         scene=SCENE, obs="state", reward="simple", max_steps=4,
         network_kwargs={"hidden_sizes": (8,)}, n_envs=4, steps_per_chunk=1, n_chunks=1,
         replay_size=64, batch_size=4, learning_starts=8,
-        exploration=ex.ExplorationStatic(strategy="episodic", n_episodes=10), layouts=True, **kw,
+        exploration=ex.ExplorationStatic(strategy="episodic", n_episodes=10), layouts=True,
+        collision_reset="new", **kw,
     )  # fmt: skip
 
 
@@ -90,6 +91,8 @@ def test_bad_config_is_refused():
         TrainStatic(resample_layouts=True)
     with pytest.raises(ValueError, match="resample_pool"):
         TrainStatic(n_envs=2, layouts=lay.LayoutStatic(), resample_layouts=True, resample_pool=3)
+    with pytest.raises(ValueError, match="collision_reset='new'"):  # the report's restart
+        DQNHomingStatic(layouts=True, resample_layouts=True)
 
 
 def test_resampled_spec_runs_as_a_tiny_privileged_sweep(tmp_path):

@@ -163,6 +163,11 @@ class DQNHomingStatic:
             raise ValueError("n_envs, stack, batch_size and steps_per_chunk must be >= 1")
         if self.n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {self.n_step}")
+        if self.resample_layouts and self.collision_reset == "initial":
+            raise ValueError(
+                "resample_layouts gives every episode a new room, so the robot cannot be reset "
+                "to its initial position after a collision: set collision_reset='new'"
+            )
         if self.updates_per_step < 0 or self.n_chunks < 1:
             raise ValueError("need updates_per_step >= 0 and n_chunks >= 1")
 
