@@ -340,6 +340,33 @@ CASES: list[Case] = [
     Case("eval: --out under a file", ["eval", "run", "--out", "f/e.json"], ["f", "is a file"],
          {"f": "x"}, run=_RUN, learner=True),
     Case("eval: --seed abc", ["eval", "run", "--seed", "abc"], ["--seed", "abc"]),
+    # ------------------------------------------------------------ nothing lost, round 3
+    Case("eval: --out over the run's spec.toml", ["eval", "run", "--out", "run/spec.toml"],
+         ["run/spec.toml", "file of the run"], run=_RUN, learner=True),
+    Case("eval: --out over the run's configs.json", ["eval", "run", "--out", "run/configs.json"],
+         ["run/configs.json", "file of the run"], run=_RUN, learner=True),
+    Case("eval: --out over a checkpoint", ["eval", "run", "--out", "run/ckpt/g000_b000.msgpack"],
+         ["g000_b000.msgpack", "file of the run"], run=_RUN, learner=True),
+    Case("eval: a half-finished run", ["eval", "run"], ["has not finished", "--partial"],
+         run=_RUN.replace("seeds = 2", "seeds = 2\nmax_batch = 4").replace(
+             "n_iterations = 2000", "n_iterations = 4000"), learner=True),
+    _spec("resume into a ckpt that is a file", _RUN, ["ckpt is a file"], "--out", "run",
+          "--resume", files={"run/ckpt": "x"}, run=_RUN),
+    _spec("resume with a changed override", _RUN, ["spec differs", "overrides.learner.gamma"],
+          "learner.gamma=0.5", "--out", "run", "--resume", run=_RUN),
+    _spec("empty cases axis", _F + "[axes]\ncases = []\n", ["axes.cases", "empty list"]),
+    Case("--import of a bare @register_reward", ["--import", "r.py", "list"],
+         ["register_reward needs a name"],
+         {"r.py": "import homing_jax as hj\n@hj.register_reward\ndef r(x, h):\n    return 0\n"}),
+    Case("--import of a reward reading no field", ["--import", "r.py", "list"],
+         ["reads names 'nope'"], {"r.py": "import homing_jax as hj\n"
+                                  "@hj.register_reward('r', reads=('nope',))\n"
+                                  "def r(x, h):\n    return 0\n"}),
+    Case("--import of a reward that is no function", ["--import", "r.py", "list"],
+         ["reward 'r'", "a Python int"],
+         {"r.py": "import homing_jax as hj\nhj.register_reward('r')(42)\n"}),
+    _train("a plan that cannot fit", "dqn_homing", ["replay_size=1e10"],
+           ["does not fit", "replay_size", "--yes"]),
     # ------------------------------------------------------------ video
     Case("video: missing dir", ["video", "nowhere"], ["nowhere"]),
     Case("video: --episodes 0", ["video", "nowhere", "--episodes", "0"], ["--episodes", ">= 1"]),
@@ -419,6 +446,7 @@ def _begun_run(spec_text: str, learner: bool) -> Path:
         state = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), shapes)
         files = [store.save_learner(g.index, 0, 1, state, runs)]
         store.save_batch(g.index, 0, {}, {}, 1, runs, files)
+    store.close()  # the run directory's lock: a begun run's writer has gone
     _TEMPLATES[key] = root
     return root
 
