@@ -102,3 +102,23 @@ def test_replicate_is_an_independent_test(tables):
     assert np.any(a != b)  # independent episodes
     # both estimate rule3's 0.127 (one noisy episode per start: se ~0.05 per test)
     assert abs(a.mean() - 0.127) < 0.06 and abs(b.mean() - 0.127) < 0.06
+
+
+def test_mjx_collection_with_a_policy():
+    # two MJX robots, two rounds of moves; the learner picks the actions and learns from them
+    # (the path every recording policy but uniform takes in MJX; one MJX compile)
+    policy = "learner"
+    from homing_jax.tasks.facing_data import collect_samples_mjx
+
+    task = F.make_facing(F.calibration("paper_rule").scene)
+    out = collect_samples_mjx(jax.random.PRNGKey(0), task, F.task_hyper("paper_rule"), n=4,
+                              n_envs=2, collect=policy)  # fmt: skip
+    assert np.asarray(out.obs).shape == (4, 3) and np.asarray(out.action).shape == (4,)
+    a = np.asarray(out.action)
+    assert np.all((a >= 0) & (a < 5))
+    obs, nxt = np.asarray(out.obs), np.asarray(out.next_obs)
+    assert np.all((obs >= 0) & (obs <= 1)) and np.all((nxt >= 0) & (nxt <= 1))
+    # robot-major like the uniform sets: rows 0-1 are robot 0's two moves, its second move
+    # starts where its first ended (no episode ends in two moves without a stop reward)
+    if not bool(np.asarray(out.terminated)[0]):
+        np.testing.assert_allclose(obs[1], nxt[0], atol=1e-6)
