@@ -135,14 +135,14 @@ def test_lidar_range_is_three_metres(room8):
     assert np.all(ranges[0][r45[0] <= 3.0] == r45[0][r45[0] <= 3.0])
 
 
-def _crash_then_reset(env, key):
-    """Place the robot 1.2 m from a wall facing it and drive straight for 7 calls: it crashes
-    within 5, the next call resets: ``(state after the 7 calls, ended, collided)``."""
+def _crash_then_reset(env, keys):
+    """Place robots 1.2 m from a wall facing it and drive straight for 7 calls (one robot per
+    key): each crashes within 5, the next call resets. Returns the states after the 7 calls and
+    whether each episode ended and collided."""
     hyper, model = env.default_hyper(), env.scene.mjx_model
     start = jnp.array([-2.8, 0.0, math.pi])
     target = jnp.array([2.8, 2.8])
 
-    @jit_quick
     def run(key):
         state, _ = env.reset(key, hyper, model)
         data, task = env.place(state.data, start, target)
@@ -151,36 +151,30 @@ def _crash_then_reset(env, key):
         def body(carry, k):
             st, ended, collided = carry
             st, ts = env.step(k, st, jnp.int32(2), hyper, model)  # straight ahead
-            return (st, ended | ts.done, collided | (ts.metrics["collision"] > 0)), ts.done
+            return (st, ended | ts.done, collided | (ts.metrics["collision"] > 0)), None
 
-        keys = jax.random.split(key, 8)
-        (state, ended, collided), _ = jax.lax.scan(body, (state, False, False), keys[:7])
-        return state, ended, collided
+        init = (state, jnp.bool_(False), jnp.bool_(False))
+        return jax.lax.scan(body, init, jax.random.split(key, 7))[0]
 
-    state, ended, collided = run(key)
-    return state, bool(ended), bool(collided)
+    return jit_quick(jax.vmap(run))(keys)  # one compile for every robot
 
 
 @pytest.mark.parametrize("mode", ["initial", "new"])
 def test_collision_resets_to_the_initial_position(room8, mode):
     env = HomingTask(room8, HomingStatic(obs="state", collision_reset=mode))
-    starts = []
-    for seed in range(3):
-        state, ended, collided = _crash_then_reset(env, jax.random.key(seed))
-        assert ended and collided
-        pose = np.asarray(robot.pose(state.data, env.info))
-        starts.append((pose, np.asarray(state.task.target_xy), int(state.step)))
-    for pose, target, step in starts:
-        # the reset call came after the crash (the scan ran past it): a new episode is under way
-        if mode == "initial":
-            # the crash came within 5 moves; the 2 calls after it restart at the start pose and
-            # drive towards the wall again: still on the line y = 0, facing -x, same target
-            np.testing.assert_allclose(target, [2.8, 2.8], atol=1e-6)
-            assert abs(pose[1]) < 1e-3 and abs(abs(pose[2]) - math.pi) < 1e-3
-        assert step <= 3
-    if mode == "new":  # fresh draws: not every seed gets the same start and target back
-        same = [np.allclose(t, [2.8, 2.8]) and abs(p[1]) < 1e-3 for p, t, _ in starts]
-        assert not all(same)
+    state, ended, collided = _crash_then_reset(env, jax.random.split(jax.random.key(0), 4))
+    assert np.all(ended) and np.all(collided)
+    pose = np.asarray(jax.vmap(lambda d: robot.pose(d, env.info))(state.data))
+    target, step = np.asarray(state.task.target_xy), np.asarray(state.step)
+    assert (step <= 3).all()  # the crash came within 5 moves: a new episode is under way
+    again = (np.abs(pose[:, 1]) < 1e-3) & (np.abs(np.abs(pose[:, 2]) - math.pi) < 1e-3)
+    again &= np.all(np.abs(target - [2.8, 2.8]) < 1e-6, axis=1)
+    if mode == "initial":
+        # restarted at the start pose, driving towards the wall again: on the line y = 0,
+        # facing -x, the same target
+        assert again.all(), (pose, target)
+    else:  # fresh draws: not every robot gets the same start and target back
+        assert not again.all()
 
 
 def test_report_presets_take_the_report_values():
