@@ -22,18 +22,19 @@ per move and in % of the measured chunk:
   the step metrics and totals).
 
 ``chunk`` is the trainer's whole ``run_chunk`` of the same length with learning on (replay
-past ``learning_starts``); ``learn_replay`` the trainer's own sampling + update step (its
-``lax.cond``), a check of ``replay_sample + target_forward + update``; ``chunk_not_learning`` the same before ``learning_starts`` (the
-update's ``lax.cond`` skips sampling and the update). ``sum_over_chunk`` checks the parts
-against the whole. Prints one JSON object (device, versions, git commit, command)::
+past ``learning_starts``); ``chunk_not_learning`` the same before ``learning_starts`` (the
+update's ``lax.cond`` skips sampling and the update); ``learn_replay`` the trainer's own
+sampling + update step (its ``lax.cond``), a check of ``replay_sample + target_forward +
+update``. ``sum_over_chunk`` checks the parts against the whole. Prints one JSON object
+(device, versions, git commit, command)::
 
     python benchmarks/move_breakdown.py                                    # one robot, CPU
     python benchmarks/move_breakdown.py --n-envs 1024 4096 16384 --steps 10 --repeats 5  # GPU
     homing-jax bench move_breakdown --n-envs 1 4
 
-``--set key=value`` passes preset overrides (``DQNHomingStatic`` fields, e.g. ``--set batch_size=64``); ``--ab
-key=value`` adds chunk timings of that override beside the default, interleaved in the same
-rounds (same process, same machine), with their ratio.
+``--set key=value`` passes preset overrides (``DQNHomingStatic`` fields, e.g. ``--set
+batch_size=64``); ``--ab key=value`` adds chunk timings of that override beside the
+default, interleaved in the same rounds (same process, same machine), with their ratio.
 """
 
 from __future__ import annotations
@@ -64,8 +65,18 @@ from homing_jax.sensors.camera import render_grey_u8
 from homing_jax.sensors.lidar import scan as lidar_scan
 from homing_jax.training.dqn_presets import table1
 
-PARTS = ("physics", "camera", "lidar", "env_other", "acting", "target_forward", "update",
-         "replay_add", "replay_sample", "bookkeeping")  # fmt: skip
+PARTS = (
+    "physics",
+    "camera",
+    "lidar",
+    "env_other",
+    "acting",
+    "target_forward",
+    "update",
+    "replay_add",
+    "replay_sample",
+    "bookkeeping",
+)
 
 
 def _versions() -> dict:
@@ -74,9 +85,14 @@ def _versions() -> dict:
     import mujoco
     import optax
 
-    return {"jax": jax.__version__, "jaxlib": jaxlib.__version__, "mujoco": mujoco.__version__,
-            "flax": flax.__version__, "optax": optax.__version__,
-            "python": platform.python_version()}  # fmt: skip
+    return {
+        "jax": jax.__version__,
+        "jaxlib": jaxlib.__version__,
+        "mujoco": mujoco.__version__,
+        "flax": flax.__version__,
+        "optax": optax.__version__,
+        "python": platform.python_version(),
+    }
 
 
 def _git() -> dict:
@@ -84,20 +100,26 @@ def _git() -> dict:
 
     def git(*args):
         try:
-            return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True,
-                                  timeout=10).stdout.strip()  # fmt: skip
+            return subprocess.run(
+                ["git", *args], cwd=root, capture_output=True, text=True, timeout=10
+            ).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             return ""
 
-    return {"commit": git("rev-parse", "HEAD"),
-            "dirty_files": len([x for x in git("status", "--porcelain", "-uno").splitlines() if x])}  # fmt: skip
+    dirty = [x for x in git("status", "--porcelain", "-uno").splitlines() if x]
+    return {"commit": git("rev-parse", "HEAD"), "dirty_files": len(dirty)}
 
 
 def _device() -> dict:
     d = jax.devices()[0]
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return {"platform": d.platform, "device_kind": d.device_kind, "n_devices": jax.device_count(),
-            "cpu_cores": cores, "machine": platform.machine()}  # fmt: skip
+    return {
+        "platform": d.platform,
+        "device_kind": d.device_kind,
+        "n_devices": jax.device_count(),
+        "cpu_cores": cores,
+        "machine": platform.machine(),
+    }
 
 
 def _overrides(pairs: list[str]) -> dict:
@@ -114,8 +136,15 @@ def _overrides(pairs: list[str]) -> dict:
 def _trainer(n_envs: int, steps: int, learning_starts: int, over: dict):
     kw = dict(over)
     replay = max(10_000, 16 * n_envs)  # the report's 1e4, at least 16 moves of every robot
-    tr, hyper = table1(n_envs=n_envs, steps_per_chunk=steps, learning_starts=learning_starts,
-                       replay_size=replay, n_chunks=1_000_000, n_episodes=10**9, **kw)  # fmt: skip
+    tr, hyper = table1(
+        n_envs=n_envs,
+        steps_per_chunk=steps,
+        learning_starts=learning_starts,
+        replay_size=replay,
+        n_chunks=1_000_000,
+        n_episodes=10**9,
+        **kw,
+    )
     h = tr.default_hyper()
     h = h.replace(
         learner=h.learner.replace(gamma=hyper["learner.gamma"]),
@@ -207,8 +236,9 @@ def _programs(tr, hyper, carry, steps: int) -> dict:
     ls0 = carry.learner
 
     def target_forward(b, k):
-        t = dqn_mod.compute_targets(learner.static, ls0.params, ls0.target_params, b,
-                                    hyper.learner.gamma)  # fmt: skip
+        t = dqn_mod.compute_targets(
+            learner.static, ls0.params, ls0.target_params, b, hyper.learner.gamma
+        )
         flag = (t[0] > 1e30).astype(b.next_obs.dtype)  # 0, but the next call depends on it
         return b.replace(next_obs=b.next_obs.at[(0,) * b.next_obs.ndim].set(flag))
 
@@ -228,8 +258,11 @@ def _programs(tr, hyper, carry, steps: int) -> dict:
 
     _, ts = vstep(jax.random.split(jax.random.PRNGKey(12), n), es, action, hyper.task, model)
     _, lm_shapes = jax.eval_shape(learner.update, jax.random.PRNGKey(0), ls0, batch, hyper.learner)
-    lm0 = {k: jnp.zeros((st.updates_per_step,), jnp.float32)
-           for k, v in lm_shapes.items() if v.ndim == 0 and k != "lr"}  # as updates.scalars
+    lm0 = {
+        k: jnp.zeros((st.updates_per_step,), jnp.float32)
+        for k, v in lm_shapes.items()
+        if v.ndim == 0 and k != "lr"
+    }  # as updates.scalars
     success = tr._success
 
     def bookkeeping(c, k):
@@ -244,8 +277,15 @@ def _programs(tr, hyper, carry, steps: int) -> dict:
         succ = tm._metric(tsx, success) * done
         totals = cr.totals + jnp.stack([jnp.float32(n), jnp.sum(done), jnp.sum(succ), 1.0])
         m = tm.step_metrics(tsx, done, moved, jnp.mean(cr.explore.epsilon), lm, success)
-        cr = cr.replace(key=key, obs=stack, explore=explore, counted=counted, totals=totals,
-                        iteration=cr.iteration + 1, frame=tsx.obs)  # fmt: skip
+        cr = cr.replace(
+            key=key,
+            obs=stack,
+            explore=explore,
+            counted=counted,
+            totals=totals,
+            iteration=cr.iteration + 1,
+            frame=tsx.obs,
+        )
         return cr.replace(totals=cr.totals.at[0].add(_fold(0.0, m))), tsx
 
     def learn_replay(c, k):  # the trainer's own: lax.cond(active) around sample + update
@@ -286,8 +326,11 @@ def breakdown(a, n_envs: int) -> dict:
         args = jax.tree.map(jnp.copy, args)  # a donated argument is each program's own
         t0 = time.perf_counter()
         donate = () if chain is None else (chain,)
-        compiled = jax.jit(lambda c, k, f=fn: _scanned(f, a.steps)(c, k),
-                           donate_argnums=donate).lower(*args).compile()  # fmt: skip
+        compiled = (
+            jax.jit(lambda c, k, f=fn: _scanned(f, a.steps)(c, k), donate_argnums=donate)
+            .lower(*args)
+            .compile()
+        )
         compile_s[name] = round(time.perf_counter() - t0, 3)
         args = list(args)
         out = compiled(*args)  # warm-up
@@ -344,27 +387,51 @@ def breakdown(a, n_envs: int) -> dict:
         "chunk_not_learning_ms": round(ms["chunk_not_learning"], 3),
         "sum_over_chunk": round(total / ms["chunk"], 3),
         "env_steps_per_s": round(n_envs / ms["chunk"] * 1e3, 1),
-        "compile_s": {"chunk": round(chunk.compile_s, 2), "init": round(chunk.init_compile_s, 2),
-                      **compile_s},  # fmt: skip
+        "compile_s": {
+            "chunk": round(chunk.compile_s, 2),
+            "init": round(chunk.init_compile_s, 2),
+            **compile_s,
+        },
         "all_ms_per_move": {k: [round(1e3 * x / a.steps, 3) for x in v] for k, v in times.items()},
     }
     if ab:
-        row["ab"] = {k: {"chunk_ms": round(ms[k], 3), "ratio_to_default": round(ms[k] / ms["chunk"], 3)}
-                     for k in ab}  # fmt: skip
+        row["ab"] = {
+            k: {"chunk_ms": round(ms[k], 3), "ratio_to_default": round(ms[k] / ms["chunk"], 3)}
+            for k in ab
+        }
     return row
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--n-envs", type=int, nargs="+", default=None,
-                   help="robot counts (default: 1 on CPU, 1024 4096 16384 on a GPU)")  # fmt: skip
-    p.add_argument("--steps", type=int, default=None,
-                   help="moves per scanned program and per chunk (default 20 CPU, 10 GPU)")  # fmt: skip
+    p.add_argument(
+        "--n-envs",
+        type=int,
+        nargs="+",
+        default=None,
+        help="robot counts (default: 1 on CPU, 1024 4096 16384 on a GPU)",
+    )
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="moves per scanned program and per chunk (default 20 CPU, 10 GPU)",
+    )
     p.add_argument("--repeats", type=int, default=5, help="interleaved timed rounds")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="preset overrides of dqn_room8_table1 (DQNHomingStatic fields)")  # fmt: skip
-    p.add_argument("--ab", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="chunk variants timed beside the default in the same rounds")  # fmt: skip
+    p.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="preset overrides of dqn_room8_table1 (DQNHomingStatic fields)",
+    )
+    p.add_argument(
+        "--ab",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="chunk variants timed beside the default in the same rounds",
+    )
     a = p.parse_args()
     gpu = jax.default_backend() != "cpu"
     a.n_envs = a.n_envs or ([1024, 4096, 16384] if gpu else [1])

@@ -260,7 +260,14 @@ def build_parser() -> argparse.ArgumentParser:
         description="Vectorised JAX/MJX training of differential-drive robots: list what "
         "exists, show a preset's keys, train a preset or run a sweep spec, evaluate a run.",
         epilog="User mistakes end with 'homing-jax: error: ...' (exit code 2). Compiled "
-        "programs are cached in ~/.cache/homing_jax/jax (HOMING_JAX_NO_CACHE=1: off).",
+        "programs are cached in ~/.cache/homing_jax/jax ($XDG_CACHE_HOME/homing_jax/jax; "
+        "--no-compile-cache or HOMING_JAX_NO_CACHE=1: off).",
+    )
+    p.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        help="compile every program afresh: no persistent compilation cache "
+        "(same as HOMING_JAX_NO_CACHE=1)",
     )
     p.add_argument(
         "--platform",
@@ -368,8 +375,10 @@ def _setup(args) -> None:
 
     if args.platform != "auto":
         jax.config.update("jax_platforms", args.platform)
-    from homing_jax.io.console import enable_compilation_cache, import_mjx_quietly
+    from homing_jax.io.console import NO_CACHE_ENV, enable_compilation_cache, import_mjx_quietly
 
+    if args.no_compile_cache:  # the environment too: API calls of the command read it
+        os.environ[NO_CACHE_ENV] = "1"
     enable_compilation_cache()  # a rerun loads its compiled programs instead of compiling
     import_mjx_quietly()  # no "Failed to import warp" notices
 
