@@ -5,7 +5,8 @@ Reads facing sweeps run with ``eval_replicate = true`` (``train/facing_collect_*
 ``.json`` (:func:`compact`: successes out of 42 of each test and of its independent replicate,
 as uint8). For each sweep writes into ``--out``:
 
-* ``facing_claims_<name>.json`` / ``.csv`` / ``.md``: one row per case (level by 15,000
+* ``facing_claims_<name>.json`` / ``.csv`` / ``.md`` (a sweep without sample sets, the online
+  regime, pairs over seeds instead): one row per case (level by 15,000
   iterations with a 95 % interval over sample sets, its share of the hand-made optimum, the
   late level, jitter between consecutive tests, the noise floor -- the mean absolute difference
   between a test and its replicate, the same policy scored twice -- and the overall measure
@@ -78,6 +79,9 @@ def load(src: str | Path):
             z[f"s{cid}"] / N_STARTS, rep / N_STARTS)  # fmt: skip
     cases = {k: tuple(np.stack([v[i][j] for i in sorted(v)]) for j in (0, 1))
              for k, v in by.items()}  # fmt: skip
+    if all(y.shape[0] == 1 for y, _ in cases.values()):  # no sample sets (online): seeds are
+        cases = {k: (y.transpose(1, 0, 2), r.transpose(1, 0, 2))  # the unit of the tests
+                 for k, (y, r) in cases.items()}  # fmt: skip
     return meta["name"], np.asarray(z["iteration"], np.float64), cases, meta
 
 
