@@ -30,25 +30,68 @@ from homing_jax.errors import ProcessLostError, UserError
 _MAX_GROUPS = 32  # homing_jax.launch.sweep_spec.MAX_GROUPS, without importing it for --help
 
 
-def _cmd_list(args) -> int:
-    from homing_jax.launch.presets import list_presets
-    from homing_jax.learners.networks import network_names
-    from homing_jax.registry import LEARNERS, TASKS
+def _registered(module: str, callees: tuple[str, ...], live) -> list[str]:
+    # The names a module registers: ``live()`` (its registry) when the module is imported
+    # already (user code may have added some), else read from its source, so that `list`
+    # imports no JAX.
+    from homing_jax.registry import registered_in_source
+
+    return live() if module in sys.modules else registered_in_source(module, callees)
+
+
+def _live_rewards() -> list[str]:
     from homing_jax.rewards import list_rewards
-    from homing_jax.sim.scene import list_scenes
-    from homing_jax.tasks.actions import ACTION_SETS
+
+    return list_rewards()
+
+
+def _live_networks() -> list[str]:
+    from homing_jax.learners.networks import network_names
+
+    return network_names()
+
+
+def _live_observations() -> list[str]:
     from homing_jax.tasks.homing import OBSERVATIONS
 
-    print("tasks:       ", ", ".join(TASKS.names()))
-    print("scenes:      ", ", ".join(list_scenes()))
-    print("rewards:     ", ", ".join(list_rewards()))
-    print("learners:    ", ", ".join(LEARNERS.names()))
-    print("networks:    ", ", ".join(network_names()))
-    print("action sets: ", ", ".join(sorted(ACTION_SETS)))
-    print("homing obs:  ", ", ".join(OBSERVATIONS.names()))
-    print("presets:")
-    for name, desc in list_presets().items():
-        print(f"  {name:<20} {desc}")
+    return OBSERVATIONS.names()
+
+
+def catalog() -> dict[str, list[str]]:
+    """What ``homing-jax list`` prints: every kind's registered names, read without importing
+    JAX, MuJoCo or a preset's module (``presets``: aligned ``name  description`` lines)."""
+    from homing_jax.launch.presets import list_presets
+    from homing_jax.registry import LEARNERS, TASKS
+    from homing_jax.resources import list_scenes
+    from homing_jax.tasks.actions import ACTION_SETS
+
+    presets = list_presets(load=False)
+    width = max(map(len, presets), default=0)
+    return {
+        "tasks": TASKS.names(),
+        "scenes": list_scenes(),
+        "rewards": _registered("homing_jax.rewards.library", ("register_reward",), _live_rewards),
+        "learners": LEARNERS.names(),
+        "networks": _registered(
+            "homing_jax.learners.networks", ("_NETWORKS.register",), _live_networks
+        ),
+        "action sets": sorted(ACTION_SETS),
+        "homing obs": _registered(
+            "homing_jax.tasks.homing", ("register_observation",), _live_observations
+        ),
+        "presets": [f"{name:<{width}}  {desc}".rstrip() for name, desc in presets.items()],
+    }
+
+
+def _cmd_list(args) -> int:
+    kinds = catalog()
+    width = max(len(k) for k in kinds) + 2
+    for kind, names in kinds.items():
+        if kind == "presets":
+            print(f"{kind}:")
+            print("\n".join(f"  {line}" for line in names))
+        else:
+            print(f"{kind + ':':<{width}}{', '.join(names)}")
     return 0
 
 
@@ -292,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("list", help="list tasks, scenes, rewards, learners, presets")
-    s.set_defaults(fn=_cmd_list)
+    s.set_defaults(fn=_cmd_list, light=True)  # starts no JAX (unless --import asks for it)
 
     s = sub.add_parser("show", help="a preset's static and traced keys: default, type, help")
     s.add_argument("preset", help="preset name (see: homing-jax list)")
@@ -392,7 +435,9 @@ def _error_text(e: Exception) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code (2: a user error, printed as one line)."""
     args = build_parser().parse_args(argv)
-    _setup(args)
+    # `list` starts no JAX; where JAX runs already (or user code may need it), set it up
+    if args.imports or not getattr(args, "light", False) or "jax" in sys.modules:
+        _setup(args)
     if args.distributed:
         _init_distributed()
     try:

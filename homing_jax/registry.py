@@ -16,9 +16,12 @@ observation modes (``tasks/homing.py``), rewards (``rewards/registry.py``) and n
 
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
+import sys
 from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
 from typing import Any
 
 from homing_jax.contract import check_learner, check_task
@@ -30,12 +33,19 @@ class Registry:
     Args:
         kind: what it holds, for messages (``"task"``, ``"preset"``, ...).
         builtins: name -> ``"module:attribute"`` of the built-in entries.
+        descriptions: name -> one-line description, for built-ins whose docstring is not a
+            literal in their module's source (e.g. one set on a generated function).
     """
 
-    def __init__(self, kind: str, builtins: Mapping[str, str] | None = None):
+    def __init__(
+        self,
+        kind: str,
+        builtins: Mapping[str, str] | None = None,
+        descriptions: Mapping[str, str] | None = None,
+    ):
         self.kind = kind
         self._items: dict[str, Any] = dict(builtins or {})
-        self._descriptions: dict[str, str] = {}
+        self._descriptions: dict[str, str] = dict(descriptions or {})
 
     def register(
         self, name: str, obj: Any = None, *, replace: bool = False, description: str = ""
@@ -83,9 +93,29 @@ class Registry:
         item = self.get(name)
         return self._descriptions.get(name) or (inspect.getdoc(item) or "").split("\n")[0]
 
-    def describe(self) -> dict[str, str]:
-        """Every name mapped to its one-line description (imports the built-ins)."""
-        return {name: self.describe_one(name) for name in sorted(self._items)}
+    def describe(self, load: bool = True) -> dict[str, str]:
+        """Every name mapped to its one-line description.
+
+        Args:
+            load: import the built-ins to read their docstrings; False reads a not yet imported
+                built-in's docstring from its module's source instead (nothing is imported:
+                what ``homing-jax list`` prints without starting JAX).
+        """
+        if load:
+            return {name: self.describe_one(name) for name in sorted(self._items)}
+        return {name: self._describe_unloaded(name) for name in sorted(self._items)}
+
+    def _describe_unloaded(self, name: str) -> str:
+        item = self._items[name]
+        if self._descriptions.get(name):
+            return self._descriptions[name]
+        if not (isinstance(item, str) and ":" in item):
+            return self.describe_one(name)
+        mod, attr = item.split(":", 1)
+        if mod in sys.modules:  # imported already: nothing to save
+            return self.describe_one(name)
+        doc = source_docstring(mod, attr)
+        return self.describe_one(name) if doc is None else doc.split("\n")[0]
 
     def pop(self, name: str, default: Any = None) -> Any:
         """Remove ``name`` (a user entry being withdrawn, e.g. by a test); return it."""
@@ -101,6 +131,51 @@ class Registry:
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.names())
+
+
+def module_source(module: str) -> Path | None:
+    """The source file of a module of this package, found without importing it (None for a
+    module of another package or one that does not exist)."""
+    root, _, rest = module.partition(".")
+    if root != __name__.split(".")[0]:
+        return None
+    base = Path(__file__).resolve().parent.joinpath(*rest.split(".")) if rest else None
+    for path in (base.with_suffix(".py"), base / "__init__.py") if base else ():
+        if path.is_file():
+            return path
+    return None
+
+
+def source_docstring(module: str, attr: str) -> str | None:
+    """The docstring of the function or class ``attr`` as written in ``module``'s source, read
+    without importing the module (None where the source holds no literal docstring for it)."""
+    path = module_source(module)
+    if path is None:
+        return None
+    for node in ast.parse(path.read_text()).body:
+        defs = (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)
+        if isinstance(node, defs) and node.name == attr:
+            return ast.get_docstring(node)
+    return None
+
+
+def registered_in_source(module: str, callees: tuple[str, ...]) -> list[str]:
+    """Names that ``module``'s source registers by calling one of ``callees`` with a string
+    literal first (``register_reward("simple", ...)``, ``_NETWORKS.register("mlp", ...)``),
+    read without importing it; sorted."""
+    path = module_source(module)
+    if path is None:
+        return []
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not isinstance(node, ast.Call) or not node.args:
+            continue
+        f = node.func
+        callee = f.id if isinstance(f, ast.Name) else ast.unparse(f)
+        first = node.args[0]
+        if callee in callees and isinstance(first, ast.Constant) and isinstance(first.value, str):
+            out.add(first.value)
+    return sorted(out)
 
 
 TASKS = Registry(

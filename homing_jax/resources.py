@@ -78,6 +78,23 @@ def scene_file(name: str) -> Path:
     return _named("scenes", name, ".xml")
 
 
+def mjcf_dir() -> Path:
+    """Return the folder that holds the scene files (``HOMING_JAX_MJCF`` overrides it)."""
+    env = os.environ.get("HOMING_JAX_MJCF")
+    if env:
+        return Path(env)
+    return data_dir("scenes")
+
+
+def list_scenes() -> list[str]:
+    """Names of the scenes shipped in ``envs_mjcf`` (files that include the robot)."""
+    out = []
+    for p in sorted(mjcf_dir().glob("*.xml")):
+        if 'file="robot_waffle.xml"' in p.read_text():
+            out.append(p.stem)
+    return out
+
+
 def model_file(name: str) -> Path:
     """A packaged trained model (flax msgpack), e.g. ``partitions_lidar_pose_mlp256``."""
     return _named("models", name, ".msgpack")

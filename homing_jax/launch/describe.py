@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import re
+import sys
 from typing import Any
 
 import jax
@@ -52,6 +53,43 @@ def docstring_fields(obj: Any) -> dict[str, str]:
     return out
 
 
+_AS_IN = re.compile(r"^(?:as in|see|like)\s+``(\w+)(?:\.(\w+))?``\.?$", re.IGNORECASE)
+
+
+def _part_classes(trainer: Any) -> list[type]:
+    # the static dataclasses of the built parts: the classes that document their own fields
+    parts = (trainer, getattr(trainer, "learner", None), getattr(trainer, "task", None))
+    statics = [getattr(p, "static", None) for p in parts]
+    return [type(s) for s in statics if dataclasses.is_dataclass(s)]
+
+
+def field_helps(owners: list[Any], documented: list[type]) -> dict[str, str]:
+    """Field -> help from the docstrings of ``owners`` (later ones win), each field's own.
+
+    A help that only points elsewhere (``as in ``DQNStatic``.``) is replaced by the help that
+    class gives the field, and a field an owner lists without help gets the help of the first
+    class of ``documented`` that has it: a copied field reads as where it is declared.
+    """
+    by_name = {c.__name__: c for c in documented}
+    out: dict[str, str] = {}
+    for owner in owners:
+        if owner is None:
+            continue
+        module = sys.modules.get(getattr(owner, "__module__", "") or "")
+        for field, text in docstring_fields(owner).items():
+            m = _AS_IN.match(text)
+            if m:
+                cls = by_name.get(m.group(1)) or getattr(module, m.group(1), None)
+                own = docstring_fields(cls).get(m.group(2) or field) if cls else None
+                text = own or text
+            out[field] = text
+    for cls in reversed(documented):
+        for field, text in docstring_fields(cls).items():
+            if not out.get(field):
+                out[field] = text
+    return out
+
+
 def _type_name(value: Any) -> str:
     if value is None:
         return "None"
@@ -87,8 +125,10 @@ def _static_rows(preset: presets.Preset, trainer: Any) -> list[dict[str, str]]:
     static = getattr(trainer, "static", None)
     built_defaults = getattr(trainer, "static_defaults", {})
     params = inspect.signature(preset.fn).parameters
-    helps = {**docstring_fields(type(static)), **docstring_fields(type(config)),
-             **docstring_fields(getattr(trainer, "builder", None)), **docstring_fields(preset.fn)}
+    helps = field_helps(
+        [type(static), type(config), getattr(trainer, "builder", None), preset.fn],
+        _part_classes(trainer),
+    )
     rows = []
     for key in sorted(keys):
         p = params.get(key)
@@ -214,4 +254,4 @@ def format_rows(rows: list[dict[str, str]], width: int | None = None, long: bool
     return "\n".join(lines[1:])
 
 
-__all__ = ["describe_preset", "docstring_fields", "format_rows"]
+__all__ = ["describe_preset", "docstring_fields", "field_helps", "format_rows"]

@@ -27,10 +27,12 @@ import importlib.util
 import os
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from homing_jax.engine.loop import Trainer
 from homing_jax.registry import Registry
+
+if TYPE_CHECKING:  # not imported at run time: `homing-jax list` starts no JAX
+    from homing_jax.engine.loop import Trainer
 
 PresetFn = Callable[..., Any]
 
@@ -86,7 +88,10 @@ class Preset:
 BUILTIN_PRESETS = tuple(_BUILTINS)
 """The names of the package's own presets."""
 
-PRESETS = Registry("preset", _BUILTINS)
+# the setting presets are generated functions: their docstring is no literal of the source
+_DESCRIPTIONS = {f"facing_{s}": f"DSOM-Q facing, paper setting {s}." for s in _SETTINGS}
+
+PRESETS = Registry("preset", _BUILTINS, _DESCRIPTIONS)
 """Preset builders: ``fn(**static) -> trainer`` or ``(trainer, hyper_overrides)``."""
 
 
@@ -142,6 +147,7 @@ def get_preset(name: str) -> Preset:
     return Preset(name, PRESETS.get(name), PRESETS.describe_one(name))
 
 
-def list_presets() -> dict[str, str]:
-    """Registered preset names mapped to their descriptions."""
-    return PRESETS.describe()
+def list_presets(load: bool = True) -> dict[str, str]:
+    """Registered preset names mapped to their descriptions (``load=False``: read from the
+    built-ins' sources, importing none of them; see :meth:`Registry.describe`)."""
+    return PRESETS.describe(load=load)

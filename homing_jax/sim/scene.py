@@ -42,21 +42,9 @@ class SceneError(ValueError):
     """A scene file cannot be used; the message names the file and the problem."""
 
 
-def mjcf_dir() -> Path:
-    """Return the folder that holds the scene files (``HOMING_JAX_MJCF`` overrides it)."""
-    env = os.environ.get("HOMING_JAX_MJCF")
-    if env:
-        return Path(env)
-    return resources.data_dir("scenes")
-
-
-def list_scenes() -> list[str]:
-    """Names of the scenes shipped in ``envs_mjcf`` (files that include the robot)."""
-    out = []
-    for p in sorted(mjcf_dir().glob("*.xml")):
-        if 'file="robot_waffle.xml"' in p.read_text():
-            out.append(p.stem)
-    return out
+# defined with the package's files (no MuJoCo import: `homing-jax list` reads them)
+mjcf_dir = resources.mjcf_dir
+list_scenes = resources.list_scenes
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -1,0 +1,109 @@
+"""The command line's answers: ``list`` without JAX, ``show``'s help of copied fields and the
+did-you-mean of an unknown key."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import pytest
+
+from homing_jax.cli import main
+from homing_jax.launch.describe import docstring_fields, field_helps
+from homing_jax.launch.overrides import did_you_mean, split_overrides
+from homing_jax.launch.presets import PRESETS, get_preset, list_presets
+
+_LIGHT = """
+import json, sys
+from homing_jax.cli import catalog
+kinds = catalog()
+print(json.dumps([kinds, sorted(m for m in ("jax", "mujoco", "flax") if m in sys.modules)]))
+"""
+
+
+def test_list_starts_no_jax_and_names_what_the_registries_hold():
+    out = subprocess.run([sys.executable, "-c", _LIGHT], capture_output=True, text=True,
+                         timeout=60, check=True)  # fmt: skip
+    light, loaded = json.loads(out.stdout.strip().splitlines()[-1])
+    assert loaded == []
+    from homing_jax.learners.networks import network_names
+    from homing_jax.rewards import list_rewards
+    from homing_jax.tasks.homing import OBSERVATIONS
+
+    assert light["rewards"] == list_rewards()
+    assert light["networks"] == network_names()
+    assert light["homing obs"] == OBSERVATIONS.names()
+    builtin = {n: d for n, d in list_presets().items() if n in light_names(light)}
+    assert {ln.split()[0]: ln.split(None, 1)[1] for ln in light["presets"]} == builtin
+
+
+def light_names(light: dict) -> list[str]:
+    return [ln.split()[0] for ln in light["presets"]]
+
+
+def test_list_columns_fit_the_longest_name(capsys):
+    assert main(["list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = lines[lines.index("presets:") + 1 :]
+    width = max(len(r.split()[0]) for r in rows)
+    assert len(rows) == len(list_presets())
+    starts = {r.index(r.split()[1], 2 + len(r.split()[0])) for r in rows}
+    assert starts == {2 + width + 2}
+    heads = lines[: lines.index("presets:")]
+    assert len({ln.index(ln.split(":", 1)[1].lstrip()) for ln in heads}) == 1
+
+
+def test_preset_description_read_without_import_equals_the_docstring():
+    for name in ("generic", "dqn_homing", "facing", "facing_3a_eps0.1"):
+        assert PRESETS._describe_unloaded(name) == get_preset(name).description
+
+
+def test_copied_field_reads_the_help_of_its_own_class():
+    @dataclasses.dataclass
+    class Own:
+        """A learner's static config.
+
+        Attributes:
+            loss: the TD loss, 'mse' or 'huber'.
+            tau: soft target rate.
+        """
+
+        loss: str = "huber"
+        tau: float = 0.0
+
+    def preset(loss: str = "mse", tau: float = 1.0):
+        """A preset.
+
+        Args:
+            loss: as in ``Own``.
+            tau:
+        """
+
+    helps = field_helps([preset], [Own])
+    assert helps == {"loss": "the TD loss, 'mse' or 'huber'.", "tau": "soft target rate."}
+    assert docstring_fields(preset)["loss"] == "as in ``Own``."
+
+
+@pytest.mark.parametrize(
+    "key, known, hint",
+    [
+        ("n_envs", ["train.n_envs", "train.n_chunks", "learner.lr"], "'train.n_envs'"),
+        ("train.n_env", ["train.n_envs", "train.stack"], "'train.n_envs'"),
+        ("learner.lrr", ["learner.lr", "learner.tau", "learner.epsilon"], "'learner.lr'"),
+    ],
+)
+def test_did_you_mean(key, known, hint):
+    assert did_you_mean(key, known) == f"; did you mean {hint}?"
+
+
+def test_did_you_mean_stays_quiet_without_a_near_key():
+    assert did_you_mean("zzz_qqq", ["train.n_envs", "learner.lr"]) == ""
+
+
+def test_generic_flat_key_suggests_its_table_entry():
+    preset = get_preset("generic")
+    trainer, _ = preset.build()
+    with pytest.raises(KeyError, match=r"did you mean 'train\.n_envs'\?"):
+        split_overrides({"n_envs": 4}, preset, trainer)
