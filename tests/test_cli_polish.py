@@ -107,3 +107,34 @@ def test_generic_flat_key_suggests_its_table_entry():
     trainer, _ = preset.build()
     with pytest.raises(KeyError, match=r"did you mean 'train\.n_envs'\?"):
         split_overrides({"n_envs": 4}, preset, trainer)
+
+
+CASES_TOML = """
+name = "toy-cases"
+preset = "toy"
+seeds = 1
+
+[[axes.cases]]
+case = "slow"
+lr = 0.1
+
+[[axes.cases]]
+case = "fast"
+lr = 0.4
+"""
+
+
+def test_eval_carries_the_case_column(tmp_path, capsys):
+    from test_sweep import register_toy
+
+    register_toy()
+    spec = tmp_path / "cases.toml"
+    spec.write_text(CASES_TOML)
+    out = tmp_path / "run"
+    assert main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["eval", str(out), "--quiet"]) == 0
+    header = capsys.readouterr().out.splitlines()[0].split()
+    assert header[:2] == ["config_id", "case"]
+    rows = json.loads((out / "eval.json").read_text())
+    assert [(r["config_id"], r["case"]) for r in rows] == [(0, "slow"), (1, "fast")]

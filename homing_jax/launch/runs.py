@@ -247,6 +247,13 @@ def eval_plan(
     return spec, batches, total
 
 
+def _case_names(run_dir: str | Path) -> dict[int, str]:
+    # config id -> the ``case`` label of its [[axes.cases]] entry ({} when the spec has none)
+    configs = results.SweepResults(run_dir, complete=False).configs
+    names = {int(c["config_id"]): c.get("overrides", {}).get("case") for c in configs}
+    return {c: str(n) for c, n in names.items() if n is not None}
+
+
 def evaluate_sweep(
     run_dir: str | Path,
     seed: int = 1,
@@ -276,7 +283,8 @@ def evaluate_sweep(
         partial: test a sweep that has not finished (see :func:`eval_plan`).
 
     Returns:
-        One row per config: metrics averaged over seeds, their per-seed values under
+        One row per config (``config_id``, and ``case`` where the spec has cases): metrics
+        averaged over seeds, their per-seed values under
         ``per_seed`` and min/max of each under ``<name>_min`` / ``<name>_max``; None when the
         trainer offers no ``evaluate``.
     """
@@ -309,8 +317,11 @@ def evaluate_sweep(
             if progress is not None:
                 progress(f"tested {done}/{total} runs in {time.perf_counter() - t0:.0f} s")
     rows = []
+    cases = _case_names(run_dir)
     for c, rs in sorted(per_config.items()):
         row: dict[str, Any] = {"config_id": c}
+        if cases:  # the label of the spec's [[axes.cases]] entry, beside its id
+            row["case"] = cases.get(c, "")
         for k in rs[0]:
             vals = [r[k] for r in rs]
             row.update({k: float(np.mean(vals)), f"{k}_min": min(vals), f"{k}_max": max(vals)})
