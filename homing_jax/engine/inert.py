@@ -99,6 +99,11 @@ def inert_static(trainer: Any) -> dict[str, str]:
             out[f] = f"{f} {why}"
         if trainer.learner.update_mode == "online":
             out["batch_size"] = f"batch_size {why}"
+    if st.exploration is not None and st.exploration.strategy == "linear_steps":
+        out["stop_at_budget"] = (
+            "stop_at_budget counts episodes, and strategy='linear_steps' counts env steps "
+            "(its schedule ends with the run); use an episodic strategy to stop at a budget"
+        )
     if not st.resample_layouts:
         out["resample_pool"] = "resample_pool is read only with resample_layouts=true"
     if trainer._evaluator is not None:

@@ -37,7 +37,10 @@ def _metric(ts, name: str | None) -> Array:
 
 
 def schedule_step(
-    st: ex.ExplorationStatic, hyper: ex.ExplorationHyper, carry, ts,
+    st: ex.ExplorationStatic,
+    hyper: ex.ExplorationHyper,
+    carry,
+    ts,
     success_metric: str | None = "success",
 ) -> tuple:
     """Advance the global episodic epsilon schedule and each robot's per-action decay.
@@ -49,18 +52,29 @@ def schedule_step(
     collided = _metric(ts, "collision") > 0
     done = ts.terminated | ts.truncated
     counted_now = done & success if st.count_only_successes else done
+    moved = ~ts.first | done
+    if st.strategy == "linear_steps":  # the global count: env steps of all robots (as env_steps)
+        counted_now = jnp.ones_like(done)
     # index every stream's linspace by the global count, so n_episodes means all robots
     explore = carry.explore.replace(episode=jnp.broadcast_to(carry.counted, ts.reward.shape))
     explore = ex.exploration_step(
         st, hyper, explore, ts.reward, ts.terminated, ts.truncated, collided, success
     )
     counted = carry.counted + jnp.sum(counted_now).astype(jnp.int32)
-    eps_global = ex.linear_episode_epsilon(hyper.eps_start, hyper.eps_end, counted, st.n_episodes)
-    # streams that just ended an episode start the new one at the global schedule value
-    eps = jnp.where(done, eps_global, explore.epsilon)
+    lo, hi = hyper.eps_start, hyper.eps_end
+    # streams that just ended an episode start the new one at the global schedule value;
+    # under linear_steps every robot acts next at it
+    restart = done
+    if st.strategy == "linear_steps":
+        eps_global = ex.linear_step_epsilon(lo, hi, counted, st.schedule_steps)
+        restart = jnp.ones_like(done)
+    else:
+        eps_global = ex.linear_episode_epsilon(lo, hi, counted, st.n_episodes)
+    eps = jnp.where(restart, eps_global, explore.epsilon)
     explore = explore.replace(epsilon=eps.astype(jnp.float32))
-    moved = ~ts.first | done
     kept = carry.explore.replace(episode=explore.episode)
+    if st.strategy == "linear_steps":
+        kept = kept.replace(epsilon=explore.epsilon)
     return jax.tree.map(lambda a, b: jnp.where(moved, a, b), explore, kept), counted
 
 

@@ -13,12 +13,15 @@ tables::
 Defaults live in one place each: the task factory's, the learner builder's, and
 :class:`~homing_jax.engine.trainer_types.TrainStatic`'s. ``train.exploration`` is a table of
 :class:`~homing_jax.learners.exploration.ExplorationStatic` fields (absent: the learner's own
-exploration), ``train.layouts`` one of ``LayoutStatic`` fields. A task or learner registered in
-a user's file (``imports = ["my_task.py"]``) is sweepable with no package edit.
+exploration; ``strategy = "linear_steps"``: epsilon linear over the first ``fraction`` of the
+run's env steps, then held), ``train.layouts`` one of ``LayoutStatic`` fields. A task or
+learner registered in a user's file (``imports = ["my_task.py"]``) is sweepable with no
+package edit.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
@@ -45,7 +48,15 @@ def train_static(train: Mapping[str, Any] | None, name: str = "generic") -> Trai
         fields["layouts"] = (
             LayoutStatic(**_frozen(layouts)) if layouts is not True else (LayoutStatic())
         )
-    return TrainStatic(**fields)
+    static = TrainStatic(**fields)
+    explore = static.exploration
+    if explore is not None and explore.strategy == "linear_steps" and not explore.total_steps:
+        # the run's env steps: what the step schedule's fraction is a part of
+        total = static.n_envs * static.steps_per_chunk * static.n_chunks
+        static = dataclasses.replace(
+            static, exploration=dataclasses.replace(explore, total_steps=total)
+        )
+    return static
 
 
 def generic(

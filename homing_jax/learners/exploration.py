@@ -18,6 +18,11 @@ Formulas (the report, section 2.2.2 and 3.1, is vague in places; these are the c
   episodic value ``eps_base``, randomness falls as the return approaches the previous one and
   rises again once the agent has done worse than last time. When ``P >= 0`` the ratio is
   meaningless (the failure the report describes) and ``eps = eps_base``.
+* **Linear over env steps** (``linear_steps``; the schedule of rejax, CleanRL and Dopamine) --
+  ``eps_start + (eps_end - eps_start) * min(t / L, 1)`` with ``t`` the env steps taken so far
+  (all robots together) and ``L = max(1, round(fraction * total_steps))``, ``total_steps`` the
+  run's env steps: linear over the first ``fraction`` of the run, then held at ``eps_end``. It
+  reads no episode, success or collision, so it suits any task.
 * **Adaptive learning rate** -- ``lr = lr_lo + (lr_hi - lr_lo) * C / (C + S)`` (``lr_lo`` when
   ``C + S = 0``), where ``C`` and ``S`` are collision and success counts summed over streams;
   ``ExplorationState`` keeps them as per-episode exponentially forgotten counts
@@ -37,7 +42,7 @@ from flax import struct
 
 Array = jax.Array
 
-STRATEGIES = ("episodic", "episodic_action", "reward")
+STRATEGIES = ("episodic", "episodic_action", "reward", "linear_steps")
 
 
 @dataclass(frozen=True)
@@ -49,22 +54,53 @@ class ExplorationStatic:
             approach) or 'reward'.
         n_episodes: length of the linspace schedule (the number of training episodes).
         count_only_successes: advance the schedule on successful episodes only.
+        fraction: 'linear_steps': the part of the run's env steps over which epsilon falls
+            from eps_start to eps_end (then held), in (0, 1].
+        total_steps: 'linear_steps': the run's env steps, all robots together (the generic
+            preset sets it to n_envs x steps_per_chunk x n_chunks; 0: not set).
     """
 
     strategy: str = "episodic_action"
     n_episodes: int = 100
     count_only_successes: bool = True
+    fraction: float = 0.1
+    total_steps: int = 0
 
     def __post_init__(self) -> None:
         if self.strategy not in STRATEGIES:
             raise ValueError(f"unknown strategy {self.strategy!r}; known: {list(STRATEGIES)}")
         if self.n_episodes < 1:
             raise ValueError(f"n_episodes must be >= 1, got {self.n_episodes}")
+        if not 0.0 < self.fraction <= 1.0:
+            raise ValueError(f"fraction must be in (0, 1], got {self.fraction}")
+        if self.total_steps < 0:
+            raise ValueError(f"total_steps must be >= 0, got {self.total_steps}")
+
+    @property
+    def schedule_steps(self) -> int:
+        """``L``: env steps (all robots) over which 'linear_steps' falls to ``eps_end``.
+
+        Raises:
+            ValueError: 'linear_steps' without ``total_steps``.
+        """
+        if self.total_steps < 1:
+            raise ValueError(
+                "strategy='linear_steps' needs total_steps, the run's env steps (the generic "
+                "preset sets it from n_envs x steps_per_chunk x n_chunks)"
+            )
+        return max(1, round(self.fraction * self.total_steps))
 
     def inert_hyper(self) -> dict[str, str]:
         """``ExplorationHyper`` fields this strategy never reads -> why (the inert-key rule)."""
         if self.strategy == "episodic_action":
             return {}
+        if self.strategy == "linear_steps":
+            return {
+                f: f"exploration.{f} is the per-action decay, which strategy='linear_steps' "
+                "does not apply (epsilon follows the env steps alone); use "
+                "strategy='episodic_action' to sweep it"
+                for f in ("decay_lo", "decay_hi", "decay_half")
+            }
         return {
             f: f"exploration.{f} is the per-action decay, which strategy='{self.strategy}' "
             "does not apply; use strategy='episodic_action' to sweep it"
@@ -101,7 +137,7 @@ class ExplorationHyper:
 class ExplorationState:
     """Per-stream schedule state (scalars or ``[n]`` arrays)."""
 
-    episode: Array  # int32, counted episodes (index into the linspace schedule)
+    episode: Array  # int32, the schedule's position: counted episodes (env steps: linear_steps)
     epsilon: Array  # float32, epsilon for the next action
     collisions: Array  # int32, collisions since the last success
     episode_return: Array  # float32, return of the current episode so far
@@ -115,6 +151,13 @@ def linear_episode_epsilon(eps_start: Array, eps_end: Array, episode: Array, n_e
     if n_episodes == 1:
         return jnp.asarray(eps_start, jnp.float32) + 0.0 * episode
     frac = jnp.minimum(episode, n_episodes - 1) / (n_episodes - 1)
+    return (eps_start + (eps_end - eps_start) * frac).astype(jnp.float32)
+
+
+def linear_step_epsilon(eps_start: Array, eps_end: Array, step: Array, n_steps: int) -> Array:
+    """``eps_start + (eps_end - eps_start) * min(step / n_steps, 1)``: linear over ``n_steps``
+    env steps, then held at ``eps_end`` (``step``: env steps taken so far)."""
+    frac = jnp.minimum(jnp.asarray(step, jnp.float32) / n_steps, 1.0)
     return (eps_start + (eps_end - eps_start) * frac).astype(jnp.float32)
 
 
@@ -189,6 +232,8 @@ def exploration_step(
     success = jnp.asarray(success, bool)
     collided = jnp.asarray(collided, bool)
     counted = done & success if static.count_only_successes else done
+    if static.strategy == "linear_steps":  # the position is the env steps taken
+        counted = jnp.ones_like(done)
     episode = state.episode + counted.astype(jnp.int32)
     collisions = jnp.where(success, 0, state.collisions + collided.astype(jnp.int32))
     ret = state.episode_return + reward
@@ -198,8 +243,11 @@ def exploration_step(
     recent_c = forget * state.recent_collisions + collided
     recent_s = forget * state.recent_successes + success
 
-    base = linear_episode_epsilon(hyper.eps_start, hyper.eps_end, episode, static.n_episodes)
-    if static.strategy == "episodic":
+    if static.strategy == "linear_steps":
+        base = linear_step_epsilon(hyper.eps_start, hyper.eps_end, episode, static.schedule_steps)
+    else:
+        base = linear_episode_epsilon(hyper.eps_start, hyper.eps_end, episode, static.n_episodes)
+    if static.strategy in ("episodic", "linear_steps"):
         eps = base
     elif static.strategy == "episodic_action":
         decayed = jnp.maximum(state.epsilon * action_decay_factor(hyper, collisions), hyper.eps_end)
