@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -30,9 +31,14 @@ def test_one_stream_steps_down_its_schedule_and_holds():
     hyper = ex.ExplorationHyper(eps_start=0.8, eps_end=0.1)
     state = ex.exploration_init(st, hyper)
     seen = [float(state.epsilon)]
-    step = jax.jit(lambda s, done: ex.exploration_step(st, hyper, s, 0.0, done, False, done, done))
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)  # one compile serves every step of the schedule
+    def step(s, done):
+        return ex.exploration_step(st, hyper, s, 0.0, done, False, done, done)
+
     for i in range(14):  # episodes that end (with success) change nothing
-        state = step(state, i % 3 == 0)
+        state = step(state, jnp.bool_(i % 3 == 0))
         seen.append(float(state.epsilon))
     np.testing.assert_allclose(seen, closed_form(np.arange(15), 0.8, 0.1, 10), rtol=1e-6)
 
@@ -69,6 +75,8 @@ def test_gymnax_task_trains_under_the_step_schedule():
     means = []
     for _ in range(4):
         carry, m = chunk(carry, hyper)
+        chex.assert_shape(m["epsilon"], (1,))  # the trainer contract: one point per chunk
+        chex.assert_type(m["epsilon"], jnp.float32)
         means.append(float(m["epsilon"][0]))
     # iteration i acts at epsilon(2 i): 2 robots per iteration, L = 0.5 x 80 env steps
     want = [closed_form(2 * np.arange(c * 10, c * 10 + 10)).mean() for c in range(4)]
