@@ -12,12 +12,13 @@ import pytest
 
 from homing_jax.cli import main
 from homing_jax.launch.describe import docstring_fields, field_helps
-from homing_jax.launch.overrides import did_you_mean, split_overrides
+from homing_jax.launch.overrides import split_overrides
 from homing_jax.launch.presets import PRESETS, get_preset, list_presets
+from homing_jax.launch.suggest import did_you_mean
 
 _LIGHT = """
 import json, sys
-from homing_jax.cli import catalog
+from homing_jax.launch.catalog import catalog
 kinds = catalog()
 print(json.dumps([kinds, sorted(m for m in ("jax", "mujoco", "flax") if m in sys.modules)]))
 """

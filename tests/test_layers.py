@@ -2,7 +2,7 @@
 
 Every ``import`` / ``from ... import`` of a ``homing_jax`` module is read from the source with
 ``ast`` -- at module level and inside functions alike, so a cycle hidden behind a lazy import
-counts -- and checked against the dependency direction of ``DESIGN.md``:
+counts -- and checked against the dependency direction of ``docs/architecture.md``:
 ``sim <- sensors <- tasks <- engine <- launch``; rewards and learners depend on nothing in tasks; io
 (results, plots, images) knows no sensors, tasks, training or learners. Nothing here imports the
 package, so the test is instant.

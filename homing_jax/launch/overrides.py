@@ -22,11 +22,10 @@ Values are checked and cast per leaf (:func:`apply_hyper`); the user code a spec
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import inspect
 import json
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +36,7 @@ from homing_jax.errors import UserError, user_code
 from homing_jax.launch import presets
 from homing_jax.launch.budget import check_learning_starts
 from homing_jax.launch.presets import Preset, get_preset
+from homing_jax.launch.suggest import did_you_mean, table_entry, table_keys
 from homing_jax.launch.values import apply_hyper, check_static_value
 
 # Static keys that count something: an integer >= 1 (0 or less would make an empty run).
@@ -217,39 +217,14 @@ def settle(
     raise KeyError(f"overrides {dict(overrides)} split differently on every build: {static}")
 
 
-def _table_keys(static_known: set[str], trainer: Trainer) -> set[str]:
-    # the entries of the generic preset's static tables: train.n_envs, learner.network, ...
-    parts = {"train": trainer, "learner": getattr(trainer, "learner", None),
-             "task": getattr(trainer, "task", None)}  # fmt: skip
-    out = set()
-    for head, part in parts.items():
-        static = getattr(part, "static", None)
-        if head in static_known and dataclasses.is_dataclass(static):
-            out |= {f"{head}.{f.name}" for f in dataclasses.fields(static)}
-    return out
-
-
-def did_you_mean(key: str, known: Iterable[str]) -> str:
-    """``"; did you mean 'train.n_envs'?"`` for a mistyped or misplaced ``key`` (the known keys
-    with the same last part, then the closest by :mod:`difflib`), else ``""``."""
-    known = sorted(set(known) - {key})
-    last = {k: k.rsplit(".", 1)[-1] for k in known}
-    leaf = key.rsplit(".", 1)[-1]
-    near_leaves = difflib.get_close_matches(leaf, sorted(set(last.values())), n=3, cutoff=0.75)
-    by_leaf = [k for lf in [leaf, *near_leaves] for k in known if last[k] == lf]
-    near = difflib.get_close_matches(key, known, n=3, cutoff=0.8)
-    picks = list(dict.fromkeys(by_leaf + near))[:3]
-    return f"; did you mean {' or '.join(map(repr, picks))}?" if picks else ""
-
-
 def _unknown_key(key: str, preset: Preset, trainer: Trainer) -> KeyError:
     static_known, _ = static_keys(preset, trainer)
-    hyper_known = hyper_leaves(trainer.default_hyper())
-    candidates = {*hyper_known, *static_known, *_table_keys(static_known, trainer)}
-    hint = did_you_mean(key, candidates) if "," not in key else ""
+    hyper_known = sorted(hyper_leaves(trainer.default_hyper()))
+    known = {*hyper_known, *static_known, *table_keys(static_known, trainer)}
+    hint = did_you_mean(key, known) if "," not in key else ""
     return KeyError(
         f"unknown override key '{key}' for preset '{preset.name}'{hint}; "
-        f"hyper keys: {', '.join(sorted(hyper_leaves(trainer.default_hyper()))) or '-'}; "
+        f"hyper keys: {', '.join(hyper_known) or '-'}; "
         f"static keys: {', '.join(sorted(static_known)) or '-'}"
     )
 
@@ -260,13 +235,8 @@ def _unknown_static(
     """A ``**kwargs`` preset's refusal of a static key it does not take, as the unknown-key
     error naming the override and the known keys (None for any other error)."""
     m = re.search(r"unexpected keyword argument '([^']+)'", str(e.__cause__ or ""))
-    if m is None:
-        return None
-    name = m.group(1)
-    tables = [h for h, v in static.items() if isinstance(v, Mapping) and name in v]
-    if name not in static and tables:  # an entry of a static table: train.n_env
-        name = f"{tables[0]}.{name}"
-    elif name not in static:
+    name = m and (m.group(1) if m.group(1) in static else table_entry(m.group(1), static))
+    if not name:  # neither a static key nor an entry of a static table (train.n_env)
         return None
     keys = [k for k in overrides if k == name or k.startswith(name + ".")] or [name]
     return _unknown_key(", ".join(keys), preset, build({}))

@@ -10,8 +10,8 @@ A scene is an MJCF file that ``<include>``s ``robot_waffle.xml`` and names, by c
 
 The loader writes the explicit contact pairs itself (wheels and casters with the floor, the
 bumper with every obstacle) and switches the broad phase off, which is what makes a batched
-``mjx.step`` fast (see DESIGN.md). ``contact="default"`` keeps MuJoCo's own contype filtering and
-default solver options instead: the baseline of ``benchmarks/env_step.py``.
+``mjx.step`` fast (see docs/architecture.md). ``contact="default"`` keeps MuJoCo's own contype
+filtering and default solver options instead: the baseline of ``benchmarks/env_step.py``.
 """
 
 from __future__ import annotations

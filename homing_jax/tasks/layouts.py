@@ -8,8 +8,8 @@ puts the robot and the target) are redrawn on a fixed candidate grid, away from 
 boxes. ``jax.vmap`` over keys gives a batch of layouts; :func:`apply_layout` writes them into
 the model, and :func:`model_axes` is the matching ``in_axes`` tree (0 on those four fields,
 ``None`` elsewhere), so ``jax.vmap(env.step, (0, 0, 0, None, model_axes(model)))`` steps every
-robot in its own room without a recompile per layout (DESIGN.md: physics params are
-arguments).
+robot in its own room without a recompile per layout (docs/architecture.md:
+physics parameters are arguments).
 
 Why these fields suffice:
 
