@@ -57,7 +57,7 @@ def catalog() -> dict[str, list[str]]:
         ),
         "action sets": sorted(ACTION_SETS),
         "homing obs": _registered(
-            "homing_jax.tasks.homing", ("register_observation",), _live_observations
+            "homing_jax.tasks.homing_obs", ("register_observation",), _live_observations
         ),
         "presets": [f"{name:<{width}}  {desc}".rstrip() for name, desc in presets.items()],
     }
