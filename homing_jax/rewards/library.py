@@ -9,38 +9,11 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
-from homing_jax.rewards.inputs import RewardInputs
+from homing_jax.rewards.inputs import RewardHyper, RewardInputs
 from homing_jax.rewards.registry import register_reward
 
 Array = jax.Array
-
-
-@struct.dataclass
-class RewardHyper:
-    """Traced reward weights.
-
-    Attributes:
-        found: reward for reaching the target (terminal).
-        collision: reward for a collision (terminal).
-        step: the per-move reward of the simple system (and 'other' states elsewhere).
-        max_distance_m / max_angle_rad: the dynamic system maps distance and |bearing| to
-            [-1, 0] by dividing by these (report: 5 m and 180 degrees), clipped.
-        distance_weight: share of the distance term in the dynamic reward (angle gets the rest).
-        in_sight_scale: the in-sight part of maximising-distance is mapped to
-            [-in_sight_scale, 0] (report: 0.5).
-        free_ahead: reward when the front beam is the longest lidar range (report: -0.75).
-    """
-
-    found: float | Array = 100.0
-    collision: float | Array = -100.0
-    step: float | Array = -1.0
-    max_distance_m: float | Array = 5.0
-    max_angle_rad: float | Array = jnp.pi
-    distance_weight: float | Array = 0.5
-    in_sight_scale: float | Array = 0.5
-    free_ahead: float | Array = -0.75
 
 
 def terminal(x: RewardInputs, h: RewardHyper) -> tuple[Array, Array]:

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 from homing_jax.errors import UserError
 from homing_jax.registry import Registry
-from homing_jax.rewards.inputs import RewardInputs
+from homing_jax.rewards.inputs import RewardHyper, RewardInputs
 
 RewardFn = Callable[[RewardInputs, Any], tuple[jax.Array, dict[str, jax.Array]]]
 _REWARDS = Registry("reward")  # the one registry mechanism (homing_jax/registry.py)
@@ -58,7 +58,7 @@ def register_reward(
         what = getattr(name, "__name__", None)
         got = f"the function {what}" if callable(name) and what else repr(name)
         raise UserError(
-            f"register_reward needs a name: write @register_reward(\"my_reward\") (got {got}; "
+            f'register_reward needs a name: write @register_reward("my_reward") (got {got}; '
             "a bare @register_reward registers nothing)"
         )
     if isinstance(reads, str) or isinstance(lidar_reads, str):
@@ -88,10 +88,7 @@ def register_reward(
 
 
 def _reward_fields() -> tuple[str, ...]:
-    # the traced reward weights a reward may read (imported late: library registers through
-    # this module, and its RewardHyper is defined before its first registration)
-    from homing_jax.rewards.library import RewardHyper
-
+    # the traced reward weights a reward may read
     return tuple(RewardHyper.__dataclass_fields__)
 
 
@@ -124,8 +121,10 @@ def unread_reward_fields(name: str, hyper_cls: Any, has_lidar: bool) -> dict[str
     }
     if not has_lidar:
         for f in lidar_reads:
-            out[f] = (f"task.reward.{f} is read by reward '{name}' only from the lidar and "
-                      "obs='{obs}' has none; use a lidar observation (obs='lidar') to sweep it")
+            out[f] = (
+                f"task.reward.{f} is read by reward '{name}' only from the lidar and "
+                "obs='{obs}' has none; use a lidar observation (obs='lidar') to sweep it"
+            )
     return out
 
 
