@@ -28,6 +28,8 @@
 #        from a room8 model (MODEL=file, else the Table 1 sweep first), the reward systems, epsilon
 #        strategies, adaptive lr on/off and the batch-size table, 8 seeds each, one process per
 #        group, each tested (room8; the batch table and Table 2 in room10_partitions too)
+#   bash benchmarks/run_gpu.sh breakdown OUT_DIR  # issue 36: every part of a Table 1 move
+#        (camera_lidar, Nature CNN, batch 32) at 1,024 / 4,096 / 16,384 robots; ~8 min
 #   bash benchmarks/run_gpu.sh round3-cpu OUT_DIR  # the same steps at tiny sizes (CPU dry run,
 #        ~5 min on 2 cores; uses .venv/bin/python when present, or $PY)
 # Each benchmark prints JSON; stdout is kept in OUT_DIR/<name>.json, stderr in OUT_DIR/<name>.log.
@@ -85,6 +87,12 @@ case $part in
     tail -n 12 "$out/batch.log"
     python3 train/scripts/plot_batch_size.py "$out/dqn_batch_size_gpu" --out "$out" \
       --device "1x $(nvidia-smi --query-gpu=name --format=csv,noheader | head -1)"
+    ;;
+  breakdown)  # one process per size: a size that runs out of time leaves the others' JSON
+    export HOMING_JAX_NO_CACHE=1  # cold compiles
+    for n in 1024 4096 16384; do
+      run move_breakdown_$n 170 benchmarks/move_breakdown.py --n-envs $n --steps 10 --repeats 5
+    done
     ;;
   round3|round3-cpu)  # 4 steps, 8 files back (json + log each); most wanted first
     export HOMING_JAX_NO_CACHE=1  # cold compiles: the figures of a first run
