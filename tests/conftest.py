@@ -18,6 +18,18 @@ def _xla_flags() -> str:
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("XLA_FLAGS", _xla_flags())
 
+
+def _compile_cache() -> None:
+    # The CLI's persistent compilation cache for the suite too (homing_jax.io.console: the
+    # user cache folder, or HOMING_JAX_CACHE_DIR): a rerun loads the MJX programs an earlier
+    # run compiled instead of compiling them again. HOMING_JAX_NO_CACHE=1 turns it off.
+    from homing_jax.io.console import enable_compilation_cache
+
+    enable_compilation_cache()
+
+
+_compile_cache()
+
 import pytest  # noqa: E402
 
 
