@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import time
 from pathlib import Path
 
 from homing_jax import cli_tools
+from homing_jax.cli_args import parse_assignments, parse_value  # noqa: F401  (public here too)
+from homing_jax.cli_eval import cmd_eval as _cmd_eval
 from homing_jax.errors import ProcessLostError, UserError
 
 _MAX_GROUPS = 32  # homing_jax.launch.sweep_spec.MAX_GROUPS, without importing it for --help
@@ -42,44 +43,6 @@ def _cmd_list(args) -> int:
         else:
             print(f"{kind + ':':<{width}}{', '.join(names)}")
     return 0
-
-
-def parse_value(raw: str) -> object:
-    """One override value: TOML (``3e-4``, ``[1, 2]``, ``true``, ``{a = 1}``), else JSON
-    (``{"hidden_sizes": [256, 256]}``), else the string itself (``simple``).
-
-    An integral float written with an exponent (``1e5``) becomes an int, so that counts such
-    as ``replay_size=1e5`` read as the ints they mean.
-    """
-    import tomllib
-
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        if raw.strip()[:1] not in ("{", "["):
-            return raw
-        try:
-            return json.loads(raw)
-        except json.JSONDecodeError as e:
-            raise ValueError(f"value {raw!r} is neither TOML nor JSON ({e})") from None
-    if isinstance(value, float) and value.is_integer() and "e" in raw.lower():
-        return int(value)
-    return value
-
-
-def parse_assignments(items: list[str]) -> dict[str, object]:
-    """``["lr=3e-4", "reward=simple", "sizes=[1, 2]"]`` -> dict; values by :func:`parse_value`.
-
-    Raises:
-        ValueError: an item without ``=`` or a key, or a bracketed value that does not parse.
-    """
-    out: dict[str, object] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"expected key=value, got '{item}'")
-        out[key.strip()] = parse_value(raw)
-    return out
 
 
 def _finish(res) -> int:
@@ -165,61 +128,6 @@ def _cmd_show(args) -> int:
     print(format_rows(rows, long=args.long))
     est = preset_estimate(args.preset)  # shapes only: nothing compiles
     print(f"memory of one run at these values: {est.line().split(': ', 1)[1]}")
-    return 0
-
-
-def _cmd_eval(args) -> int:
-    from homing_jax.io.console import compiling
-    from homing_jax.io.results import SweepResults, check_out_file
-    from homing_jax.launch.runs import eval_plan, evaluate_sweep
-
-    run_dir = Path(args.run_dir)
-    if not (run_dir / "spec.toml").is_file():
-        raise UserError(f"{run_dir} is not a run directory (no spec.toml)")
-    out = check_out_file(args.out if args.out else run_dir / "eval.json")
-    overrides = parse_assignments(args.overrides)
-    SweepResults(run_dir, complete=False)  # a damaged spec.toml / configs.json: named now
-    # bad overrides, damaged learners, an unfinished sweep (without --partial): before compiling
-    planned = eval_plan(run_dir, overrides, partial=args.partial)
-    if planned is None:  # the trainer offers no evaluate: its summary
-        print(SweepResults(args.run_dir).table())
-        return 0
-
-    def progress(line: str) -> None:
-        if not args.quiet:
-            print(line, file=sys.stderr, flush=True)
-
-    import jax
-
-    from homing_jax.io.run_lock import RunLock
-
-    lock = RunLock(run_dir)  # writing into the run: not while a sweep writes it
-    inside = Path(os.path.abspath(out)).is_relative_to(Path(os.path.abspath(run_dir)))
-    if inside and jax.process_index() == 0:
-        lock.acquire()
-    try:
-        with compiling(f"the evaluation of {run_dir}", quiet=args.quiet, and_run=True):
-            rows = evaluate_sweep(
-                run_dir, seed=args.seed, overrides=overrides, progress=progress, planned=planned
-            )
-        return _write_eval(rows, out)
-    finally:
-        lock.release()
-
-
-def _write_eval(rows, out: Path) -> int:
-    import jax
-
-    from homing_jax.io.checkpoint import atomic_write_bytes
-    from homing_jax.io.results import format_table
-
-    # means only: with every metric's min and max the table was ~26 columns (eval.json has them)
-    means = [k for k in rows[0] if k != "per_seed" and not k.endswith(("_min", "_max"))]
-    print(format_table(rows, means))
-    print("mean over seeds; per-seed values and min/max in the JSON file")
-    if jax.process_index() == 0:  # every host evaluates; one writes
-        atomic_write_bytes(out, json.dumps(rows, indent=1).encode())
-    print(f"wrote {out}")
     return 0
 
 

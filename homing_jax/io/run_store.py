@@ -18,10 +18,9 @@ next commit), so a resume repeats at most the chunks since. On resume each batch
 record is verified (it parses and its payload matches its own CRC-32, as every checkpoint
 file's must on any read; its learner file has the recorded size and CRC; its replay
 file the recorded size, its CRC being checked when it is read); when the newest unit is
-missing, truncated or corrupt the previous one is used, else the batch restarts from
-scratch, and one line on stderr names the file and what was done. A unit whose replay is
-gone keeps its learner and robots and restarts the replay empty (as a unit saved without
-one does).
+missing, truncated or corrupt the previous one is used, else the batch restarts from scratch,
+and one line on stderr names the file and what was done. A unit whose replay is gone keeps its
+learner and robots and restarts the replay empty (as a unit saved without one does).
 """
 
 from __future__ import annotations
@@ -42,14 +41,13 @@ from homing_jax.io import checkpoint
 from homing_jax.io.results import SweepResults, read_toml, run_id, stale_configs, to_toml
 from homing_jax.io.run_lock import RunLock
 from homing_jax.io.run_outputs import write_metrics, write_summary
+from homing_jax.io.spec_diff import spec_diff
 from homing_jax.io.summary import pad_points
 
 
 @dataclasses.dataclass(frozen=True)
 class Unit:
-    """A verified committed checkpoint unit of one batch.
-
-    Attributes:
+    """A verified committed checkpoint unit of one batch. Attributes:
         record: its commit record (a batch checkpoint).
         chunk: chunks done at the unit.
         learner: its learner file.
@@ -62,40 +60,6 @@ class Unit:
     learner: Path
     replay: dict[str, Any] | None
     files: tuple[dict[str, Any], ...]
-
-
-def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
-    if not isinstance(d, dict):
-        return {prefix: d}
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}.{k}" if prefix else str(k)
-        if isinstance(v, dict) and v:
-            out.update(_flat(v, key))
-        else:
-            out[key] = v
-    return out
-
-
-def spec_diff(saved: dict[str, Any], new: dict[str, Any], most: int = 4) -> str | None:
-    """The keys in which spec ``new`` differs from the ``saved`` one, each with both values
-    (``overrides.learner.lr = 0.001 here, 0.0003 in the run``), or None when they are equal."""
-    if saved == new:
-        return None
-    a, b = _flat(saved), _flat(new)
-    missing = object()
-    parts = []
-    for key in sorted(set(a) | set(b)):
-        old, now = a.get(key, missing), b.get(key, missing)
-        if old == now:
-            continue
-        here = "absent here" if now is missing else f"{now!r} here"
-        there = "absent in the run" if old is missing else f"{old!r} in the run"
-        parts.append(f"{key} = {here}, {there}")
-    if not parts:  # equal leaves, other nesting: name the whole
-        return "its structure"
-    more = f" (and {len(parts) - most} more)" if len(parts) > most else ""
-    return "; ".join(parts[:most]) + more
 
 
 def _say(message: str) -> None:  # one line on stderr, also in quiet mode: a recovery is news

@@ -189,3 +189,36 @@ def preset_estimate(preset: str, runs: int = 1) -> GroupMemory:
     keys, hyper = stack_inputs(g, [(g.config_ids[0], s) for s in range(runs)], spec.seed)
     carry = jax.eval_shape(jax.vmap(g.trainer.init), keys, hyper)
     return estimate_group(g, carry, runs, 1)
+
+
+def check_plan(groups, layouts, vmap_width, sharding, devices, yes: bool, quiet: bool) -> None:
+    """The plan's memory per group from the carry's shapes (traced, not compiled: the sweep's
+    metric check reuses the trace), printed, and refused before any compile when it cannot
+    fit the device (:func:`check`)."""
+    from homing_jax.launch.programs import _programs
+
+    estimates = []
+    for g, (_, size) in zip(groups, layouts, strict=True):
+        init, _ = _programs(g.trainer, sharding, vmap_width)
+        carry = init.eval_shape(*abstract_inputs(g, size, sharding))
+        estimates.append(estimate_group(g, carry, size, len(devices), vmap_width))
+    limit = device_limit(devices[0])
+    if not quiet:
+        of = f" of {human(limit[0])} ({limit[1]})" if limit[0] else ""
+        for e in estimates[:4]:
+            print(f"memory: {e.line()}{of}")
+        if len(estimates) > 4:
+            print(f"memory: ... {len(estimates) - 4} more groups")
+    check(estimates, yes, limit)
+
+
+def abstract_inputs(g: Any, size: int, sharding: Any):
+    """``(keys, hyper)`` of a batch of group ``g`` as sharded shapes: the sweep's batch inputs
+    without the data."""
+    from homing_jax.engine.batching import stack_inputs
+
+    def sds(x):
+        return jax.ShapeDtypeStruct((size, *x.shape[1:]), x.dtype, sharding=sharding)
+
+    keys, hyper = stack_inputs(g, [(g.config_ids[0], 0)], 0)
+    return jax.tree.map(sds, keys), jax.tree.map(sds, hyper)

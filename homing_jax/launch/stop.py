@@ -12,10 +12,14 @@ SIGTERM stops at once, as a second Ctrl-C would (the committed units are whole e
 from __future__ import annotations
 
 import contextlib
+import errno
 import signal
 import sys
 import threading
 from collections.abc import Iterator
+from pathlib import Path
+
+from homing_jax.errors import UserError
 
 
 class Terminated(KeyboardInterrupt):
@@ -67,3 +71,19 @@ def graceful_stop() -> Iterator[None]:
     finally:
         signal.signal(signal.SIGTERM, previous)
         _STOP.clear()
+
+
+DISK_FULL = {errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)}
+
+
+def disk_full(e: OSError, root: Path) -> UserError:
+    """The one-line error of a full disk at a write of run ``root``: resumable or not."""
+    # Every write is atomic and a unit commits last: a write cut short leaves the previous
+    # unit in force, so the run is resumable (or, before its spec was written, restartable).
+    where = e.filename or root
+    again = (
+        f"every finished chunk is saved in {root}: free space, then rerun with --resume"
+        if (root / "spec.toml").is_file()
+        else f"nothing of the run was kept in {root}: free space, then rerun the command"
+    )
+    return UserError(f"{where}: {e.strerror or 'no space left on the device'}; {again}")

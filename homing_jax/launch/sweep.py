@@ -41,7 +41,6 @@ whose peer hangs.
 from __future__ import annotations
 
 import dataclasses
-import errno
 import functools
 import math
 import signal
@@ -150,7 +149,7 @@ def run_sweep(
     devices = list(devices) if devices is not None else jax.devices()
     sharding = NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs"))
     layouts = [_layout(g, spec, len(devices)) for g in groups]
-    _check_memory(groups, layouts, spec, sharding, devices, yes, quiet)
+    memory.check_plan(groups, layouts, spec.vmap_width, sharding, devices, yes, quiet)
     for g, (_, size) in zip(groups, layouts, strict=True):
         check = functools.partial(_check_metric, g, metric, sharding, size, spec.vmap_width)
         _cached(_CHECKED, (id(g.trainer), metric, sharding, size, spec.vmap_width), check)
@@ -160,26 +159,11 @@ def run_sweep(
             return _run_all(store, spec, records, resume, groups, layouts, sharding, metric,
                             trainer, quiet, max_chunks, t_start)  # fmt: skip
     except OSError as e:
-        if e.errno not in _DISK_FULL:
+        if e.errno not in stop.DISK_FULL:
             raise
-        raise _disk_full(e, store.root) from None
+        raise stop.disk_full(e, store.root) from None
     finally:
         store.close()
-
-
-_DISK_FULL = {errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)}
-
-
-def _disk_full(e: OSError, root: Path) -> UserError:
-    # Every write is atomic and a unit commits last: a write cut short leaves the previous
-    # unit in force, so the run is resumable (or, before its spec was written, restartable).
-    where = e.filename or root
-    again = (
-        f"every finished chunk is saved in {root}: free space, then rerun with --resume"
-        if (root / "spec.toml").is_file()
-        else f"nothing of the run was kept in {root}: free space, then rerun the command"
-    )
-    return UserError(f"{where}: {e.strerror or 'no space left on the device'}; {again}")
 
 
 def _run_all(store, spec, records, resume, groups, layouts, sharding, metric, trainer, quiet,
@@ -232,34 +216,6 @@ def _begin(store, spec: SweepSpec, records, resume: bool) -> None:
         )
 
 
-def _check_memory(groups, layouts, spec: SweepSpec, sharding, devices, yes: bool, quiet: bool):
-    # The plan's memory per group from the carry's shapes (traced, not compiled: the trace is
-    # the one _check_metric reuses), printed, and refused before any compile when it cannot
-    # fit the device (see launch/memory.py).
-    estimates = []
-    for g, (_, size) in zip(groups, layouts, strict=True):
-        init, _ = _programs(g.trainer, sharding, spec.vmap_width)
-        carry = init.eval_shape(*_abstract_inputs(g, size, sharding))
-        estimates.append(memory.estimate_group(g, carry, size, len(devices), spec.vmap_width))
-    limit = memory.device_limit(devices[0])
-    if not quiet:
-        of = f" of {memory.human(limit[0])} ({limit[1]})" if limit[0] else ""
-        for e in estimates[:4]:
-            print(f"memory: {e.line()}{of}")
-        if len(estimates) > 4:
-            print(f"memory: ... {len(estimates) - 4} more groups")
-    memory.check(estimates, yes, limit)
-
-
-def _abstract_inputs(g: Group, size: int, sharding: NamedSharding):
-    # (keys, hyper) of a batch as sharded shapes: what _batch_inputs gives, without the data.
-    def sds(x):
-        return jax.ShapeDtypeStruct((size, *x.shape[1:]), x.dtype, sharding=sharding)
-
-    keys, hyper = stack_inputs(g, [(g.config_ids[0], 0)], 0)
-    return jax.tree.map(sds, keys), jax.tree.map(sds, hyper)
-
-
 def _check_metric(
     g: Group, metric: str, sharding: NamedSharding, size: int, width: int | None
 ) -> Trainer:
@@ -267,7 +223,7 @@ def _check_metric(
     # written. Traced through the jitted programs at the batch's exact shapes and sharding, so
     # the first real call reuses these traces (tracing a DQN chunk alone takes ~10 s on CPU).
     init, chunk = _programs(g.trainer, sharding, width)
-    keys, hyper = _abstract_inputs(g, size, sharding)
+    keys, hyper = memory.abstract_inputs(g, size, sharding)
     _, m = chunk.eval_shape(init.eval_shape(keys, hyper), hyper)
     if metric not in m:
         raise KeyError(
