@@ -43,3 +43,16 @@ def test_the_env_snippet_runs_jitted(homing_env):
     ts = scope["ts"]
     assert np.isfinite(float(ts.reward)) and not bool(ts.first)
     assert isinstance(scope["step"], type(jax.jit(lambda x: x)))
+
+
+def test_the_weighted_reward_block_makes_its_weights_keys(tmp_path):
+    from homing_jax.launch import overrides
+
+    # the imports of the reward file above it (its own reward is registered by the test above)
+    code = "import jax.numpy as jnp\nimport homing_jax as hj\n" + _block("from flax import struct")
+    (tmp_path / "weighted.py").write_text(code)
+    runpy.run_path(str(tmp_path / "weighted.py"), run_name="weighted_rewards")
+    assert "closer_weighted" in list_rewards()
+    ov = {"obs": "state", "reward": "closer_weighted", "task.reward.gain": 2.0}
+    _, hyper, _, _ = overrides.resolve("dqn_homing", ov)
+    assert float(hyper.task.reward.gain) == 2.0 and float(hyper.task.reward.crash) == -1.0

@@ -26,17 +26,17 @@ import inspect
 import json
 import re
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 from homing_jax.engine.inert import inert_static
 from homing_jax.engine.loop import Trainer, hyper_leaves
 from homing_jax.engine.trainer import Trainer as EngineTrainer
-from homing_jax.errors import UserError, user_code
+from homing_jax.errors import UserError
 from homing_jax.launch import presets
 from homing_jax.launch.budget import check_learning_starts
 from homing_jax.launch.presets import Preset, get_preset
 from homing_jax.launch.suggest import did_you_mean, table_entry, table_keys
+from homing_jax.launch.user_imports import import_user_code  # noqa: F401  (public here too)
 from homing_jax.launch.values import apply_hyper, check_static_value
 
 # Static keys that count something: an integer >= 1 (0 or less would make an empty run).
@@ -53,30 +53,6 @@ def resolve_preset(p: str | presets.Preset | Trainer) -> presets.Preset:
         return p
     # A trainer object (Python API): wrap it; it has no static keys to vary.
     return presets.Preset(getattr(p, "name", "trainer"), lambda: p)
-
-
-def import_user_code(entries: list[str] | tuple[str, ...], origin: str = "import") -> None:
-    """:func:`presets.import_user_code`, with a missing module or file, or one that raises, as a
-    :class:`UserError` naming the entry (``origin`` says where it was asked for).
-
-    Raises:
-        UserError: ``"{origin} 'x.py' failed: x.py:3: ZeroDivisionError: ..."``.
-    """
-    for entry in entries:
-        path = entry if entry.endswith(".py") else None
-        if path is not None and not Path(path).is_file():
-            raise UserError(f"{origin} '{entry}': no such file (expected a .py file)")
-        try:
-            with user_code(f"{origin} '{entry}'", path):
-                presets.import_user_code([entry])
-        except UserError as e:
-            missing = e.__cause__
-            if isinstance(missing, ModuleNotFoundError) and missing.name == entry.split(".")[0]:
-                raise UserError(
-                    f"{origin} '{entry}': no module named '{missing.name}' (expected an "
-                    "importable module name or a .py file)"
-                ) from None
-            raise
 
 
 def _default_of(key: str, preset: presets.Preset, trainer: Trainer) -> Any:
@@ -171,7 +147,7 @@ def classify(
     for cid, overrides in enumerate(configs):
         try:
             applied = {k: v for k, v in overrides.items() if k != "case"}  # a case's label
-            static, hyper_ov = split_overrides(applied, preset, base_trainer)
+            static, hyper_ov = split_overrides(applied, preset, base_trainer, lenient=True)
             static = check_static(static, preset, base_trainer)
         except (KeyError, ValueError) as e:
             msg = e.args[0] if e.args else str(e)
@@ -274,9 +250,12 @@ def _plain_default(key: str, preset: Preset, trainer: Trainer) -> bool:
 
 
 def split_overrides(
-    overrides: Mapping[str, Any], preset: Preset, trainer: Trainer
+    overrides: Mapping[str, Any], preset: Preset, trainer: Trainer, lenient: bool = False
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Split dotted overrides into ``(static, hyper)`` for the built ``trainer``.
+
+    ``lenient``: a dotted key under a traced head that ``trainer`` lacks stays traced, for
+    :func:`settle` to judge on the trainer the static keys build (a reward's own weights).
 
     Raises:
         KeyError: a key is neither a hyper leaf nor a static key; lists both.
@@ -296,6 +275,9 @@ def split_overrides(
             and any(k.startswith(head + ".") for k in hyper_known)
         ):
             # a typo of a leaf (not an entry of a static table: a plain static value has none)
+            if lenient:  # judged by settle() on the trainer the static keys build
+                hyper[key] = value
+                continue
             known = ", ".join(k for k in sorted(hyper_known) if k.startswith(head + "."))
             hint = did_you_mean(key, hyper_known)
             raise KeyError(f"unknown override key '{key}'{hint}; known {head}.* keys: {known}")
@@ -374,7 +356,9 @@ def resolve(
     preset = get_preset(preset) if isinstance(preset, str) else preset
     overrides = dict(overrides or {})
     trainer, preset_hyper = preset.build()
-    static, hyper_ov = split_overrides(overrides, preset, trainer)
+    static, hyper_ov = split_overrides(overrides, preset, trainer, lenient=True)
+    if not static:  # nothing rebuilds the trainer: every key is judged against this one
+        static, hyper_ov = split_overrides(overrides, preset, trainer)
     for k, v in static.items():
         check_static_value(k, v)
     if static:

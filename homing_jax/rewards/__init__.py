@@ -9,6 +9,7 @@ from homing_jax.rewards.registry import (
     get_reward,
     list_rewards,
     register_reward,
+    reward_hyper,
     reward_reads,
     unread_reward_fields,
 )
@@ -22,5 +23,6 @@ __all__ = [
     "list_rewards",
     "register_reward",
     "reward_reads",
+    "reward_hyper",
     "unread_reward_fields",
 ]

@@ -5,10 +5,18 @@ A reward system is ``fn(inputs: RewardInputs, hyper: RewardHyper) -> (reward, te
 sum or the system's own combination. Register one with ``@register_reward("name")``; the
 registry is a plain dict that rejects duplicates and lists the known names on a miss.
 
+A reward's traced weights are the shared :class:`RewardHyper` (the report's systems), or its
+own: ``@register_reward("name", hyper=MyWeights)`` with ``MyWeights`` a ``flax.struct``
+dataclass whose fields all have defaults. The task then carries ``MyWeights()`` as its
+``hyper.reward``, so every field is a key of its own (``task.reward.<field>``: overridden and
+swept like any traced key, vmapped in one compile).
+
 A reward declares the hyper fields it reads (``reads=("found", "collision", "step")``) and
 those it reads only through the lidar (``lidar_reads``): a task asked to sweep a weight its
-reward never reads refuses (the inert-key rule, ``homing_jax/contract.py``). ``reads=None``
-(the default for a user reward) means "may read any field": nothing is refused.
+reward never reads refuses (the inert-key rule, ``homing_jax/contract.py``). With its own
+``hyper`` a reward reads every field of it unless ``reads`` says otherwise; ``reads=None`` with
+the shared weights (the default for a user reward) means "may read any field": nothing is
+refused.
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ RewardFn = Callable[[RewardInputs, Any], tuple[jax.Array, dict[str, jax.Array]]]
 _REWARDS = Registry("reward")  # the one registry mechanism (homing_jax/registry.py)
 # name -> (fields read, fields read only through the lidar); None: undeclared (any field)
 _READS: dict[str, tuple[tuple[str, ...], tuple[str, ...]] | None] = {}
+_HYPER: dict[str, type] = {}  # name -> its weights' class (RewardHyper unless declared)
 
 
 def register_reward(
@@ -37,6 +46,7 @@ def register_reward(
     replace: bool = False,
     reads: tuple[str, ...] | None = None,
     lidar_reads: tuple[str, ...] = (),
+    hyper: type | None = None,
 ) -> Callable[[RewardFn], RewardFn]:
     """Decorator registering ``fn`` under ``name``.
 
@@ -47,12 +57,16 @@ def register_reward(
         reads: the hyper fields the reward reads (None: undeclared, any field may act).
         lidar_reads: those of ``reads`` that act only through the lidar ranges (inert in an
             observation mode without a lidar).
+        hyper: the reward's own traced weights, a ``flax.struct`` dataclass class whose fields
+            all have defaults (None: the shared :class:`RewardHyper`). Its fields become the
+            keys ``task.reward.<field>``; ``reads`` defaults to all of them.
 
     Raises:
         UserError (a ``ValueError``): ``name`` is already registered and ``overwrite`` is
             False; ``name`` is not a string (``@register_reward`` without ``("name")``);
-            ``reads`` or ``lidar_reads`` names a field that :class:`RewardHyper` lacks, or
-            ``lidar_reads`` one not in ``reads``; the decorated object is not callable.
+            ``reads`` or ``lidar_reads`` names a field that the weights (``hyper`` or
+            :class:`RewardHyper`) lack, or ``lidar_reads`` one not in ``reads``; ``hyper`` is
+            not a dataclass with defaults; the decorated object is not callable.
     """
     if callable(name) or not isinstance(name, str) or not name:
         what = getattr(name, "__name__", None)
@@ -63,8 +77,11 @@ def register_reward(
         )
     if isinstance(reads, str) or isinstance(lidar_reads, str):
         raise UserError(f"reward '{name}': reads and lidar_reads must be tuples of field names")
+    weights = RewardHyper if hyper is None else _check_hyper(name, hyper)
+    if hyper is not None and reads is None:
+        reads = tuple(weights.__dataclass_fields__)
     if reads is not None:
-        fields = _reward_fields()
+        fields = tuple(weights.__dataclass_fields__)
         unknown = [f for f in (*reads, *lidar_reads) if f not in fields]
         if unknown:
             raise UserError(
@@ -82,14 +99,40 @@ def register_reward(
             )
         _REWARDS.register(name, fn, replace=overwrite or replace)
         _READS[name] = None if reads is None else (tuple(reads), tuple(lidar_reads))
+        _HYPER[name] = weights
         return fn
 
     return deco
 
 
-def _reward_fields() -> tuple[str, ...]:
-    # the traced reward weights a reward may read
-    return tuple(RewardHyper.__dataclass_fields__)
+def _check_hyper(name: str, hyper: Any) -> type:
+    # a class of traced weights the task can build with no arguments and vmap over
+    import dataclasses
+
+    if not (isinstance(hyper, type) and dataclasses.is_dataclass(hyper)):
+        raise UserError(
+            f"reward '{name}': hyper must be a flax.struct dataclass class of its weights "
+            f"(@flax.struct.dataclass class MyWeights: w: float = 1.0), got {hyper!r}"
+        )
+    try:
+        leaves = jax.tree.leaves(hyper())
+    except TypeError as e:
+        raise UserError(
+            f"reward '{name}': every field of {hyper.__name__} needs a default ({e})"
+        ) from None
+    if not leaves or not all(isinstance(x, int | float) or hasattr(x, "dtype") for x in leaves):
+        raise UserError(
+            f"reward '{name}': {hyper.__name__} must be a flax.struct dataclass of numbers "
+            "(its fields are traced and vmapped)"
+        )
+    return hyper
+
+
+def reward_hyper(name: str) -> type:
+    """The class of reward ``name``'s traced weights (:class:`RewardHyper` unless it declared
+    its own ``hyper``); ``reward_hyper(name)()`` is its default value."""
+    get_reward(name)
+    return _HYPER.get(name, RewardHyper)
 
 
 def reward_reads(name: str) -> tuple[tuple[str, ...], tuple[str, ...]] | None:

@@ -50,7 +50,7 @@ from flax import struct
 from mujoco import mjx
 
 from homing_jax.rewards import RewardHyper, RewardInputs, checked_reward, get_reward
-from homing_jax.rewards.registry import unread_reward_fields
+from homing_jax.rewards.registry import reward_hyper, unread_reward_fields
 from homing_jax.sensors.camera import CameraStatic
 from homing_jax.sensors.lidar import make_lidar
 from homing_jax.sensors.observation import DqnObsStatic, make_dqn_observer
@@ -140,13 +140,15 @@ class HomingHyper:
         speed_m_s: linear speed of the actions (report: 0.3; 0.15 available).
         target_radius_m: success distance between robot and target centres.
         drive: actuation noise.
-        reward: reward weights.
+        reward: the reward's weights: :class:`RewardHyper` (the report's systems) or the class
+            a registered reward declared (``register_reward(name, hyper=...)``);
+            :meth:`HomingTask.default_hyper` puts the task's reward's own there.
     """
 
     speed_m_s: float | Array = 0.3
     target_radius_m: float | Array = 0.5
     drive: DriveHyper = DriveHyper()
-    reward: RewardHyper = RewardHyper()
+    reward: Any = RewardHyper()
 
 
 @struct.dataclass
@@ -204,12 +206,13 @@ class HomingTask(RobotTask):
             self.camera, self.lidar = self.observer.camera, self.observer.lidar
 
     def default_hyper(self) -> HomingHyper:
-        """The report's values."""
-        return HomingHyper()
+        """The report's values, with the task's reward's own weights (``reward_hyper``)."""
+        return HomingHyper(reward=reward_hyper(self.static.reward)())
 
     def inert_hyper(self, hyper: Any = None) -> dict[str, str]:
         """The reward weights this task's reward never reads (contract: ``inert_hyper``)."""
-        out = unread_reward_fields(self.static.reward, RewardHyper, self.lidar is not None)
+        weights = reward_hyper(self.static.reward)
+        out = unread_reward_fields(self.static.reward, weights, self.lidar is not None)
         return {f"reward.{f}": why.replace("{obs}", self.static.obs) for f, why in out.items()}
 
     def command(self, action, hyper):
