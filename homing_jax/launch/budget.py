@@ -53,9 +53,19 @@ def mark_budget_spent(store, g, b: int, chunk: int) -> None:
 
 
 def progress_line(
-    g, b: int, k: int, n: int, m: dict, n_real: int, quiet: bool, spent: bool
+    g,
+    b: int,
+    k: int,
+    n: int,
+    m: dict,
+    n_real: int,
+    quiet: bool,
+    spent: bool,
+    metric: str | None = None,
 ) -> None:
-    """One plain line per checkpoint on stdout (readable in a log file; the bar is not)."""
+    """One plain line per checkpoint on stdout (readable in a log file; the bar is not): the
+    chunk, the iterations done, the env steps and counted episodes where the run has them, and
+    the primary ``metric`` (else ``success_rate``), each mean [min, max] over the runs."""
     if quiet:
         return
 
@@ -63,10 +73,15 @@ def progress_line(
         return np.asarray(m[name])[:n_real, -1] if name in m else None
 
     parts = [f"group {g.index} batch {b}: chunk {k}/{n}"]
-    for name in ("env_steps", "counted_episodes", "success_rate"):
+    per_chunk = getattr(g.trainer, "iterations_per_chunk", None)
+    if per_chunk:
+        parts.append(f"iterations {k * per_chunk:,}")
+    names = ["env_steps", "counted_episodes", metric if metric in m else "success_rate"]
+    for name in dict.fromkeys(names):
         v = last(name)
-        if v is not None:
-            parts.append(f"{name} {np.mean(v):.4g} [{np.min(v):.4g}, {np.max(v):.4g}]")
+        if v is None or (name != names[-1] and not np.any(v)):  # a data-set study: no env
+            continue
+        parts.append(f"{name} {np.mean(v):.4g} [{np.min(v):.4g}, {np.max(v):.4g}]")
     if spent:
         parts.append("budget spent by every run" + (": stopping" if k < n else ""))
     print(f"[{time.strftime('%H:%M:%S')}] " + "; ".join(parts), flush=True)

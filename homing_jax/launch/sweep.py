@@ -301,8 +301,9 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                         store.add_phase("checkpoint_s", time.perf_counter() - t_ckpt)
                         spent = budget_spent(tr, flight.metrics, len(runs))
                         progress_line(
-                            g, b, k + 1, tr.n_chunks, flight.metrics, len(runs), quiet, spent
-                        )
+                            g, b, k + 1, tr.n_chunks, flight.metrics, len(runs), quiet, spent,
+                            spec.primary_metric,
+                        )  # fmt: skip
                         if spent and k + 1 < tr.n_chunks:  # stop_at_budget: nothing left to learn
                             mark_budget_spent(store, g, b, k + 1)
                             break
