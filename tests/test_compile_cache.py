@@ -16,15 +16,18 @@ import json, sys
 import jax
 from homing_jax.cli import main
 main(sys.argv[1:])
-# a program slow enough to be kept (threshold 0 here; the CLI keeps JAX's 1 s default)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0)
+# a program that compiles in milliseconds: kept too (JAX's own threshold is 1 s)
 jax.jit(lambda x: x * 2 + 1)(jax.numpy.arange(3.0)).block_until_ready()
 print(json.dumps({"dir": jax.config.jax_compilation_cache_dir}))
 """
 
 
 def _probe(tmp_path, *args, **env):
-    e = {k: v for k, v in os.environ.items() if not k.startswith(("HOMING_JAX_", "JAX_COMP"))}
+    e = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith(("HOMING_JAX_", "JAX_COMP", "JAX_PERSISTENT"))
+    }
     e.update(XDG_CACHE_HOME=str(tmp_path), JAX_PLATFORMS="cpu", **env)
     out = subprocess.run([sys.executable, "-c", _PROBE, *args, "list"], env=e,
                          capture_output=True, text=True, timeout=120, check=True)  # fmt: skip
@@ -38,7 +41,13 @@ def _entries(path) -> list[str]:
 def test_cache_on_by_default_under_xdg_cache_home(tmp_path):
     used = _probe(tmp_path)
     assert used == str(tmp_path / "homing_jax" / "jax")
-    assert _entries(used), "the compiled program was not written to the cache"
+    assert _entries(used), "the small compiled program was not written to the cache"
+
+
+def test_a_threshold_set_by_the_user_is_kept(tmp_path):
+    used = _probe(tmp_path, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="60")
+    assert used == str(tmp_path / "homing_jax" / "jax")
+    assert not _entries(used), "a program under the user's 60 s threshold was stored"
 
 
 @pytest.mark.parametrize(

@@ -98,7 +98,9 @@ def enable_compilation_cache() -> Path | None:
 
     Off when ``HOMING_JAX_NO_CACHE=1`` or when the user already chose a cache directory (JAX's
     ``jax_compilation_cache_dir`` / ``JAX_COMPILATION_CACHE_DIR``), and when the folder cannot be
-    created. Programs compiling in under a second are not stored (JAX's default threshold).
+    created. Every program is stored, also those compiling in under a second (JAX's default
+    threshold is 1 s; ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` set by the user is kept):
+    a second start of a DQN homing run compiles many such small programs.
 
     Returns:
         The cache folder in use, or None when this call left the cache off.
@@ -117,6 +119,8 @@ def enable_compilation_cache() -> Path | None:
     if not os.access(path, os.W_OK):
         return None
     jax.config.update("jax_compilation_cache_dir", str(path))
+    if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     return path
 
 
