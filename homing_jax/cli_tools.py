@@ -116,9 +116,7 @@ def cmd_rollout(args) -> int:
         out = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed), hyper, model))
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    tss, poses, targets = jax.block_until_ready(
-        fn(jax.random.PRNGKey(args.seed + 1), hyper, model)
-    )
+    tss, poses, targets = jax.block_until_ready(fn(jax.random.PRNGKey(args.seed + 1), hyper, model))
     run_s = time.perf_counter() - t0
     del out
     agent_steps = args.n_envs * args.steps
@@ -178,7 +176,11 @@ def cmd_render(args) -> int:
                 f"floor: x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}] m"
             )
         pose = (args.pose[0], args.pose[1], math.radians(args.pose[2]))
-    view = robot_view(sc, width=args.width, height=args.height, pose=pose)
+    from homing_jax.io.console import compiling
+
+    what = f"the {args.scene} sensors ({args.width}x{args.height} camera, depth, lidar)"
+    with compiling(what, and_run=True):  # the ray casts compile once
+        view = robot_view(sc, width=args.width, height=args.height, pose=pose)
     print(f"wrote {write_view_png(view, args.out)}")
     return 0
 

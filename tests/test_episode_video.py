@@ -46,9 +46,9 @@ def test_episode_gif_has_one_frame_per_move_plus_one(facing_run, tmp_path, monke
     said, titles = [], []
     original = video.write_gif
 
-    def keep_title(path, scene, eps, fps=4.0):
+    def keep_title(path, scene, eps, fps=4.0, say=None):
         titles.append(scene.title)
-        return original(path, scene, eps, fps)
+        return original(path, scene, eps, fps, say)
 
     monkeypatch.setattr(video, "write_gif", keep_title)
     gif = write_episode_gif(
@@ -59,6 +59,8 @@ def test_episode_gif_has_one_frame_per_move_plus_one(facing_run, tmp_path, monke
     # which run it filmed: in the printed line and in every frame's caption
     assert said[0].startswith(f"filming config 0, seed 0 of {facing_run} (turn-right, turn-left,")
     assert titles == ["run: config 0, seed 0 (greedy)"]
+    n = sum(len(ep.action) for ep in episodes)  # the drawing's progress, ending at the last
+    assert said[1] == "drawing the frames ..." and said[-1] == f"frame {n}/{n}"
 
 
 def _fake_episode(num_actions=5, frames=3, allowed=None, obs=None):

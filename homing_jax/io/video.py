@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -121,9 +121,7 @@ class _Figure:
         self.image = None
         if self.reads:
             self._init_reads(axes[2])
-        self.allowed = (
-            np.ones(num_actions, bool) if allowed is None else np.asarray(allowed, bool)
-        )
+        self.allowed = np.ones(num_actions, bool) if allowed is None else np.asarray(allowed, bool)
         names = list(scene.action_names or [f"a{i}" for i in range(num_actions)])
         self.bars = self.ax_q.bar(range(num_actions), np.zeros(num_actions), color=OTHER)
         self.ax_q.set_xticks(range(num_actions), names, fontsize=7, rotation=35, ha="right")
@@ -214,8 +212,11 @@ class _Figure:
         self.plt.close(self.fig)
 
 
-def render_frames(scene: EpisodeScene, episodes: Sequence[Any]) -> list[np.ndarray]:
-    """RGB uint8 frames ``[H, W, 3]`` of every episode, one after the other."""
+def render_frames(
+    scene: EpisodeScene, episodes: Sequence[Any], say: Callable[[str], None] | None = None
+) -> list[np.ndarray]:
+    """RGB uint8 frames ``[H, W, 3]`` of every episode, one after the other; ``say`` gets a
+    progress line every 20 frames and at the last."""
     num_actions = int(np.asarray(episodes[0].q).shape[-1])
     qs = np.concatenate([np.asarray(ep.q, np.float64).ravel() for ep in episodes])
     lo, hi = float(np.min(qs)), float(np.max(qs))
@@ -223,23 +224,30 @@ def render_frames(scene: EpisodeScene, episodes: Sequence[Any]) -> list[np.ndarr
     q_lim = (min(lo - pad, 0.0), max(hi + pad, 0.0))
     sampled = all(getattr(ep, "target", None) is not None for ep in episodes)
     fig = _Figure(scene, num_actions, getattr(episodes[0], "allowed", None), sampled)
+    todo = [(e, ep, t) for e, ep in enumerate(episodes) for t in range(len(ep.action))]
+    frames = []
     try:
-        return [
-            fig.draw(ep, e, t, q_lim)
-            for e, ep in enumerate(episodes)
-            for t in range(len(ep.action))
-        ]
+        for i, (e, ep, t) in enumerate(todo, 1):
+            frames.append(fig.draw(ep, e, t, q_lim))
+            if say is not None and (i % 20 == 0 or i == len(todo)):
+                say(f"frame {i}/{len(todo)}")
+        return frames
     finally:
         fig.close()
 
 
 def write_gif(
-    path: str | Path, scene: EpisodeScene, episodes: Sequence[Any], fps: float = 4.0
+    path: str | Path,
+    scene: EpisodeScene,
+    episodes: Sequence[Any],
+    fps: float = 4.0,
+    say: Callable[[str], None] | None = None,
 ) -> Path:
-    """Write the episodes as one looping animated GIF (``moves + 1`` frames per episode)."""
+    """Write the episodes as one looping animated GIF (``moves + 1`` frames per episode);
+    ``say`` gets the drawing's progress lines."""
     from PIL import Image
 
-    frames = [Image.fromarray(f) for f in render_frames(scene, episodes)]
+    frames = [Image.fromarray(f) for f in render_frames(scene, episodes, say)]
     # every frame differs (its caption counts the moves), so none is merged into the previous
     buf = io.BytesIO()
     frames[0].save(

@@ -126,4 +126,4 @@ def write_episode_gif(
     if meta.obs_labels is not None:
         read = read_dims(state)
         meta.obs_read = None if read is None or len(read) != len(meta.obs_labels) else read
-    return write_gif(out_path, meta, episodes, fps=fps)
+    return write_gif(out_path, meta, episodes, fps=fps, say=say)
