@@ -11,10 +11,15 @@ from homing_jax.tasks.facing_data import (
     COLLECT_POLICIES,
     cached_samples,
     collect_samples_table,
-    collector,
     rewarded_count,
 )
 from homing_jax.training import facing as T
+from homing_jax.training.facing_collect import collector, sample_set
+
+
+def _record(key, table, hyper, n, policy):
+    pol = None if policy == "uniform" else collector(policy, float(hyper.threshold))
+    return collect_samples_table(key, table, hyper, n, collector=pol)
 
 
 @pytest.fixture(scope="module")
@@ -27,8 +32,7 @@ def tables():
 def test_policies_read_the_paper_stripes_only(tables, policy):
     # a 5-stripe set makes the moves of the 3-stripe set of its seed, bit for bit
     hyper = F.task_hyper("paper_rule")
-    three, five = (collect_samples_table(jax.random.PRNGKey(3), t, hyper, 300, collect=policy)
-                   for t in tables)  # fmt: skip
+    three, five = (_record(jax.random.PRNGKey(3), t, hyper, 300, policy) for t in tables)
     np.testing.assert_array_equal(np.asarray(three.action), np.asarray(five.action))
     np.testing.assert_array_equal(np.asarray(three.obs), np.asarray(five.obs)[:, :3])
 
@@ -37,8 +41,7 @@ def test_policy_action_shares(tables):
     hyper = F.task_hyper("paper_rule")
     share = {}
     for p in COLLECT_POLICIES:
-        a = np.asarray(collect_samples_table(jax.random.PRNGKey(3), tables[0], hyper, 300,
-                                             collect=p).action)  # fmt: skip
+        a = np.asarray(_record(jax.random.PRNGKey(3), tables[0], hyper, 300, p).action)
         share[p] = np.bincount(a, minlength=5) / a.size
     assert np.all(np.abs(share["uniform"] - 0.2) < 0.07)
     # the rule turns right when blind (most yaws): 0.75 x ~0.7 + 0.25 / 5
@@ -50,10 +53,10 @@ def test_policy_action_shares(tables):
 def test_rule_sets_hold_rewards_uniform_sets_hardly(tables):
     # known answers of the committed sets (seeds 0, 4): the rule reaches the 1-deg zone
     hyper = F.task_hyper("paper_rule")
-    rule = collect_samples_table(jax.random.PRNGKey(0), tables[0], hyper, 2000, collect="rule")
+    rule = _record(jax.random.PRNGKey(0), tables[0], hyper, 2000, "rule")
     assert rewarded_count(rule, 1.4) == 20
-    assert rewarded_count(cached_samples("table", 2000, 0, calibration_name="paper_rule",
-                                         collect="rule"), 1.4) == 20  # fmt: skip
+    assert rewarded_count(sample_set("table", 2000, 0, calibration_name="paper_rule",
+                                     collect="rule"), 1.4) == 20  # fmt: skip
     uni = cached_samples("table", 2000, 4, calibration_name="paper_rule")
     assert rewarded_count(uni, 1.4) == 0
 
@@ -62,7 +65,9 @@ def test_collect_errors():
     with pytest.raises(ValueError, match="collect must be one of"):
         collector("greedy", 1.4)
     with pytest.raises(ValueError, match="uniformly"):
-        cached_samples("table", 2000, 0, collect="rule")  # the earlier calibrations' sets
+        sample_set("table", 2000, 0, collect="rule")  # the earlier calibrations' sets
+    with pytest.raises(ValueError, match="recorded by its policy"):  # a missing set, no policy
+        cached_samples("table", 2000, 99, calibration_name="paper_rule", collect="rule")
     with pytest.raises(ValueError, match="does not act: the online regime"):
         T.build_facing(regime="online", collect="rule", n_iterations=10, eval_every=10)
 
@@ -112,7 +117,7 @@ def test_mjx_collection_with_a_policy():
 
     task = F.make_facing(F.calibration("paper_rule").scene)
     out = collect_samples_mjx(jax.random.PRNGKey(0), task, F.task_hyper("paper_rule"), n=4,
-                              n_envs=2, collect=policy)  # fmt: skip
+                              n_envs=2, collector=collector(policy, 1.4))  # fmt: skip
     assert np.asarray(out.obs).shape == (4, 3) and np.asarray(out.action).shape == (4,)
     a = np.asarray(out.action)
     assert np.all((a >= 0) & (a < 5))

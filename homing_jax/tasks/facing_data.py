@@ -13,8 +13,11 @@ recording. Which policy recorded a set is a declared setting, ``collect``
   DSOM-Q at the paper's parameters (5 actions, eps_L 0.1) learns online from each move it makes,
   and the recorded moves are then frozen and reused like any other set.
 
+The policies themselves are built in ``training/facing_collect.py`` (they read the hand-made
+rule and the learner); here a policy is a :class:`Collector`.
 :func:`collect_samples_mjx` records a set in MJX (physics, camera, retina);
-:func:`collect_samples_table` on the table simulator. Both are host-side helpers run once; :func:`cached_table` and :func:`cached_samples` keep the results in
+:func:`collect_samples_table` on the table simulator. Both are host-side helpers run once;
+:func:`cached_table` and :func:`cached_samples` keep the results in
 ``.npz`` files so a study on CPU does not re-render (``train/facing_cache/``); the table itself
 is cached by ``tasks/facing_cache.py::cached_table``.
 """
@@ -52,78 +55,17 @@ COLLECT_POLICIES = ("uniform", "rule", "learner")
 # The sets' default recording policy (docs/facing.md, "How the sample set is recorded"): the
 # reading of the paper under which its account holds together, chosen by the measured study.
 DEFAULT_COLLECT = "rule"
-COLLECT_EPS = 0.25  # the paper's epsilon-greedy exploration, eps_pi
-RULE_SLOW_BELOW = 0.65  # the best rule5 under paper_rule (0.383 +- 0.004; docs/facing.md)
 
 
 class Collector(NamedTuple):
     """A recording policy: ``init(key) -> state``, ``act(key, state, obs) -> action`` (int32),
-    ``observe(key, state, transition) -> state`` (what it learns from its own move)."""
+    ``observe(key, state, transition) -> state`` (what it learns from its own move). The named
+    policies are built by ``training/facing_collect.py::collector`` (they read the hand-made
+    rule and the learner, which this layer does not import)."""
 
     init: Callable[[Array], Any]
     act: Callable[[Array, Any, Array], Array]
     observe: Callable[[Array, Any, Transition], Any]
-
-
-def collector(policy: str, threshold: float, num_actions: int = 5, eps: float = COLLECT_EPS):
-    """The recording policy ``policy`` (:data:`COLLECT_POLICIES`) as a :class:`Collector`.
-
-    Every policy reads the retina's dims 0-2 only, so a 5-stripe set makes the same moves as
-    the 3-stripe set of its seed.
-
-    Args:
-        policy: ``"uniform"``, ``"rule"`` or ``"learner"`` (see the module docstring).
-        threshold: the reward threshold the hand-made rule's stop test uses.
-        num_actions: the task's actions (5).
-        eps: exploration of ``"rule"`` and ``"learner"`` (the paper's eps_pi, 0.25).
-
-    Raises:
-        ValueError: an unknown policy.
-    """
-    if policy not in COLLECT_POLICIES:
-        raise ValueError(f"collect must be one of {COLLECT_POLICIES}, got {policy!r}")
-
-    def stateless(key):
-        del key
-        return ()
-
-    def keep(key, state, transition):
-        del key, transition
-        return state
-
-    if policy == "uniform":
-        return Collector(
-            stateless, lambda k, s, obs: jax.random.randint(k, (), 0, num_actions), keep
-        )
-    if policy == "rule":
-        from homing_jax.training.facing_eval import rule_policy
-
-        rule = rule_policy(5, RULE_SLOW_BELOW, threshold)
-
-        def act_rule(key, state, obs):
-            del state
-            k_coin, k_a = jax.random.split(key)
-            explore = jax.random.uniform(k_coin) < eps
-            a = jax.random.randint(k_a, (), 0, num_actions)
-            return jnp.where(explore, a, rule(obs[:3])).astype(jnp.int32)
-
-        return Collector(stateless, act_rule, keep)
-
-    from homing_jax.learners.dsom_q import DSOMQHyper, build_dsom_q
-    from homing_jax.types import ObsSpec
-
-    learner = build_dsom_q(ObsSpec(shape=(3,), dtype=jnp.float32), num_actions)
-    hyper = DSOMQHyper(eps_l=0.1, eps_l_after=0.1, n_b=0.0, eps_pi=eps)  # 5 actions, paper
-
-    def observe(key, state, t):
-        three = t.replace(obs=t.obs[:3], next_obs=t.next_obs[:3])
-        return learner.update(key, state, three, hyper)[0]
-
-    return Collector(
-        lambda k: learner.init(k, hyper),
-        lambda k, s, obs: learner.act_one(k, s, obs[:3], hyper, hyper.eps_pi),
-        observe,
-    )
 
 
 def collect_samples_table(
@@ -132,15 +74,14 @@ def collect_samples_table(
     hyper: FacingHyper,
     n: int = 2000,
     max_moves: int = 12,
-    collect: str = "uniform",
+    collector: Collector | None = None,
 ) -> Transition:
     """``n`` consecutive transitions of one robot on the table simulator, its moves chosen by
-    the recording policy ``collect`` (:func:`collector`; ``"uniform"``: a uniform random
-    action, as the first sets were drawn)."""
+    ``collector`` (None: a uniform random action, as the first sets were drawn)."""
     env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves))
     k_env, k_run = jax.random.split(key)
-    if collect != "uniform":
-        return _collect_table_policy(key, env, hyper, n, collector(collect, hyper.threshold))
+    if collector is not None:
+        return _collect_table_policy(key, env, hyper, n, collector)
 
     def random_move(c, k):
         state, obs = c
@@ -182,24 +123,23 @@ def collect_samples_mjx(
     hyper: FacingHyper,
     n: int = 2000,
     n_envs: int = 50,
-    collect: str = "uniform",
+    collector: Collector | None = None,
 ) -> Transition:
-    """``n`` transitions in MJX (``n_envs`` robots in parallel), moves chosen by ``collect``.
+    """``n`` transitions in MJX (``n_envs`` robots in parallel), moves chosen by ``collector``
+    (None: uniform random actions).
 
     Host-side helper (jit inside); the set is made once and reused, as the paper's 2,000 samples
     recorded on the robot. ``key`` may be a stack of keys ``[sets, 2]``: then one compiled call
-    records every set (leading axis ``sets``), each as a single key would. With ``"learner"``
-    one learner drives all ``n_envs`` robots and learns from their moves in robot order after
+    records every set (leading axis ``sets``), each as a single key would. A collector drives all
+    ``n_envs`` robots in lock step and (a learner) learns from their moves in robot order after
     every round of moves.
     """
     model = task.scene.mjx_model
     n_moves = -(-n // n_envs)
     keys = jnp.asarray(key)
     single = keys.ndim == 1
-    if collect != "uniform":
-        return _collect_mjx_policy(
-            keys, single, task, hyper, n, n_envs, collector(collect, hyper.threshold)
-        )
+    if collector is not None:
+        return _collect_mjx_policy(keys, single, task, hyper, n, n_envs, collector)
 
     def robot_run(k):
         k0, k_run = jax.random.split(k)
@@ -253,7 +193,8 @@ def _collect_mjx_policy(keys, single, task, hyper, n, n_envs, pol: Collector):
             ps = jax.lax.scan(learn, ps, (jax.random.split(k_o, n_envs), tr))[0]
             return (env, ts.obs, ps), tr
 
-        out = jax.lax.scan(round_, (env0, ts0.obs, pol.init(k_pol)), jax.random.split(k_run, n_moves))[1]
+        init = (env0, ts0.obs, pol.init(k_pol))
+        out = jax.lax.scan(round_, init, jax.random.split(k_run, n_moves))[1]
         # [moves, robots, ...] -> robot-major like the uniform collection: [robots, moves, ...]
         return jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), out)
 
@@ -272,21 +213,24 @@ def collect_mjx_sets(
     n: int = 2000,
     cache_dir: Path = CACHE_DIR,
     collect: str = "uniform",
+    collector: Collector | None = None,
 ):
     """Record the MJX sets of ``seeds`` for a calibration in one compiled call and cache them
     under the names :func:`cached_samples` reads (5 stripes, and dims 0-2 as the 3-stripe
-    set), as :func:`cached_samples` would one by one; ``collect``: the recording policy."""
+    set), as :func:`cached_samples` would one by one; ``collect``: the recording policy's name
+    (the files'), ``collector`` the policy itself (None: uniform)."""
     seeds = list(seeds)
     cal = calibration(calibration_name)
     keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
     sets = collect_samples_mjx(
         keys, make_facing(cal.scene, retina=RETINA5), task_hyper(calibration_name), n,
-        collect=collect,
+        collector=collector,
     )  # fmt: skip
     for seed, out in zip(seeds, sets, strict=True):
         for stripes in (5, 3):
             name = _sample_file("mjx", n, seed, stripes, calibration_name, collect)
-            sub = out if stripes == 5 else out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
+            three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
+            sub = out if stripes == 5 else three
             _save(resources.cache_file(name, cache_dir), sub)
     return sets
 
@@ -322,11 +266,14 @@ def cached_samples(
     stripes: int = 3,
     calibration_name: str | None = None,
     collect: str = "uniform",
+    collector: Collector | None = None,
 ) -> Transition:
     """The fixed sample set (``source`` ``"mjx"`` or ``"table"``), collected once and cached.
 
-    ``collect``: the recording policy (:data:`COLLECT_POLICIES`; files of a policy other than
-    ``"uniform"`` carry its name, ``samples_<calibration tag>_<policy>_<source>_...``).
+    ``collect``: the recording policy's name (:data:`COLLECT_POLICIES`; files of a policy other
+    than ``"uniform"`` carry it, ``samples_<calibration tag>_<policy>_<source>_...``);
+    ``collector``: that policy, needed only to record a missing set of a policy other than
+    uniform (``training/facing_collect.py::sample_set`` passes it).
 
     ``stripes=5`` records the 5-stripe retina (``tasks.facing.RETINA5``; files
     ``samples5_...``) with the same seed, hence the same random actions: its dims 0-2 are the
@@ -349,6 +296,11 @@ def cached_samples(
     path = resources.cache_file(name, cache_dir)
     if path.is_file() and (cached := _load_samples(path)) is not None:
         return cached
+    if collect != "uniform" and collector is None:
+        raise ValueError(
+            f"{name}: a '{collect}' set is recorded by its policy; call "
+            "training.facing_collect.sample_set (or pass collector=)"
+        )
     key = jax.random.PRNGKey(seed)
     if calibration_name is None:
         scene, hyper = "facing_arena", task_hyper("paper2")
@@ -356,7 +308,7 @@ def cached_samples(
         scene, hyper = calibration(calibration_name).scene, task_hyper(calibration_name)
     if source == "mjx" and calibration_name is not None:
         out = collect_samples_mjx(
-            key, make_facing(scene, retina=RETINA5), hyper, n, collect=collect
+            key, make_facing(scene, retina=RETINA5), hyper, n, collector=collector
         )
         out = jax.tree.map(np.asarray, out)
         three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
@@ -369,7 +321,7 @@ def cached_samples(
         out = collect_samples_mjx(key, task, hyper, n)
     else:
         table = cached_table(cache_dir=cache_dir, stripes=stripes, scene=scene)
-        out = collect_samples_table(key, table, hyper, n, collect=collect)
+        out = collect_samples_table(key, table, hyper, n, collector=collector)
     out = jax.tree.map(np.asarray, out)
     _save(path, out)
     return out
@@ -394,46 +346,6 @@ def _load_samples(path: Path) -> Transition | None:
         print(f"homing-jax: {path}: damaged sample cache ({why}); recording the set again",
               file=sys.stderr, flush=True)  # fmt: skip
         return None
-
-
-def record_sets(
-    source: str,
-    seeds,
-    calibration_name: str,
-    collect: str,
-    out_dir: Path,
-    n: int = 2000,
-) -> dict[int, int]:
-    """Record the 3- and 5-stripe sets of ``seeds`` into ``out_dir`` (files named as
-    :func:`cached_samples` reads them; existing files are kept) -> seed: rewarded transitions.
-
-    The 5-stripe set is recorded and its dims 0-2 are the 3-stripe set (the moves read dims
-    0-2 only), on the table as in MJX (where one compiled call records every missing seed).
-    """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    cal = calibration(calibration_name)
-    hyper = task_hyper(calibration_name)
-    names = {s: [_sample_file(source, n, s, k, calibration_name, collect) for k in (5, 3)]
-             for s in seeds}  # fmt: skip
-    todo = [s for s in seeds if not all((out_dir / f).is_file() for f in names[s])]
-    if source == "mjx" and todo:
-        keys = jnp.stack([jax.random.PRNGKey(s) for s in todo])
-        task = make_facing(cal.scene, retina=RETINA5)
-        made = dict(zip(todo, collect_samples_mjx(keys, task, hyper, n, collect=collect), strict=True))
-    else:
-        table = cached_table(stripes=5, scene=cal.scene)
-        made = {s: jax.tree.map(np.asarray, collect_samples_table(
-            jax.random.PRNGKey(s), table, hyper, n, collect=collect)) for s in todo}  # fmt: skip
-    for s, out in made.items():
-        three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
-        _save(out_dir / names[s][0], out)
-        _save(out_dir / names[s][1], three)
-    counts = {}
-    for s in seeds:
-        with np.load(out_dir / names[s][1]) as z:
-            counts[s] = rewarded_count(Transition(**{k: z[k] for k in z.files}), cal.threshold)
-    return counts
 
 
 def _save(path: Path, out: Transition) -> None:

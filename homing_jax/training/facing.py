@@ -50,8 +50,9 @@ from homing_jax.registry import make_learner
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as fc
 from homing_jax.tasks.facing_cache import cached_table
-from homing_jax.tasks.facing_data import COLLECT_POLICIES, DEFAULT_COLLECT, cached_samples
+from homing_jax.tasks.facing_data import COLLECT_POLICIES, DEFAULT_COLLECT
 from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
+from homing_jax.training.facing_collect import sample_set
 from homing_jax.training.facing_eval import evaluate as paper_protocol
 
 Array = jax.Array
@@ -173,7 +174,7 @@ def build_facing(
         learner: registered learner name (``"dsom_q"``, ``"dqn"``, ...).
         samples: source of the fixed set, ``"mjx"`` or ``"table"``; ``n_samples`` of them,
             collected with ``sample_seed``.
-        collect: the policy that recorded the fixed set (``tasks/facing_data.py``:
+        collect: the policy that recorded the fixed set (``training/facing_collect.py``:
             ``"uniform"``, ``"rule"`` -- eps-greedy 0.25 around the hand-made 5-action rule,
             ``"learner"`` -- the learner's own eps-greedy 0.25 while it learns online); None:
             ``DEFAULT_COLLECT`` for the calibrations with their own sets (``paper_rule``),
@@ -262,7 +263,7 @@ def build_facing(
         if collect is None:
             collect = "uniform" if own is None else DEFAULT_COLLECT
         dataset = [
-            cached_samples(
+            sample_set(
                 samples, n_samples, s, stripes=stripes, calibration_name=own, collect=collect
             )
             for s in seeds

@@ -463,8 +463,8 @@ def main(argv=None) -> None:
         (out / f"facing_claims_{a.robust}.json").write_text(json.dumps(table, indent=1))
         md = ["| claim | " + " | ".join(names) + " | robust |", "|---" * (len(names) + 2) + "|"]
         for t in table:
-            md.append(f"| {t['claim']} | " + " | ".join(t[n] for n in names) +
-                      f" | {'**' + t['robust'] + '**' if not t['robust'].startswith('flips') else t['robust']} |")
+            rob = t["robust"] if t["robust"].startswith("flips") else f"**{t['robust']}**"
+            md.append(f"| {t['claim']} | " + " | ".join(t[n] for n in names) + f" | {rob} |")
         (out / f"facing_claims_{a.robust}.md").write_text("\n".join(md) + "\n")
         print("\n".join(md))
 

@@ -1,5 +1,5 @@
 """Record the facing study's fixed sample sets into ``train/facing_cache/`` and print how many
-rewarded transitions each holds (``tasks/facing_data.py::record_sets``).
+rewarded transitions each holds (``training/facing_collect.py::record_sets``).
 
     python train/scripts/facing_record_sets.py --collect rule --seeds 0-11
     python train/scripts/facing_record_sets.py --collect rule --source mjx --seeds 0-11
@@ -13,7 +13,8 @@ import argparse
 import json
 
 from homing_jax.tasks.facing_cache import CACHE_DIR
-from homing_jax.tasks.facing_data import COLLECT_POLICIES, record_sets
+from homing_jax.tasks.facing_data import COLLECT_POLICIES
+from homing_jax.training.facing_collect import record_sets
 
 
 def _seeds(text: str) -> list[int]:
