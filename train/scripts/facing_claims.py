@@ -39,7 +39,7 @@ ALPHA = 0.05
 # paper's own hand-made scores, by action count
 OPTIMUM = {"3": 0.1385, "5": 0.402}
 PAPER = {"3": 0.138, "5": 0.39}
-TARGET = {"3": 0.10, "5": 0.29}  # issue targets by 15,000 iterations (75 % of the paper's 0.39)
+TARGET = {"3": 0.10, "5": 0.29}  # the study's targets by 15,000 iterations
 
 
 def compact(run: str | Path, prefix: str | Path) -> None:
