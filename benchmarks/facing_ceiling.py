@@ -54,8 +54,11 @@ def main() -> None:
     for seed in args.seeds:
         s = cached_samples(args.samples, 2000, seed, calibration_name=own)
         s = Cl.relabel(s, cal.threshold)
-        row = {"seed": seed, "rewarded": int(np.asarray(s.reward).sum()),
-               "episodes": int(np.sum(np.asarray(s.terminated) | np.asarray(s.truncated)))}
+        row = {
+            "seed": seed,
+            "rewarded": int(np.asarray(s.reward).sum()),
+            "episodes": int(np.sum(np.asarray(s.terminated) | np.asarray(s.truncated))),
+        }
         for n, acts in (("3", (0, 1, 2)), ("5", (0, 1, 2, 3, 4))):
             c = Cl.data_ceiling(table, s, cal.threshold, cal.eval_noise_w, acts)
             mc = E.evaluate_plan(jax.random.PRNGKey(seed), jnp.asarray(c["policy"]), table,
@@ -78,8 +81,17 @@ def main() -> None:
         "calibration": args.calibration,
         "samples": args.samples,
         "bins_deg": list(Cl.BINS_DEG),
-        "mean": {k: mean(k) for k in ("rewarded", "rewarded3", "ceiling3", "ceiling5",
-                                      "ceiling3_protocol", "ceiling5_protocol")},  # fmt: skip
+        "mean": {
+            k: mean(k)
+            for k in (
+                "rewarded",
+                "rewarded3",
+                "ceiling3",
+                "ceiling5",
+                "ceiling3_protocol",
+                "ceiling5_protocol",
+            )
+        },  # fmt: skip
         "optimum": None if opt is None else {k: opt["chosen"][k] for k in ("opt3", "opt5")},
         "sets": sets,
     }

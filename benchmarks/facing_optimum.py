@@ -129,10 +129,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scales", type=float, nargs="+",
                     default=[0.95, 0.948, 0.947])  # fmt: skip
-    ap.add_argument("--noise", type=float, nargs="+",
-                    default=[0.06, 0.08, 0.09, 0.1, 0.12])
-    ap.add_argument("--coarse-scales", type=float, nargs="*", default=[1.0, 0.96, 0.944],
-                    help="scales scored at --coarse-noise only (far from the fit)")
+    ap.add_argument("--noise", type=float, nargs="+", default=[0.06, 0.08, 0.09, 0.1, 0.12])
+    ap.add_argument(
+        "--coarse-scales",
+        type=float,
+        nargs="*",
+        default=[1.0, 0.96, 0.944],
+        help="scales scored at --coarse-noise only (far from the fit)",
+    )
     ap.add_argument("--coarse-noise", type=float, nargs="*", default=[0.0, 0.09])
     ap.add_argument("--repeats", type=int, default=256)
     ap.add_argument("--threshold", type=float, default=1.4)

@@ -117,8 +117,14 @@ def _perturbed(value) -> list:
 def _program_key(trainer) -> str:
     # presets whose small builds are the same program share one compile
     static = dataclasses.replace(trainer.static, name="")  # the run name compiles nothing
-    parts = (static, getattr(trainer.task, "static", None), type(trainer.task),
-             type(trainer.learner), getattr(trainer.learner, "static", None), trainer.n_datasets)
+    parts = (
+        static,
+        getattr(trainer.task, "static", None),
+        type(trainer.task),
+        type(trainer.learner),
+        getattr(trainer.learner, "static", None),
+        trainer.n_datasets,
+    )
     return repr(parts)
 
 

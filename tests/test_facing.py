@@ -141,8 +141,9 @@ DEV = dict(scenario="dev", eps_l=0.1, eps_l_after=0.01, n_b=20.0)
 def tiny_trainers():
     # 200 table samples of seed 0 (paper2's facing_arena sets):
     # collect_samples_table(PRNGKey(0), table, task_hyper("paper2"), 200)
-    fixed = dict(regime="fixed", samples="table", n_samples=200, sample_seed=0,
-                 calibration="paper2")
+    fixed = dict(
+        regime="fixed", samples="table", n_samples=200, sample_seed=0, calibration="paper2"
+    )
     return {
         "fixed": T.build_facing(**fixed, **TINY),
         "online": T.build_facing(regime="online", sim="table", **TINY),
@@ -184,8 +185,13 @@ def test_scan_unroll_keeps_the_updates(tiny_trainers):
     """Unrolling the chunk's scan (for GPUs) trains the same learner: same weights and Q."""
     base = tiny_trainers["fixed"]
     tr4 = T.build_facing(
-        regime="fixed", samples="table", n_samples=200, sample_seed=0, scan_unroll=2,
-        calibration="paper2", **TINY,
+        regime="fixed",
+        samples="table",
+        n_samples=200,
+        sample_seed=0,
+        scan_unroll=2,
+        calibration="paper2",
+        **TINY,
     )
     assert tr4.static == dataclasses.replace(base.static, scan_unroll=2)
     hyper = as_arrays(T.facing_hyper(base, **DEV))

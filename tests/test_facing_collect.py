@@ -76,8 +76,11 @@ def test_reward_free_set_refused_before_compile():
     tr = T.build_facing(samples="table", collect="uniform", sample_seed=4, n_iterations=10,
                         eval_every=10)  # fmt: skip
     hyper = T.facing_hyper(tr)
-    with pytest.raises(ValueError, match=r"sample set 0 \(seed 4, table/uniform, calibration "
-                       r"'paper_rule', threshold 1.4\) holds no rewarded transition"):
+    with pytest.raises(
+        ValueError,
+        match=r"sample set 0 \(seed 4, table/uniform, calibration "
+        r"'paper_rule', threshold 1.4\) holds no rewarded transition",
+    ):
         tr.validate(hyper)
     ok = T.build_facing(samples="table", sample_seed=4, n_iterations=10, eval_every=10)
     ok.validate(T.facing_hyper(ok))  # the default (rule) set of seed 4 holds 31

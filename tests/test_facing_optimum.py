@@ -79,8 +79,14 @@ def _all_moves(table, threshold):
         jnp.asarray(yaw, jnp.float32), jnp.asarray(acts)
     )
     obs = np.asarray(table.retina)[rows]
-    return Transition(obs=obs, action=acts, reward=np.asarray(r), next_obs=np.asarray(nxt),
-                      terminated=np.asarray(r) > 0, truncated=np.zeros(len(acts), bool))
+    return Transition(
+        obs=obs,
+        action=acts,
+        reward=np.asarray(r),
+        next_obs=np.asarray(nxt),
+        terminated=np.asarray(r) > 0,
+        truncated=np.zeros(len(acts), bool),
+    )
 
 
 def test_ceiling_known_answers(table):
@@ -92,8 +98,9 @@ def test_ceiling_known_answers(table):
     assert c5["ceiling"] == pytest.approx(O.exact_score(model, vi), abs=1e-9)
     assert c5["ceiling"] > 0.9 and c5["rewarded"] == int(model.good.sum())
     # no rewarded sample: every fitted Q is zero, the greedy policy never stops
-    none = dataclasses.replace(full, reward=np.zeros_like(full.reward),
-                               next_obs=np.zeros_like(full.next_obs))
+    none = dataclasses.replace(
+        full, reward=np.zeros_like(full.reward), next_obs=np.zeros_like(full.next_obs)
+    )
     c0 = Cl.data_ceiling(table, none, LEGACY.threshold, 0.0, (0, 1, 2), bins_deg=(1.0,))
     assert c0["ceiling"] == 0.0 and c0["rewarded"] == 0
 
@@ -112,7 +119,8 @@ def test_paper_rule_calibration_is_its_search():
     np.testing.assert_allclose(np.asarray(F.table_retina(table, jnp.float32(0.0))),
                                [0.398, 0.852, 0.398], atol=1e-3)  # fmt: skip
     assert float(np.max(np.asarray(F.facing_score(table.retina)))) == pytest.approx(
-        chosen["peak"], abs=1e-5)
+        chosen["peak"], abs=1e-5
+    )
     assert list(rewarded_zone_deg(table, cal.threshold)) == chosen["zone_deg"]
     model = O.GridModel(table, cal.threshold, cal.eval_noise_w)
     for n in ("3", "5"):

@@ -46,8 +46,6 @@ def test_dqn_chunk_uses_every_key_once():
 
 
 def test_dsom_q_dataset_chunk_uses_every_key_once():
-    tr = build_facing(
-        regime="fixed", samples="table", n_iterations=40, eval_every=20, n_units=16
-    )
+    tr = build_facing(regime="fixed", samples="table", n_iterations=40, eval_every=20, n_units=16)
     _, m = _run(tr, as_arrays(facing_hyper(tr, scenario="dev", n_b=20.0)))
     assert m["updates"] == 40 and m["num_allowed"] == 5  # grown at 20, draws done

@@ -39,7 +39,9 @@ def test_rollout_targets_are_the_tasks_sampled_targets(short_rollout):
     per_episode = []
     for i in range(N):
         for a, b in episode_segments(np.asarray(tss.first)[:, i], T + 1):
-            np.testing.assert_array_equal(targets[a:b, i], np.repeat(targets[a:a + 1, i], b - a, 0))
+            np.testing.assert_array_equal(
+                targets[a:b, i], np.repeat(targets[a : a + 1, i], b - a, 0)
+            )
             assert np.min(np.linalg.norm(sites - targets[a, i], axis=-1)) < 1e-5
             per_episode.append(targets[a, i])
     assert len(per_episode) >= 3 * N
@@ -53,9 +55,7 @@ def test_rollout_png_draws_each_episodes_sampled_target(short_rollout, tmp_path)
     first, done = np.asarray(tss.first), np.asarray(tss.done)
     fig = trajectory_figure(env.scene, poses, done, "t", first=first, targets=targets)
     drawn = [p.center for p in fig.axes[0].patches if p.get_gid() == "target"]
-    want = [
-        targets[a, i] for i in range(N) for a, _ in episode_segments(first[:, i], T + 1)
-    ]
+    want = [targets[a, i] for i in range(N) for a, _ in episode_segments(first[:, i], T + 1)]
     assert len(drawn) == len(want)
     np.testing.assert_allclose(np.asarray(drawn), np.asarray(want), atol=1e-6)
     # the model's own (fixed) target geom is not drawn when the sampled ones are

@@ -53,22 +53,45 @@ CASES = [
     ("dynamic", placed((0, 0, 0), (-6, 0)), -1.0, {"terminal": 0.0, "dynamic": -1.0}),
     ("dynamic", placed(collision=True), -100.0, {"terminal": -100.0, "dynamic": 0.0}),
     # in_sight: the dynamic value while seen (2 m at bearing 0.5 rad: -(0.2 + 0.25/pi)), else -1
-    ("in_sight", placed(target=(2 * math.cos(0.5), 2 * math.sin(0.5)), in_sight=True),
-     -(0.2 + 0.25 / math.pi), {"terminal": 0.0, "in_sight": -(0.2 + 0.25 / math.pi),
-                                "blind": 0.0}),  # fmt: skip
+    (
+        "in_sight",
+        placed(target=(2 * math.cos(0.5), 2 * math.sin(0.5)), in_sight=True),
+        -(0.2 + 0.25 / math.pi),
+        {"terminal": 0.0, "in_sight": -(0.2 + 0.25 / math.pi), "blind": 0.0},
+    ),  # fmt: skip
     ("in_sight", placed(), -1.0, {"terminal": 0.0, "in_sight": 0.0, "blind": -1.0}),
     # max_distance: seen: 0.5 x dynamic (2 m ahead: -0.1); unseen with the front beam the
     # longest: -0.75; unseen otherwise (or with no lidar): -1
-    ("max_distance", placed(in_sight=True, lidar=(1.0, 3.0)), -0.1,
-     {"terminal": 0.0, "in_sight": -0.1, "free_ahead": 0.0, "other": 0.0}),
-    ("max_distance", placed(lidar=(3.0, 1.0, 2.9)), -0.75,
-     {"terminal": 0.0, "in_sight": 0.0, "free_ahead": -0.75, "other": 0.0}),
-    ("max_distance", placed(lidar=(1.0, 3.0, 2.0)), -1.0,
-     {"terminal": 0.0, "in_sight": 0.0, "free_ahead": 0.0, "other": -1.0}),
-    ("max_distance", placed(), -1.0,
-     {"terminal": 0.0, "in_sight": 0.0, "free_ahead": 0.0, "other": -1.0}),
-    ("max_distance", placed(reached=True, in_sight=True), 100.0,
-     {"terminal": 100.0, "in_sight": 0.0, "free_ahead": 0.0, "other": 0.0}),
+    (
+        "max_distance",
+        placed(in_sight=True, lidar=(1.0, 3.0)),
+        -0.1,
+        {"terminal": 0.0, "in_sight": -0.1, "free_ahead": 0.0, "other": 0.0},
+    ),
+    (
+        "max_distance",
+        placed(lidar=(3.0, 1.0, 2.9)),
+        -0.75,
+        {"terminal": 0.0, "in_sight": 0.0, "free_ahead": -0.75, "other": 0.0},
+    ),
+    (
+        "max_distance",
+        placed(lidar=(1.0, 3.0, 2.0)),
+        -1.0,
+        {"terminal": 0.0, "in_sight": 0.0, "free_ahead": 0.0, "other": -1.0},
+    ),
+    (
+        "max_distance",
+        placed(),
+        -1.0,
+        {"terminal": 0.0, "in_sight": 0.0, "free_ahead": 0.0, "other": -1.0},
+    ),
+    (
+        "max_distance",
+        placed(reached=True, in_sight=True),
+        100.0,
+        {"terminal": 100.0, "in_sight": 0.0, "free_ahead": 0.0, "other": 0.0},
+    ),
 ]
 
 

@@ -93,8 +93,10 @@ def inert_static(trainer: Any) -> dict[str, str]:
     st, name = trainer.static, type(trainer.learner).__name__
     out: dict[str, str] = {}
     if trainer.replay_static is None:
-        why = (f"is read only with a replay ring, and {name} (update_mode="
-               f"'{trainer.learner.update_mode}', data='{st.data}') has none")
+        why = (
+            f"is read only with a replay ring, and {name} (update_mode="
+            f"'{trainer.learner.update_mode}', data='{st.data}') has none"
+        )
         for f in ("replay_size", "learning_starts", "n_step", "random_warmup"):
             out[f] = f"{f} {why}"
         if trainer.learner.update_mode == "online":

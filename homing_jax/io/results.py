@@ -340,8 +340,14 @@ class SweepResults:
     def table(self, legend: bool = True) -> str:
         """The summary as a text table (swept keys and statistics), with a legend of the
         columns below it unless ``legend`` is False."""
-        stats = ["level", "speed", "stability_within", "stability_across", "overall",
-                 "diverged_seeds"]
+        stats = [
+            "level",
+            "speed",
+            "stability_within",
+            "stability_across",
+            "overall",
+            "diverged_seeds",
+        ]
         text = format_table(self.summary, ["config_id", *self.varying_keys, *stats])
         return text + ("\n" + TABLE_LEGEND if legend else "")
 

@@ -48,11 +48,11 @@ from homing_jax.io.summary import pad_points
 @dataclasses.dataclass(frozen=True)
 class Unit:
     """A verified committed checkpoint unit of one batch. Attributes:
-        record: its commit record (a batch checkpoint).
-        chunk: chunks done at the unit.
-        learner: its learner file.
-        replay: the file record of its replay, if one was saved at ``chunk``.
-        files: the file records of the unit (what the record lists).
+    record: its commit record (a batch checkpoint).
+    chunk: chunks done at the unit.
+    learner: its learner file.
+    replay: the file record of its replay, if one was saved at ``chunk``.
+    files: the file records of the unit (what the record lists).
     """
 
     record: Path

@@ -109,6 +109,7 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
     groups: dict[str, Group] = {}
     records = []
     axes = {*spec.grid, *spec.random}
+
     def build(static):
         gkey = json.dumps(static, sort_keys=True, default=str)
         return _cached(_TRAINERS, (preset.fn, gkey), lambda: preset.build(**static))[0]

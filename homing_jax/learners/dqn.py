@@ -236,15 +236,21 @@ class DQN:
         st = self.static
         out = {}
         if st.target_update == "hard":
-            out["tau"] = ("learner.tau is read only by Polyak target updates and "
-                          "target_update='hard'; set target_update='polyak' to sweep it")
+            out["tau"] = (
+                "learner.tau is read only by Polyak target updates and "
+                "target_update='hard'; set target_update='polyak' to sweep it"
+            )
         else:
-            out["target_period"] = ("learner.target_period is read only by hard target "
-                                    "copies and target_update='polyak' updates every step; "
-                                    "set target_update='hard' to sweep it")
+            out["target_period"] = (
+                "learner.target_period is read only by hard target "
+                "copies and target_update='polyak' updates every step; "
+                "set target_update='hard' to sweep it"
+            )
         if st.loss != "huber":
-            out["huber_delta"] = (f"learner.huber_delta is read only by the huber loss and "
-                                  f"loss='{st.loss}'; set loss='huber' to sweep it")
+            out["huber_delta"] = (
+                f"learner.huber_delta is read only by the huber loss and "
+                f"loss='{st.loss}'; set loss='huber' to sweep it"
+            )
         return out
 
     @property

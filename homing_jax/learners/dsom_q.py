@@ -235,14 +235,14 @@ class DSOMQ:
         out = {}
         if not self.static.dim_growth:
             out["n_p"] = ("learner.n_p is read only with perceptual growth (dim_growth); "
-                          "use perception='grow' to sweep it")
+                          "use perception='grow' to sweep it")  # fmt: skip
         n_b = float(np.asarray(hyper.n_b)) if hyper is not None else 1.0  # None: static only
         if n_b <= 0:
             out["eps_l"] = ("learner.eps_l is the rate before motor growth and n_b <= 0 "
-                            "grows at init; sweep eps_l_after (or set n_b > 0)")
+                            "grows at init; sweep eps_l_after (or set n_b > 0)")  # fmt: skip
         elif n_b >= NEVER_GROWS:
-            out["eps_l_after"] = (f"learner.eps_l_after is the rate after motor growth and "
-                                  f"n_b = {n_b:g} is never reached; sweep eps_l (or lower n_b)")
+            why = f"n_b = {n_b:g} is never reached; sweep eps_l (or lower n_b)"
+            out["eps_l_after"] = f"learner.eps_l_after is the rate after motor growth and {why}"
         return out
 
     def __post_init__(self) -> None:

@@ -38,6 +38,8 @@ def _report(batch_size: int) -> dict[str, Any]:
         "learning_starts": batch_size,
         "random_warmup": False,
     }
+
+
 # The report's greedy-test successes of its Table 1 / Table 2 models, on the scale of a success
 # rate (the training episodes' ``success_rate`` and a greedy ``eval/success``): curves.png
 # draws them (contract: ``reference_levels``).

@@ -152,7 +152,7 @@ def first_reach(x, curve, frac=0.9, smooth=3):
     """First iteration where the running mean of ``curve`` reaches ``frac`` of its maximum."""
     k = np.ones(smooth) / smooth
     s = np.convolve(curve, k, mode="valid")
-    xs = x[smooth - 1:]
+    xs = x[smooth - 1 :]
     return float(xs[np.argmax(s >= frac * s.max())])
 
 
@@ -193,9 +193,13 @@ def claims(x, cases):
 
     if {"5 actions, eps_L 0.1", "3 actions, eps_L 0.1"} <= set(c):
         a, b = (window(x, c[k], *half) for k in ("5 actions, eps_L 0.1", "3 actions, eps_L 0.1"))
-        add("5 actions learn a better policy than 3 (Fig. 4)",
-            "level over the second half, eps_L 0.1: 5 - 3 actions", paired(a, b), ">",
-            {"a": float(a.mean()), "b": float(b.mean())})
+        add(
+            "5 actions learn a better policy than 3 (Fig. 4)",
+            "level over the second half, eps_L 0.1: 5 - 3 actions",
+            paired(a, b),
+            ">",
+            {"a": float(a.mean()), "b": float(b.mean())},
+        )
     k5 = "5 actions, eps_L 0.1"
     if k5 in c:
         per_set = [first_reach(x, c[k5][s].mean(0)) for s in range(c[k5].shape[0])]
@@ -231,9 +235,13 @@ def claims(x, cases):
         lo_k, hi_k = f"{n} actions, eps_L 0.05", f"{n} actions, eps_L 0.1"
         if {lo_k, hi_k} <= set(c):
             ex = [jitter(c[k]) - floor(c[k], rep[k]) for k in (lo_k, hi_k)]
-            add(f"a lower eps_L limits the variability, {n} actions (Fig. 4)",
-                "jitter above the noise floor: eps_L 0.05 - eps_L 0.1", paired(*ex), "<",
-                {"a": float(ex[0].mean()), "b": float(ex[1].mean())})
+            add(
+                f"a lower eps_L limits the variability, {n} actions (Fig. 4)",
+                "jitter above the noise floor: eps_L 0.05 - eps_L 0.1",
+                paired(*ex),
+                "<",
+                {"a": float(ex[0].mean()), "b": float(ex[1].mean())},
+            )
     dev = "developmental N_B 5000, eps_L 0.1 -> 0.01"
     if {dev, k5} <= set(c):
         half_lvl = window(x, c[k5], *half).mean((0, 1)) / 2
@@ -248,20 +256,32 @@ def claims(x, cases):
                       for s in range(c[k5].shape[0])])  # fmt: skip
         b = np.array([[reach(c[dev][s, i]) for i in range(c[dev].shape[1])]
                       for s in range(c[dev].shape[0])])  # fmt: skip
-        add("direct 5-action learning is quicker than developmental (Fig. 5 left)",
+        add(
+            "direct 5-action learning is quicker than developmental (Fig. 5 left)",
             "iterations until a run's 3-test running mean reaches half the direct runs' "
-            "second-half level: direct - developmental (0.1 -> 0.01)", paired(a, b), "<",
-            {"a": float(a.mean()), "b": float(b.mean())})
+            "second-half level: direct - developmental (0.1 -> 0.01)",
+            paired(a, b),
+            "<",
+            {"a": float(a.mean()), "b": float(b.mean())},
+        )
         a, b = (window(x, c[k], 10000, 20000) for k in (dev, k5))
-        add("developmental (0.1 -> 0.01) reaches better performance around 10,000 (Fig. 5 left)",
-            "mean over 10,000-20,000: developmental - direct", paired(a, b), ">",
-            {"a": float(a.mean()), "b": float(b.mean())})
+        add(
+            "developmental (0.1 -> 0.01) reaches better performance around 10,000 (Fig. 5 left)",
+            "mean over 10,000-20,000: developmental - direct",
+            paired(a, b),
+            ">",
+            {"a": float(a.mean()), "b": float(b.mean())},
+        )
         kept = "developmental N_B 5000, eps_L 0.1"
         if kept in c:
             a, b = (window(x, c[k], 10000, 20000) for k in (kept, dev))
-            add("keeping eps_L at 0.1 in the developmental scenario reduces performance (Fig. 5)",
-                "mean over 10,000-20,000: kept 0.1 - lowered to 0.01", paired(a, b), "<",
-                {"a": float(a.mean()), "b": float(b.mean())})
+            add(
+                "keeping eps_L at 0.1 in the developmental scenario reduces performance (Fig. 5)",
+                "mean over 10,000-20,000: kept 0.1 - lowered to 0.01",
+                paired(a, b),
+                "<",
+                {"a": float(a.mean()), "b": float(b.mean())},
+            )
     nbs = [f"developmental N_B {n}, eps_L 0.1" for n in (5000, 10000, 15000)]
     if set(nbs) <= set(c):
         lv = [window(x, c[k], *half) for k in nbs]
@@ -281,9 +301,13 @@ def claims(x, cases):
             if k in c:
                 a = window(x, c[k], end - 5000, end)
                 b = window(x, c[k], 15000, 20000)
-                add(f"performance decreases after 20,000 iterations ({k}; Sec. 5)",
+                add(
+                    f"performance decreases after 20,000 iterations ({k}; Sec. 5)",
                     f"mean over {end - 5000:g}-{end:g} - mean over 15,000-20,000",
-                    paired(a, b), "<", {"a": float(a.mean()), "b": float(b.mean())})
+                    paired(a, b),
+                    "<",
+                    {"a": float(a.mean()), "b": float(b.mean())},
+                )
     return out
 
 
@@ -305,7 +329,8 @@ def markdown(name, rows, cl, meta):
             f"{'met' if r['meets_target'] else 'missed'} | {r['level_late']:.3f} | "
             f"{r['jitter']:.4f} | {r['noise_floor']:.4f} | {ja['diff']:+.4f} {fmt_ci(ja['ci'])}, "
             f"{ja['p']:.2g} | {r['policy_change_rms']:.4f} | {r['overall']:.3f} | "
-            f"{r['overall_above_floor']:.3f} |")
+            f"{r['overall_above_floor']:.3f} |"
+        )
     lines += ["", "| claim | test | measured (mean difference) | 95 % CI | p | sets a > b | "
               "verdict |", "|---|---|---|---|---|---|---|"]  # fmt: skip
     for c in cl:
@@ -313,8 +338,9 @@ def markdown(name, rows, cl, meta):
         sets = f"{c['sets_a_gt_b']} / {c['sets']}" if "sets" in c else "-"
         diff = f"{c['diff']:+.4f}" if abs(c["diff"]) < 100 else f"{c['diff']:.0f}"
         ci = fmt_ci(c["ci"]) if abs(c["diff"]) < 100 else f"[{c['ci'][0]:.0f}, {c['ci'][1]:.0f}]"
-        lines.append(f"| {c['claim']} | {c['test']} | {diff} | {ci} | {p} | {sets} | "
-                     f"**{c['verdict']}** |")
+        lines.append(
+            f"| {c['claim']} | {c['test']} | {diff} | {ci} | {p} | {sets} | **{c['verdict']}** |"
+        )
     t = meta.get("timing", {}).get("phases", {}).get("total_s")
     if t:
         lines += ["", f"Launcher time: {t:.0f} s."]
@@ -385,10 +411,12 @@ def compare(out, name, loaded, verdicts):
                 cells.append("-")
                 continue
             vs = "" if c["p_welch"] is None else f" ({c['minus_first']:+.3f}, p {c['p_welch']:.2g})"
-            cells.append(f"{c['level_15k']:.3f} [{c['ci'][0]:.3f}, {c['ci'][1]:.3f}], "
-                         f"{c['sets']} sets{vs}")
-        md.append(f"| {r['run']} | " + " | ".join(cells) +
-                  f" | {r['claims_hold']} of {r['claims']} |")
+            cells.append(
+                f"{c['level_15k']:.3f} [{c['ci'][0]:.3f}, {c['ci'][1]:.3f}], {c['sets']} sets{vs}"
+            )
+        md.append(
+            f"| {r['run']} | " + " | ".join(cells) + f" | {r['claims_hold']} of {r['claims']} |"
+        )
     (out / f"{name}.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
     fig, axes = plt.subplots(1, len(KEY_CASES), figsize=(13, 4), sharey=True)
@@ -406,8 +434,13 @@ def compare(out, name, loaded, verdicts):
         ax.set(title=k, xlabel="iterations", ylim=(0, 0.45))
     axes[0].set_ylabel("greedy success (42 starts); band: range of set means")
     axes[0].legend(fontsize=7)
-    axes[-1].text(0.02, 0.93, "dashed: hand-made optimum; dotted: target", fontsize=7,
-                  transform=axes[-1].transAxes)
+    axes[-1].text(
+        0.02,
+        0.93,
+        "dashed: hand-made optimum; dotted: target",
+        fontsize=7,
+        transform=axes[-1].transAxes,
+    )
     fig.tight_layout()
     fig.savefig(out / f"{name}.png", dpi=110)
     plt.close(fig)
@@ -418,8 +451,11 @@ def main(argv=None) -> None:
     ap.add_argument("runs", nargs="+", help="run directories or compact prefixes")
     ap.add_argument("--out", default="docs/figures")
     ap.add_argument("--robust", default=None, help="name of the robustness table over the runs")
-    ap.add_argument("--compare", default=None,
-                    help="name of the comparison of the runs (recording policies): table + PNG")
+    ap.add_argument(
+        "--compare",
+        default=None,
+        help="name of the comparison of the runs (recording policies): table + PNG",
+    )
     ap.add_argument("--compact", action="store_true", help="also write <out>/<name>_runs.npz/json")
     a = ap.parse_args(argv)
     out = Path(a.out)
@@ -458,8 +494,15 @@ def main(argv=None) -> None:
             v = {n: next((c["verdict"] for c in verdicts[n] if c["claim"] == cn), "-")
                  for n in names}  # fmt: skip
             same = len(set(v.values())) == 1
-            table.append({"claim": cn, **v, "robust": v[names[0]] if same else
-                          "flips: " + ", ".join(f"{n}: {x}" for n, x in v.items())})
+            table.append(
+                {
+                    "claim": cn,
+                    **v,
+                    "robust": v[names[0]]
+                    if same
+                    else "flips: " + ", ".join(f"{n}: {x}" for n, x in v.items()),
+                }
+            )
         (out / f"facing_claims_{a.robust}.json").write_text(json.dumps(table, indent=1))
         md = ["| claim | " + " | ".join(names) + " | robust |", "|---" * (len(names) + 2) + "|"]
         for t in table:
