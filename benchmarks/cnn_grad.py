@@ -7,12 +7,15 @@ the Nature CNN on 4x85x84 frames, one per move), each timed against its baseline
   chunk), with the convolutions differentiated by ``lax``'s own rule and by
   :func:`homing_jax.learners.networks.loop_safe_conv` (same numbers; canonical kernel
   gradient). XLA:CPU rewrites lax's kernel gradient to a fast form only outside loops.
+* ``first_layer``: the same update in a scan with the first conv's unused input gradient
+  computed (``loop_safe_conv``) and skipped (``data_conv``, the default), in one run.
 * ``trainer``: ms per move of a whole training chunk of ``dqn_room8_table1`` (act, physics,
   camera + lidar, replay, update), one run, and ``--runs`` runs vmapped side by side or one
   after another (``lax.map``, the sweep's ``vmap_width = 1``).
 
     python benchmarks/cnn_grad.py                 # both parts
     python benchmarks/cnn_grad.py --part conv
+    python benchmarks/cnn_grad.py --part first_layer --rounds 3
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from homing_jax.learners import replay as rp
 from homing_jax.training.dqn_presets import table1
 
 _LOOP_SAFE = networks.loop_safe_conv
+_DATA = networks.data_conv
 
 
 def _lax_conv(x, w, stride):
@@ -97,6 +101,20 @@ def conv_part(updates: int = 20) -> dict:
     return out
 
 
+def first_layer_part(updates: int = 20, rounds: int = 3) -> dict:
+    """The update in a scan with the first layer's input gradient computed and skipped,
+    interleaved over ``rounds`` (medians), with the ratio."""
+    times = {"input_grad_computed": [], "input_grad_skipped": []}
+    for _ in range(rounds):
+        for name, conv in (("input_grad_computed", _LOOP_SAFE), ("input_grad_skipped", _DATA)):
+            networks.data_conv = conv
+            times[name].append(_update_times(updates)["update_in_scan_ms"])
+    networks.data_conv = _DATA
+    med = {k: sorted(v)[len(v) // 2] for k, v in times.items()}
+    speedup = round(med["input_grad_computed"] / med["input_grad_skipped"], 3)
+    return {"update_in_scan_ms": times, "median_ms": med, "speedup": speedup}
+
+
 def _move_times(runs: int, steps: int) -> dict:
     tr, h = _trainer(steps)
     keys = jax.random.split(jax.random.PRNGKey(0), runs)
@@ -143,13 +161,17 @@ def trainer_part(runs: int, steps: int = 20) -> dict:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--part", choices=("conv", "trainer", "all"), default="all")
+    p.add_argument("--part", choices=("conv", "first_layer", "trainer", "all"), default="all")
     p.add_argument("--runs", type=int, default=4)
+    p.add_argument("--rounds", type=int, default=3, help="interleaved rounds of first_layer")
     a = p.parse_args()
     res = {"bench": "cnn_grad", "device": str(jax.devices()[0].device_kind), "jax": jax.__version__}
     if a.part in ("conv", "all"):
         res["conv"] = conv_part()
         print(json.dumps({"part": "conv", **res["conv"]}), flush=True)
+    if a.part in ("first_layer", "all"):
+        res["first_layer"] = first_layer_part(rounds=a.rounds)
+        print(json.dumps({"part": "first_layer", **res["first_layer"]}), flush=True)
     if a.part in ("trainer", "all"):
         res["trainer"] = trainer_part(a.runs)
         print(json.dumps({"part": "trainer", **res["trainer"]}), flush=True)

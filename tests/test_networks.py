@@ -6,9 +6,10 @@ import chex
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
-from homing_jax.learners.networks import NatureCNN, loop_safe_conv
+from homing_jax.learners.networks import NatureCNN, data_conv, loop_safe_conv
 
 DN = ("NHWC", "HWIO", "NHWC")
 
@@ -55,3 +56,17 @@ def test_nature_cnn_matches_flax_conv_layers():
         return jax.grad(lambda q: jnp.sum(m.apply(q, obs) ** 2))(p)
 
     chex.assert_trees_all_close(grads(new, p_new), grads(ref, p_ref), rtol=1e-4, atol=1e-7)
+
+
+def test_data_conv_keeps_the_kernel_gradient_and_drops_the_unused_input_gradient():
+    kx, kw, kg = jax.random.split(jax.random.PRNGKey(7), 3)
+    x = jax.random.normal(kx, (2, 23, 24, 3))
+    w = jax.random.normal(kw, (8, 8, 3, 4))
+    y = _lax_conv(x, w, 4)
+    g = jax.random.normal(kg, y.shape)
+    chex.assert_trees_all_close(data_conv(x, w, 4), y, rtol=1e-6)
+    _, vjp_ref = jax.vjp(lambda a, b: _lax_conv(a, b, 4), x, w)
+    _, vjp_new = jax.vjp(lambda a, b: data_conv(a, b, 4), x, w)
+    (_, dw_ref), (dx_new, dw_new) = vjp_ref(g), vjp_new(g)
+    chex.assert_trees_all_close(dw_new, dw_ref, rtol=1e-5, atol=1e-5)
+    assert not np.any(np.asarray(dx_new))  # the observation is data: no gradient flows to it

@@ -106,38 +106,65 @@ def _loop_safe_fwd(x, w, stride):
     return _conv(x, w, stride), (x, w)
 
 
-def _loop_safe_bwd(stride, res, g):
-    x, w = res
+def _kernel_grad(x, w, g, stride):
     kh, kw = w.shape[:2]
     xt = x.transpose(3, 1, 2, 0)  # [C_in, H, W, B]
     gt = g.transpose(1, 2, 0, 3)  # [Y, X, B, C_out]
     dw = jax.lax.conv_general_dilated(
         xt, gt, (1, 1), "VALID", rhs_dilation=(stride, stride), dimension_numbers=_NHWC
     )  # [C_in, >= kh, >= kw, C_out]: rows past the last window are not part of the kernel
-    dw = dw[:, :kh, :kw, :].transpose(1, 2, 0, 3)
+    return dw[:, :kh, :kw, :].transpose(1, 2, 0, 3).astype(w.dtype)
+
+
+def _loop_safe_bwd(stride, res, g):
+    x, w = res
     _, vjp_x = jax.vjp(lambda xx: _conv(xx, w, stride), x)
-    return vjp_x(g)[0], dw.astype(w.dtype)
+    return vjp_x(g)[0], _kernel_grad(x, w, g, stride)
 
 
 loop_safe_conv.defvjp(_loop_safe_fwd, _loop_safe_bwd)
 
 
+@partial(jax.custom_vjp, nondiff_argnums=(2,))
+def data_conv(x: jax.Array, w: jax.Array, stride: int) -> jax.Array:
+    """:func:`loop_safe_conv` of a layer whose input is data (the observation): the same
+    forward and kernel gradient, and a zero input gradient instead of the transposed
+    convolution nobody reads (a network's first layer; about a third of the Nature CNN's
+    backward convolution work)."""
+    return _conv(x, w, stride)
+
+
+def _data_bwd(stride, res, g):
+    x, w = res
+    return jnp.zeros_like(x), _kernel_grad(x, w, g, stride)
+
+
+def _data_fwd(x, w, stride):
+    return _conv(x, w, stride), (x, w)
+
+
+data_conv.defvjp(_data_fwd, _data_bwd)
+
+
 class Conv(nn.Module):
     """A VALID convolution with bias over ``[B, H, W, C]`` (``nn.Conv``'s parameter names and
-    initialisers), differentiated by :func:`loop_safe_conv`."""
+    initialisers), differentiated by :func:`loop_safe_conv`, or by :func:`data_conv` (no
+    input gradient) with ``input_is_data``: the first layer, whose input is the observation."""
 
     features: int
     kernel: int
     stride: int
     kernel_init: Initializer = nn.initializers.lecun_normal()
     bias_init: Initializer = nn.initializers.zeros_init()
+    input_is_data: bool = False
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         shape = (self.kernel, self.kernel, x.shape[-1], self.features)
         w = self.param("kernel", self.kernel_init, shape, jnp.float32)
         b = self.param("bias", self.bias_init, (self.features,), jnp.float32)
-        return loop_safe_conv(x, w, self.stride) + b
+        conv = data_conv if self.input_is_data else loop_safe_conv
+        return conv(x, w, self.stride) + b
 
 
 class NatureCNN(nn.Module):
@@ -160,7 +187,7 @@ class NatureCNN(nn.Module):
         x = x.reshape((-1, *obs.shape[-3:]))  # flax conv wants one batch axis
         layers = zip(self.features, self.kernels, self.strides, strict=True)
         for i, (feat, k, s) in enumerate(layers):
-            x = Conv(feat, k, s, name=f"Conv_{i}", **inits)(x)
+            x = Conv(feat, k, s, name=f"Conv_{i}", input_is_data=i == 0, **inits)(x)
             x = nn.relu(x)
         x = x.reshape((x.shape[0], -1))
         x = nn.relu(nn.Dense(self.hidden, **inits)(x))
