@@ -29,11 +29,16 @@ _REPORT_CNN = {"obs": "camera_lidar", "network": "nature_cnn", "stack": 4}
 _REPORT_NET = {"weight_init": "uniform", "input_scale": "report"}
 
 
-def _report(batch_size: int) -> dict[str, Any]:
-    """The report's network and loop settings for a run of ``batch_size``."""
+def _report(batch_size: int, kw: dict[str, Any]) -> dict[str, Any]:
+    """The report's network and loop settings for a run of ``batch_size``; a preset moved to
+    another network (``network=mlp`` on a vector obs) keeps the report's init, and the input
+    scale, which decodes the camera frame, only stays with the CNN."""
+    net = dict(_REPORT_NET)
+    if kw.get("network", _REPORT_CNN["network"]) != "nature_cnn":
+        net.pop("input_scale")
     return {
         **_REPORT_CNN,
-        "network_kwargs": _REPORT_NET,
+        "network_kwargs": net,
         "batch_size": batch_size,
         "learning_starts": batch_size,
         "random_warmup": False,
@@ -76,7 +81,7 @@ def _build(
 def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
     """Table 1 (room8): gamma .975, eps .5->.05, replay 1e4, batch 32, 50 successes."""
     kw = {
-        **_report(32),
+        **_report(32, kw),
         "scene": "room8",
         "max_steps": 60,
         "replay_size": 10_000,
@@ -95,7 +100,7 @@ def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
 def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
     """Table 2 retrain (room10_partitions): gamma .99, eps .1->.01, replay 1e5, batch 64."""
     kw = {
-        **_report(64),
+        **_report(64, kw),
         "scene": "room10_partitions",
         "max_steps": 100,
         "replay_size": 100_000,
@@ -115,7 +120,7 @@ def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **
     """Section 2.2.2.1, in the report's environment B.2.2 (room10_partitions, 100 moves):
     gamma .99, eps 1->.05, 100 episodes, batch size varied."""
     kw = {
-        **_report(batch_size),
+        **_report(batch_size, kw),
         "scene": "room10_partitions",
         "max_steps": 100,
         "replay_size": 10_000,
