@@ -30,10 +30,14 @@ def test_list_starts_no_jax_and_names_what_the_registries_hold():
     light, loaded = json.loads(out.stdout.strip().splitlines()[-1])
     assert loaded == []
     from homing_jax.learners.networks import network_names
-    from homing_jax.rewards import list_rewards
+    from homing_jax.rewards import get_reward, list_rewards
     from homing_jax.tasks.homing import OBSERVATIONS
 
-    assert light["rewards"] == list_rewards()
+    # the built-in systems (other tests of the session may have registered rewards of theirs)
+    builtin_rewards = [
+        n for n in list_rewards() if get_reward(n).__module__ == "homing_jax.rewards.library"
+    ]
+    assert light["rewards"] == builtin_rewards
     assert light["networks"] == network_names()
     assert light["homing obs"] == OBSERVATIONS.names()
     builtin = {n: d for n, d in list_presets().items() if n in light_names(light)}
@@ -50,7 +54,8 @@ def test_list_columns_fit_the_longest_name(capsys):
     rows = lines[lines.index("presets:") + 1 :]
     width = max(len(r.split()[0]) for r in rows)
     assert len(rows) == len(list_presets())
-    starts = {r.index(r.split()[1], 2 + len(r.split()[0])) for r in rows}
+    # (a preset registered by another test may have no description)
+    starts = {r.index(r.split()[1], 2 + len(r.split()[0])) for r in rows if len(r.split()) > 1}
     assert starts == {2 + width + 2}
     heads = lines[: lines.index("presets:")]
     assert len({ln.index(ln.split(":", 1)[1].lstrip()) for ln in heads}) == 1

@@ -38,7 +38,10 @@ from homing_jax.launch import overrides, presets
 DQN_SMALL = dict(obs="state", network="mlp", stack=1, n_envs=2, steps_per_chunk=32, n_chunks=1,
                  max_steps=6, learning_starts=4, batch_size=4, replay_size=64, n_episodes=3,
                  count_only_successes=False, scene="room8", double_dqn=False, max_grad_norm=None,
-                 stop_at_budget=False, updates_per_step=1)  # fmt: skip
+                 stop_at_budget=False, updates_per_step=1,
+                 # fresh starts after a crash: the report's restart at the same start shows a
+                 # 32-move chunk too few states (dqn_fast's in-sight weights then never acted)
+                 collision_reset="new")  # fmt: skip
 FACING_SMALL = dict(n_iterations=200, eval_every=200)
 DQN_FACING_SMALL = dict(n_iterations=64, eval_every=64, n_envs=2, batch_size=4, learning_starts=4,
                         replay_size=128, n_episodes=3)  # fmt: skip
@@ -86,7 +89,7 @@ def _evaluation_acts(trainer, base, key: str) -> bool:
 # (its own default, no exploration schedule, differs from them only by the learner's epsilon
 # acting, which the inert declarations cover: tests/test_contract.py)
 GENERIC_SMALL = dict(
-    task={"obs": "state", "max_steps": 6, "scene": "room8"},
+    task={"obs": "state", "max_steps": 6, "scene": "room8", "collision_reset": "new"},
     learner={"network": "mlp", "double_dqn": False, "max_grad_norm": None},
     train=dict(n_envs=2, steps_per_chunk=32, n_chunks=1, learning_starts=4, batch_size=4,
                replay_size=64, adaptive_lr=True, stack=1,

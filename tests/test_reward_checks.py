@@ -88,9 +88,10 @@ def test_good_reward_passes_and_runs_jitted():
 
 
 def test_library_rewards_pass_the_check():
-    from homing_jax.rewards import list_rewards
+    from homing_jax.rewards import list_rewards, reward_hyper
 
     for name in list_rewards():
-        if not name.startswith("test_"):
-            reward, terms = jax.eval_shape(checked_reward(name), _inputs(), RewardHyper())
+        if not name.startswith("test_"):  # each with its own weights (RewardHyper or declared)
+            weights = reward_hyper(name)()
+            reward, terms = jax.eval_shape(checked_reward(name), _inputs(), weights)
             assert reward.shape == () and all(t.shape == () for t in terms.values())

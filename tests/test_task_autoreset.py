@@ -18,7 +18,7 @@ from sensor_helpers import jit_quick
 
 from homing_jax.sensors import camera, lidar, observation
 from homing_jax.sim import robot
-from homing_jax.tasks import core, facing, homing
+from homing_jax.tasks import core, facing, homing, homing_obs
 
 N = 2
 
@@ -35,11 +35,11 @@ def counts(monkeypatch):
 
         return wrapped
 
-    for mod in (camera, observation, homing, facing):
+    for mod in (camera, observation, homing, homing_obs, facing):
         for name in ("render", "render_grey_u8"):  # the float image or the packed grey frame
             if hasattr(mod, name):
                 monkeypatch.setattr(mod, name, counting("render", getattr(mod, name)))
-    for mod in (lidar, observation, homing):
+    for mod in (lidar, observation, homing, homing_obs):
         if hasattr(mod, "scan"):
             monkeypatch.setattr(mod, "scan", counting("scan", mod.scan))
     for mod in (core, facing):
