@@ -242,12 +242,8 @@ def eval_plan(
                 f"{run_dir}: the sweep has not finished ({why}); continue it with --resume, "
                 "or pass --partial to test its learners as they are"
             )
-        print(
-            f"homing-jax: {run_dir}: the sweep has not finished ({why}); testing its "
-            "learners as they are (--partial)",
-            file=sys.stderr,
-            flush=True,
-        )
+        print(f"homing-jax: {run_dir}: the sweep has not finished ({why}); testing its "
+              "learners as they are (--partial)", file=sys.stderr, flush=True)  # fmt: skip
     return spec, batches, total
 
 
