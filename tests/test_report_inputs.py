@@ -14,6 +14,7 @@ from sensor_helpers import jit_quick, posed_data, quick_jit
 
 from homing_jax.learners.networks import make_network, report_input
 from homing_jax.sensors.camera import CameraStatic, make_camera, pixel_slopes, render
+from homing_jax.sensors.lidar import scan
 from homing_jax.sim import robot
 from homing_jax.sim.scene import load_scene
 from homing_jax.tasks.homing import TARGET_GREEN, HomingStatic, HomingTask
@@ -121,8 +122,6 @@ def test_lidar_range_is_three_metres(room8):
     assert env.lidar.static.max_range_m == 3.0
     # robot at the centre: every wall is 4 m away (beyond 3 m), so every beam reads 10
     data = posed_data(room8, [(0.0, 0.0, 0.3)])
-    from homing_jax.sensors.lidar import scan
-
     ranges = np.asarray(
         quick_jit(jax.vmap(lambda d: scan(env.lidar, room8.mjx_model, d)), data)(data)
     )

@@ -45,7 +45,7 @@ def test_paired_statistics_known_answers():
     assert r["lo"] == pytest.approx(0.1) and r["hi"] == pytest.approx(0.1)
     d = np.array([0.05, -0.02, 0.03, 0.0, 0.01, -0.01, 0.04, 0.02])
     r = abl.paired(d, np.zeros(8))
-    half = 2.36 * d.std(ddof=1) / np.sqrt(8)  # t(7) 97.5 %
+    half = 2.364624 * d.std(ddof=1) / np.sqrt(8)  # the 97.5 % quantile of t(7)
     assert r["lo"] == pytest.approx(d.mean() - half) and r["hi"] == pytest.approx(d.mean() + half)
     assert 0.05 < r["p"] < 0.5
 

@@ -21,6 +21,7 @@ refused.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -107,8 +108,6 @@ def register_reward(
 
 def _check_hyper(name: str, hyper: Any) -> type:
     # a class of traced weights the task can build with no arguments and vmap over
-    import dataclasses
-
     if not (isinstance(hyper, type) and dataclasses.is_dataclass(hyper)):
         raise UserError(
             f"reward '{name}': hyper must be a flax.struct dataclass class of its weights "

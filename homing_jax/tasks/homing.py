@@ -252,14 +252,16 @@ class HomingTask(RobotTask):
 
     def next_spawn(self, key, hyper, model, ended: HomingState):
         """A fresh spawn, or, with ``collision_reset="initial"`` after an episode that ended in
-        a collision, the start pose and target of that episode again (report 2.1.3)."""
-        fresh, task0 = self._fresh(key, hyper, model)
+        a collision, the start pose and target of that episode again (report 2.1.3). Both
+        are placed and one is chosen before the one kinematics pass (under ``vmap`` both sides
+        of a choice run)."""
         if self.static.collision_reset == "new":
-            return fresh, task0
+            return self._fresh(key, hyper, model)
+        fresh, task0 = self.spawn(key, hyper, model, self._data0)
         again, task1 = self.place(self._data0, ended.start_pose, ended.target_xy)
-        again = mjx.kinematics(model, again)
         retry = ended.collided
-        return tree_where(retry, again, fresh), tree_where(retry, task1, task0)
+        data = tree_where(retry, again, fresh)
+        return mjx.kinematics(model, data), tree_where(retry, task1, task0)
 
     def sense(self, key, model, data, task_state, hyper) -> Sensed:
         """The observation of ``data`` and its :class:`HomingReadings`, one render each."""

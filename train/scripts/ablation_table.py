@@ -23,9 +23,8 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import t as t_dist
 
-T95 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26, 10: 2.23,
-       11: 2.20, 12: 2.18, 13: 2.16, 14: 2.14, 15: 2.13}  # fmt: skip
 METRICS = ("success_rate", "collision_rate", "timeout_rate", "spl")
 
 
@@ -71,7 +70,7 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
     """Paired difference ``a - b`` over seeds: mean, 95 % t interval, sign-flip p-value."""
     n = min(len(a), len(b))
     d = a[:n] - b[:n]
-    half = T95.get(n - 1, 1.96) * d.std(ddof=1) / math.sqrt(n) if n > 1 else float("nan")
+    half = t_dist.ppf(0.975, n - 1) * d.std(ddof=1) / math.sqrt(n) if n > 1 else float("nan")
     return {"diff": float(d.mean()), "lo": float(d.mean() - half), "hi": float(d.mean() + half),
             "p": sign_flip_p(d), "n": n}  # fmt: skip
 
