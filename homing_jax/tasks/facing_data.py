@@ -158,11 +158,16 @@ def collect_samples_mjx(
     def one_set(k):
         return jax.vmap(robot_run)(jax.random.split(k, n_envs))
 
-    out = jax.jit(jax.vmap(one_set))(keys[None] if single else keys)
+    return _sets(jax.jit(jax.vmap(one_set))(keys[None] if single else keys), n, single)
+
+
+def _sets(out, n: int, single: bool):
+    """Per-set ``Transition``s of the first ``n`` recorded moves from ``[sets, robots, moves,
+    ...]`` arrays (robot-major), or the one set when ``single``."""
     flat = jax.tree.map(lambda x: np.asarray(x).reshape((x.shape[0], -1) + x.shape[3:])[:, :n], out)
     sets = [
         Transition(**{f.name: getattr(flat, f.name)[i] for f in dataclasses.fields(Transition)})
-        for i in range(keys.shape[0] if not single else 1)
+        for i in range(flat.obs.shape[0])
     ]
     return sets[0] if single else sets
 
@@ -198,13 +203,7 @@ def _collect_mjx_policy(keys, single, task, hyper, n, n_envs, pol: Collector):
         # [moves, robots, ...] -> robot-major like the uniform collection: [robots, moves, ...]
         return jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), out)
 
-    out = jax.jit(jax.vmap(one_set))(keys[None] if single else keys)
-    flat = jax.tree.map(lambda x: np.asarray(x).reshape((x.shape[0], -1) + x.shape[3:])[:, :n], out)
-    sets = [
-        Transition(**{f.name: getattr(flat, f.name)[i] for f in dataclasses.fields(Transition)})
-        for i in range(keys.shape[0] if not single else 1)
-    ]
-    return sets[0] if single else sets
+    return _sets(jax.jit(jax.vmap(one_set))(keys[None] if single else keys), n, single)
 
 
 def collect_mjx_sets(
