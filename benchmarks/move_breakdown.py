@@ -57,6 +57,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from homing_jax.engine import metrics as tm
+from homing_jax.engine import updates
 from homing_jax.engine.loop import as_arrays
 from homing_jax.learners import dqn as dqn_mod
 from homing_jax.learners import replay as rp
@@ -290,7 +291,9 @@ def _programs(tr, hyper, carry, steps: int) -> dict:
 
     def learn_replay(c, k):  # the trainer's own: lax.cond(active) around sample + update
         ls, replay = c
-        return tr._learn_replay(ls, replay, hyper.learner, k, jnp.bool_(True))[0], replay
+        gamma = hyper.learner.gamma
+        args = (tr.learner, tr.static, tr.replay_static, replay, ls, hyper.learner, gamma, k)
+        return updates.learn_replay(*args, jnp.bool_(True))[0], replay
 
     book_carry = carry.replace(replay=None, learner=None, env_state=None)
     acc = jnp.float32(0.0)

@@ -74,8 +74,14 @@ def _run(spec, out: Path, args) -> int:
 
     if args.max_chunks is not None and args.max_chunks < 1:
         raise UserError(f"--max-chunks must be >= 1, got {args.max_chunks}")
-    res = run_sweep(spec, out, resume=args.resume, quiet=args.quiet, max_chunks=args.max_chunks,
-                    yes=getattr(args, "yes", False))  # fmt: skip
+    res = run_sweep(
+        spec,
+        out,
+        resume=args.resume,
+        quiet=args.quiet,
+        max_chunks=args.max_chunks,
+        yes=getattr(args, "yes", False),
+    )
     return _finish(res)
 
 

@@ -36,9 +36,10 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from homing_jax.contract import ContractError, check_evaluator, check_learner, check_task
+from homing_jax.contract import check_evaluator, check_learner, check_task
 from homing_jax.engine import metrics as tm
 from homing_jax.engine.datasets import sorted_dataset
+from homing_jax.engine.evaluation import task_evaluator
 from homing_jax.engine.inert import inert_hyper
 from homing_jax.engine.trainer_types import (
     DataHyper,
@@ -48,7 +49,7 @@ from homing_jax.engine.trainer_types import (
     replay_static_for,
     stacked_obs_spec,
 )
-from homing_jax.engine.updates import learn_online, scalars, scan_updates
+from homing_jax.engine.updates import learn_dataset, learn_online, learn_replay
 from homing_jax.learners import exploration as ex
 from homing_jax.learners import replay as rp
 from homing_jax.learners.base import UPDATE_MODES
@@ -75,10 +76,17 @@ class Trainer:
     """
 
     def __init__(
-        self, task, learner, static: TrainStatic, *, dataset: Transition | None = None,
-        evaluator: Any = None, init_params: bytes | None = None, name: str | None = None,
+        self,
+        task,
+        learner,
+        static: TrainStatic,
+        *,
+        dataset: Transition | None = None,
+        evaluator: Any = None,
+        init_params: bytes | None = None,
+        name: str | None = None,
         primary_metric: str = "success_rate",
-    ):  # fmt: skip
+    ):
         self.task_contract = check_task(task)
         self.learner_contract = lc = check_learner(learner)
         if learner.update_mode not in UPDATE_MODES:
@@ -92,11 +100,15 @@ class Trainer:
         if init_params is not None and "load_params" not in lc.capabilities:
             raise ValueError(f"{type(learner).__name__} cannot load params (no load_params)")
         if static.adaptive_lr and lc.names.lr is None:
-            raise ValueError(f"adaptive_lr needs a learning rate; {type(learner).__name__} "
-                             "declares none (hyper_names.lr is None)")  # fmt: skip
+            raise ValueError(
+                f"adaptive_lr needs a learning rate; {type(learner).__name__} "
+                "declares none (hyper_names.lr is None)"
+            )
         if learner.update_mode == "replay" and lc.names.gamma is None:
-            raise ValueError(f"replay learner {type(learner).__name__} declares no discount "
-                             "(hyper_names.gamma), which replay returns need")  # fmt: skip
+            raise ValueError(
+                f"replay learner {type(learner).__name__} declares no discount "
+                "(hyper_names.gamma), which replay returns need"
+            )
         self.task, self.learner, self.static = task, learner, static
         self._evaluator = None if evaluator is None else check_evaluator(evaluator)
         self.name = name or static.name
@@ -172,9 +184,14 @@ class Trainer:
             counted = jnp.zeros((), jnp.int32)
         replay = None if self.replay_static is None else rp.replay_init(self.replay_static)
         return carry.replace(
-            env_state=env_state, obs=self._stack_init(ts.obs), frame=ts.obs, explore=explore,
-            counted=counted, layout=layout, replay=replay,
-        )  # fmt: skip
+            env_state=env_state,
+            obs=self._stack_init(ts.obs),
+            frame=ts.obs,
+            explore=explore,
+            counted=counted,
+            layout=layout,
+            replay=replay,
+        )
 
     def _model(self, layout) -> tuple[Any, Any]:
         if layout is None:
@@ -207,15 +224,7 @@ class Trainer:
         traced parameters of its own), or the task itself (capability ``evaluate``)."""
         if self._evaluator is None:
             caps = self.task_contract.capabilities
-            if "evaluator" in caps:
-                self._evaluator = check_evaluator(self.task.evaluator(self.static.eval_episodes))
-            elif "evaluate" in caps:
-                self._evaluator = check_evaluator(self.task)
-            else:
-                raise ContractError(
-                    f"task {type(self.task).__name__} declares neither "
-                    "'evaluator' nor 'evaluate' and no evaluator was given"
-                )
+            self._evaluator = task_evaluator(self.task, caps, self.static.eval_episodes)
         return self._evaluator.obj
 
     def evaluate(self, learner_state: Any, hyper: TrainHyper, key: Array) -> dict[str, Array]:
@@ -265,12 +274,28 @@ class Trainer:
         replay = carry.replay
         if self.replay_static is not None:
             replay = rp.replay_add(
-                self.replay_static, replay, carry.frame, action, ts.reward, ts.terminated,
-                ts.truncated, autoreset=ts.first & ~done,
+                self.replay_static,
+                replay,
+                carry.frame,
+                action,
+                ts.reward,
+                ts.terminated,
+                ts.truncated,
+                autoreset=ts.first & ~done,
                 final_frame=ts.final_obs if self.replay_static.final_capacity else None,
-            )  # fmt: skip
+            )
             active = self._replay_active(carry, replay)
-            learner, lm = self._learn_replay(carry.learner, replay, lhyper, k_learn, active)
+            learner, lm = learn_replay(
+                self.learner,
+                self.static,
+                self.replay_static,
+                replay,
+                carry.learner,
+                lhyper,
+                self._gamma(lhyper),  # the learner's declared discount field
+                k_learn,
+                active,
+            )
         else:
             next_obs = self._stack_push(carry.obs, ts.final_obs, jnp.zeros_like(ts.first))
             tr = Transition(carry.obs, action, ts.reward, next_obs, ts.terminated, ts.truncated)
@@ -284,10 +309,19 @@ class Trainer:
             [jnp.float32(st.n_envs), jnp.sum(done), jnp.sum(succ), n_up]
         )
         new = carry.replace(
-            key=key, learner=learner, iteration=carry.iteration + 1, totals=totals, lr=lr,
-            env_state=env_state, obs=obs, frame=ts.obs, explore=explore, counted=counted,
-            replay=replay, layout=layout,
-        )  # fmt: skip
+            key=key,
+            learner=learner,
+            iteration=carry.iteration + 1,
+            totals=totals,
+            lr=lr,
+            env_state=env_state,
+            obs=obs,
+            frame=ts.obs,
+            explore=explore,
+            counted=counted,
+            replay=replay,
+            layout=layout,
+        )
         eps_mean = None if eps is None else jnp.mean(eps)
         return new, tm.step_metrics(ts, done, moved, eps_mean, lm, self._success)
 
@@ -303,68 +337,26 @@ class Trainer:
         # each stream must hold a whole transition (n_step + 1 slots), however many streams
         return filled & self._budget_left(carry) & rp.replay_can_sample(self.replay_static, replay)
 
-    def _learn_replay(self, learner, replay, hyper, key, active):
-        """``updates_per_step`` updates on sampled minibatches, applied only where ``active``.
-
-        A ``lax.cond``: a run that is not learning (replay not yet filled, budget spent) skips
-        the sampling and the update; under a ``vmap`` over runs both sides are computed and
-        selected, as a mask would."""
-        n = self.static.updates_per_step
-        squeeze = self.static.stack == 0
-
-        def one(ls, k):
-            k_sample, k_update = jax.random.split(k)
-
-            def update(ls):
-                gamma = self._gamma(hyper)  # the learner's declared discount field
-                batch = rp.replay_sample(self.replay_static, replay, k_sample, gamma)
-                if squeeze:  # the ring stores a one-frame stack; the learner reads raw obs
-                    batch = batch.replace(obs=batch.obs[..., 0], next_obs=batch.next_obs[..., 0])
-                new, m = self.learner.update(k_update, ls, batch, hyper)
-                return new, scalars(m)
-
-            def skip(ls):
-                _, shapes = jax.eval_shape(update, ls)
-                return ls, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
-
-            new, m = jax.lax.cond(active, update, skip, ls)
-            return new, {**m, "_applied": active.astype(jnp.float32)}
-
-        return scan_updates(one, learner, key, n)
-
     def _dataset_iteration(self, carry: TrainCarry, hyper: TrainHyper):
-        st = self.static
         key, k_draw = jax.random.split(carry.key)
         lcaps, tcaps = self.learner_contract.capabilities, self.task_contract.capabilities
         allowed = self.learner.action_mask(carry.learner) if "action_mask" in lcaps else None
         relabel = self.task.relabel if "relabel" in tcaps else None
-        replay_mode = self.learner.update_mode == "replay"
-        per_update = st.batch_size if replay_mode else st.n_envs
-
-        def one(ls, k):
-            k_d, k_u = jax.random.split(k)
-            index = 0 if hyper.data is None else jnp.clip(hyper.data.index, 0, self.n_datasets - 1)
-            batch = self.dataset.draw(k_d, per_update, None if replay_mode else allowed, index)
-            if relabel is not None:  # the task judges recorded transitions by its current hyper
-                batch = relabel(batch, hyper.task)
-            if replay_mode:
-                new, m = self.learner.update(k_u, ls, batch, hyper.learner)
-                return new, {**scalars(m), "_applied": jnp.float32(1.0), "_r": batch.reward}
-
-            def each(s, xs):
-                kk, t = xs
-                s2, m2 = self.learner.update(kk, s, t, hyper.learner)
-                return s2, scalars(m2)
-
-            new, m = jax.lax.scan(each, ls, (jax.random.split(k_u, per_update), batch))
-            m = jax.tree.map(jnp.mean, m)
-            return new, {**m, "_applied": jnp.float32(per_update), "_r": batch.reward}
-
-        learner, lm = scan_updates(one, carry.learner, k_draw, st.updates_per_step)
+        index = 0 if hyper.data is None else jnp.clip(hyper.data.index, 0, self.n_datasets - 1)
+        learner, lm = learn_dataset(
+            self.learner,
+            self.static,
+            self.dataset,
+            index,
+            allowed,
+            relabel,
+            carry.learner,
+            hyper,
+            k_draw,
+        )
         reward = lm.pop("_r")
         totals = carry.totals.at[3].add(jnp.sum(lm["_applied"]))
-        new = carry.replace(key=key, learner=learner, iteration=carry.iteration + 1,
-                            totals=totals)  # fmt: skip
+        new = carry.replace(key=key, learner=learner, iteration=carry.iteration + 1, totals=totals)
         return new, tm.dataset_step_metrics(reward, lm)
 
     # -- the chunk ----------------------------------------------------------------------------
@@ -394,5 +386,12 @@ def make_trainer(task, learner, static: TrainStatic, **kwargs: Any) -> Trainer:
     return Trainer(task, learner, static, **kwargs)
 
 
-__all__ = ["DataHyper", "TrainCarry", "TrainHyper", "TrainStatic", "Trainer", "make_trainer",
-           "stacked_obs_spec"]  # fmt: skip
+__all__ = [
+    "DataHyper",
+    "TrainCarry",
+    "TrainHyper",
+    "TrainStatic",
+    "Trainer",
+    "make_trainer",
+    "stacked_obs_spec",
+]

@@ -101,8 +101,15 @@ def check_run_dir(out: str | Path, resume: bool, cli: bool = False) -> Path:
 
 RUN_FOLDERS = ("ckpt", "learner", "metrics", "tensorboard")
 """The folders of a run directory that a resume writes into (besides the directory itself)."""
-RUN_FILES = ("spec.toml", "configs.json", "summary.csv", "summary.json", "curves.png",
-             "timing.json", ".lock")  # fmt: skip
+RUN_FILES = (
+    "spec.toml",
+    "configs.json",
+    "summary.csv",
+    "summary.json",
+    "curves.png",
+    "timing.json",
+    ".lock",
+)
 """The files of a run directory that belong to the sweep (its own, which nothing else may
 replace; the checkpoint folders' files are the sweep's as well)."""
 

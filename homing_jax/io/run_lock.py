@@ -101,8 +101,11 @@ class RunLock:
         pid, _ = _holder(self.path)
         if pid is not None and pid != os.getpid() and not quiet:
             state = "no longer running" if not _alive(pid) else "its lock released"
-            print(f"homing-jax: {self.path}: a lock of process {pid} ({state}) taken over",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                f"homing-jax: {self.path}: a lock of process {pid} ({state}) taken over",
+                file=sys.stderr,
+                flush=True,
+            )
         what = " ".join([Path(sys.argv[0]).name, *sys.argv[1:4]]) if sys.argv else ""
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n{what}\n".encode(), 0)

@@ -93,8 +93,13 @@ def _static(trainer: Any, *names: str) -> tuple[str, Any] | None:
 def _split_learner(state: Any) -> tuple[int, int]:
     # (params, optimiser) bytes of a learner state: fields named opt* are the optimiser's
     fields = getattr(state, "__dataclass_fields__", None)
-    items = ({f: getattr(state, f) for f in fields} if fields
-             else dict(state) if isinstance(state, dict) else {"params": state})  # fmt: skip
+    items = (
+        {f: getattr(state, f) for f in fields}
+        if fields
+        else dict(state)
+        if isinstance(state, dict)
+        else {"params": state}
+    )
     opt = sum(_bytes(v) for k, v in items.items() if str(k).startswith("opt"))
     return _bytes(state) - opt, opt
 
@@ -127,8 +132,13 @@ def estimate_group(
         "robots": (f"n_envs (now {envs[1]})" if envs else "the robots per run"),
         "rendering": (f"image_px (now {px[1]}) or vmap_width" if px else "vmap_width"),
     }
-    parts = {"replay": per(_bytes(bulk)), "params": per(params), "optimiser": per(opt),
-             "robots": per(robots), "rendering": render}  # fmt: skip
+    parts = {
+        "replay": per(_bytes(bulk)),
+        "params": per(params),
+        "optimiser": per(opt),
+        "robots": per(robots),
+        "rendering": render,
+    }
     if runs > 1:
         for k in ("replay", "robots"):
             keys[k] += f" or max_batch (now {runs * n_dev} runs per call)"

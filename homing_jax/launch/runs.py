@@ -242,8 +242,12 @@ def eval_plan(
                 f"{run_dir}: the sweep has not finished ({why}); continue it with --resume, "
                 "or pass --partial to test its learners as they are"
             )
-        print(f"homing-jax: {run_dir}: the sweep has not finished ({why}); testing its "
-              "learners as they are (--partial)", file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"homing-jax: {run_dir}: the sweep has not finished ({why}); testing its "
+            "learners as they are (--partial)",
+            file=sys.stderr,
+            flush=True,
+        )
     return spec, batches, total
 
 

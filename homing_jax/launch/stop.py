@@ -48,8 +48,11 @@ def _handler(signum, frame) -> None:
         raise Terminated(signum)
     _STOP.append(signum)
     name = signal.Signals(signum).name
-    print(f"homing-jax: {name}: stopping after the current chunk (again: at once)",
-          file=sys.stderr, flush=True)  # fmt: skip
+    print(
+        f"homing-jax: {name}: stopping after the current chunk (again: at once)",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 @contextlib.contextmanager

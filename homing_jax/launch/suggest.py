@@ -11,8 +11,11 @@ from typing import Any
 def table_keys(static_known: set[str], trainer: Any) -> set[str]:
     """The entries of the static tables among ``static_known`` (the generic preset's
     ``train``, ``learner``, ``task``): ``train.n_envs``, ``learner.network``, ..."""
-    parts = {"train": trainer, "learner": getattr(trainer, "learner", None),
-             "task": getattr(trainer, "task", None)}  # fmt: skip
+    parts = {
+        "train": trainer,
+        "learner": getattr(trainer, "learner", None),
+        "task": getattr(trainer, "task", None),
+    }
     out = set()
     for head, part in parts.items():
         static = getattr(part, "static", None)

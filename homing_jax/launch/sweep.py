@@ -62,8 +62,8 @@ from homing_jax.io.progress import ProgressBar
 from homing_jax.io.run_store import RunStore
 from homing_jax.launch import memory, stop
 from homing_jax.launch.budget import budget_spent, chunks_done, mark_budget_spent, progress_line
+from homing_jax.launch.carry_store import restore_unit, save_unit, split_carry  # noqa: F401
 from homing_jax.launch.distributed import (
-    _get,
     _put,
     _same_everywhere,
     _sync,
@@ -156,8 +156,20 @@ def run_sweep(
     store = RunStore(run_dir)
     try:  # the run directory's lock, taken in begin, is released however this ends
         with stop.graceful_stop():  # SIGTERM: stop at the next chunk boundary (launch/stop.py)
-            return _run_all(store, spec, records, resume, groups, layouts, sharding, metric,
-                            trainer, quiet, max_chunks, t_start)  # fmt: skip
+            return _run_all(
+                store,
+                spec,
+                records,
+                resume,
+                groups,
+                layouts,
+                sharding,
+                metric,
+                trainer,
+                quiet,
+                max_chunks,
+                t_start,
+            )
     except OSError as e:
         if e.errno not in stop.DISK_FULL:
             raise
@@ -166,8 +178,20 @@ def run_sweep(
         store.close()
 
 
-def _run_all(store, spec, records, resume, groups, layouts, sharding, metric, trainer, quiet,
-             max_chunks, t_start) -> results.SweepResults:  # fmt: skip
+def _run_all(
+    store,
+    spec,
+    records,
+    resume,
+    groups,
+    layouts,
+    sharding,
+    metric,
+    trainer,
+    quiet,
+    max_chunks,
+    t_start,
+) -> results.SweepResults:
     _begin(store, spec, records, resume)
     results.preload_plotting()  # hidden behind the compile; the summary plots at the end
     store.add_phase("setup_s", time.perf_counter() - t_start)
@@ -264,7 +288,7 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                 with compiling(f"group {g.index} init ({size} runs)", quiet or b > 0):
                     carry, metrics = init(keys, hyper), {}  # compiles on first use
             else:
-                carry, metrics = _restore(store, g, b, init.eval_shape(keys, hyper), quiet)
+                carry, metrics = restore_unit(store, g, b, init.eval_shape(keys, hyper), quiet)
                 carry = _put(carry, sharding)
             store.add_phase("init_s", time.perf_counter() - t_init)
             flight = InFlight(g.index, b, size, len(runs), metrics, store, bar)
@@ -288,7 +312,7 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                         flight.collect()  # the carry is donated to the next chunk: save it first
                         t_ckpt = time.perf_counter()
                         every = spec.replay_checkpoint_every
-                        _checkpoint(
+                        save_unit(
                             store,
                             g,
                             b,
@@ -301,9 +325,16 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
                         store.add_phase("checkpoint_s", time.perf_counter() - t_ckpt)
                         spent = budget_spent(tr, flight.metrics, len(runs))
                         progress_line(
-                            g, b, k + 1, tr.n_chunks, flight.metrics, len(runs), quiet, spent,
+                            g,
+                            b,
+                            k + 1,
+                            tr.n_chunks,
+                            flight.metrics,
+                            len(runs),
+                            quiet,
+                            spent,
                             spec.primary_metric,
-                        )  # fmt: skip
+                        )
                         if spent and k + 1 < tr.n_chunks:  # stop_at_budget: nothing left to learn
                             mark_budget_spent(store, g, b, k + 1)
                             break
@@ -312,67 +343,6 @@ def _run_group(g: Group, layout, spec: SweepSpec, store, sharding, quiet: bool, 
         return True
     finally:
         bar.close()
-
-
-def split_carry(carry: Any) -> tuple[Any, Any]:
-    """``(core, bulk)`` of a training carry: ``bulk`` is its replay buffer (None if it has
-    none), ``core`` the rest (learner, robots, schedule), which every checkpoint keeps."""
-    bulk = getattr(carry, "replay", None)
-    if bulk is None or not hasattr(carry, "replace"):
-        return carry, None
-    return carry.replace(replay=None), bulk
-
-
-def _without_learner(core: Any) -> Any | None:
-    # The learner is saved in its own file (what `eval` and `init_from` read): the batch
-    # checkpoint leaves it out rather than writing it twice. Carries without a `learner`
-    # field are saved whole.
-    if getattr(core, "learner", None) is None or not hasattr(core, "replace"):
-        return None
-    return core.replace(learner=None)
-
-
-def _checkpoint(store, g: Group, b: int, chunk: int, carry, metrics, runs, with_bulk: bool):
-    """Write one chunk's files as a unit: bulk (if due), learner, then the batch checkpoint,
-    which records their names, sizes and checksums and so commits them (a kill before it
-    leaves the previous unit in force); then drop the files neither this unit nor the
-    previous one needs, so disk use stays bounded (see :mod:`homing_jax.io.run_store`)."""
-    core, bulk = split_carry(carry)
-    files = []
-    if bulk is not None and with_bulk:
-        files.append(store.save_bulk(g.index, b, _get(bulk), chunk))
-    host = _get(core)
-    files.append(store.save_learner(g.index, b, chunk, g.trainer.learner_state(host), runs))
-    rest = _without_learner(host)
-    store.save_batch(g.index, b, host if rest is None else rest, metrics, chunk, runs, files)
-    store.prune(g.index, b)
-
-
-def _restore(store, g: Group, b: int, template: Any, quiet: bool) -> tuple[Any, dict]:
-    """Carry and metrics of batch ``b``'s newest whole checkpoint unit (the store verified it
-    and fell back to the previous unit where the newest is damaged). A replay saved at the
-    same chunk is restored (then the resume is bit-identical); otherwise the replay restarts
-    empty (zeros are an empty ring) and is refilled by the next ``learning_starts``
-    transitions."""
-    core_t, bulk_t = split_carry(template)
-    rest_t = _without_learner(core_t)
-    chunk = store.chunks_done(g.index, b)
-    if rest_t is None:
-        core, metrics = store.load_batch(g.index, b, core_t)
-    else:
-        rest, metrics = store.load_batch(g.index, b, rest_t)
-        core = rest.replace(learner=store.load_learner(g.index, b, chunk, core_t.learner))
-    if bulk_t is None:
-        return core, metrics
-    bulk = store.load_bulk(g.index, b, bulk_t, chunk)
-    if bulk is None:
-        bulk = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), bulk_t)
-        if not quiet:
-            print(
-                f"group {g.index} batch {b}: no replay saved at chunk {chunk}; "
-                "it restarts empty and refills before learning resumes"
-            )
-    return core.replace(replay=bulk), metrics
 
 
 __all__ = [

@@ -30,8 +30,15 @@ def _must_be_non_negative(key: str) -> bool:
 _UNIT_KEYS = ("gamma", "eps_start", "eps_end")  # a discount, exploration epsilons: [0, 1]
 # Widths, radii, periods and norms whose zero or negative value means nothing (a division by
 # it, a target never reached, a period never ending): > 0.
-_POSITIVE_KEYS = ("sigma", "eta", "target_radius_m", "target_period", "max_grad_norm",
-                  "huber_delta", "table_step_deg")  # fmt: skip
+_POSITIVE_KEYS = (
+    "sigma",
+    "eta",
+    "target_radius_m",
+    "target_period",
+    "max_grad_norm",
+    "huber_delta",
+    "table_step_deg",
+)
 
 
 def _range(key: str, arr: np.ndarray) -> str | None:

@@ -56,6 +56,7 @@ from homing_jax.learners.dsom import (
     dsom_init,
     dsom_update,
 )
+from homing_jax.learners.dsom_q_inert import NEVER_GROWS, unread_fields  # noqa: F401
 from homing_jax.learners.linear_q import (
     GrowthMap,
     LinearQState,
@@ -119,9 +120,6 @@ class DSOMQStatic:
         if grown:
             allowed |= {n for n, _ in self.growth}
         return np.isin(np.arange(self.num_actions), sorted(allowed))
-
-
-NEVER_GROWS = 1e29  # an n_b this large is never reached (the counters stop at 2**24 updates)
 
 
 @struct.dataclass
@@ -232,18 +230,7 @@ class DSOMQ:
 
     def inert_hyper(self, hyper: DSOMQHyper | None = None) -> dict[str, str]:
         """Fields this static config (and, for the growth step, ``hyper.n_b``) never reads."""
-        out = {}
-        if not self.static.dim_growth:
-            out["n_p"] = ("learner.n_p is read only with perceptual growth (dim_growth); "
-                          "use perception='grow' to sweep it")  # fmt: skip
-        n_b = float(np.asarray(hyper.n_b)) if hyper is not None else 1.0  # None: static only
-        if n_b <= 0:
-            out["eps_l"] = ("learner.eps_l is the rate before motor growth and n_b <= 0 "
-                            "grows at init; sweep eps_l_after (or set n_b > 0)")  # fmt: skip
-        elif n_b >= NEVER_GROWS:
-            why = f"n_b = {n_b:g} is never reached; sweep eps_l (or lower n_b)"
-            out["eps_l_after"] = f"learner.eps_l_after is the rate after motor growth and {why}"
-        return out
+        return unread_fields(self.static.dim_growth, hyper)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "num_actions", self.static.num_actions)

@@ -222,9 +222,12 @@ def collect_mjx_sets(
     cal = calibration(calibration_name)
     keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
     sets = collect_samples_mjx(
-        keys, make_facing(cal.scene, retina=RETINA5), task_hyper(calibration_name), n,
+        keys,
+        make_facing(cal.scene, retina=RETINA5),
+        task_hyper(calibration_name),
+        n,
         collector=collector,
-    )  # fmt: skip
+    )
     for seed, out in zip(seeds, sets, strict=True):
         for stripes in (5, 3):
             name = _sample_file("mjx", n, seed, stripes, calibration_name, collect)
@@ -253,8 +256,13 @@ def _sample_file(
 
 def rewarded_count(samples: Transition, threshold: float) -> int:
     """Rewarded transitions of a set under ``threshold`` (stops the reward test passes)."""
-    return int(np.sum(np.asarray(reward_of(jnp.asarray(samples.next_obs),
-                                           jnp.asarray(samples.action), threshold))))  # fmt: skip
+    return int(
+        np.sum(
+            np.asarray(
+                reward_of(jnp.asarray(samples.next_obs), jnp.asarray(samples.action), threshold)
+            )
+        )
+    )
 
 
 def cached_samples(
@@ -342,8 +350,11 @@ def _load_samples(path: Path) -> Transition | None:
             return Transition(**{k: z[k] for k in fields})
     except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as e:
         why = " ".join(str(e).split()) or type(e).__name__
-        print(f"homing-jax: {path}: damaged sample cache ({why}); recording the set again",
-              file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"homing-jax: {path}: damaged sample cache ({why}); recording the set again",
+            file=sys.stderr,
+            flush=True,
+        )
         return None
 
 

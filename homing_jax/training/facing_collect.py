@@ -105,8 +105,10 @@ def record_sets(
     cal = calibration(calibration_name)
     hyper = task_hyper(calibration_name)
     pol = None if collect == "uniform" else collector(collect, cal.threshold)
-    names = {s: [D._sample_file(source, n, s, k, calibration_name, collect) for k in (5, 3)]
-             for s in seeds}  # fmt: skip
+    names = {
+        s: [D._sample_file(source, n, s, k, calibration_name, collect) for k in (5, 3)]
+        for s in seeds
+    }
     todo = [s for s in seeds if not all((out_dir / f).is_file() for f in names[s])]
     if source == "mjx" and todo:
         keys = jnp.stack([jax.random.PRNGKey(s) for s in todo])
@@ -115,8 +117,13 @@ def record_sets(
         made = dict(zip(todo, sets, strict=True))
     else:
         table = cached_table(stripes=5, scene=cal.scene)
-        made = {s: jax.tree.map(np.asarray, D.collect_samples_table(
-            jax.random.PRNGKey(s), table, hyper, n, collector=pol)) for s in todo}  # fmt: skip
+        made = {
+            s: jax.tree.map(
+                np.asarray,
+                D.collect_samples_table(jax.random.PRNGKey(s), table, hyper, n, collector=pol),
+            )
+            for s in todo
+        }
     for s, out in made.items():
         three = out.replace(obs=out.obs[:, :3], next_obs=out.next_obs[:, :3])
         D._save(out_dir / names[s][0], out)
