@@ -4,7 +4,7 @@ Prints two JSON lines (the first survives a timeout of the second part). Two mea
 one ``dqn_fast``-like config (preset ``dqn_fast``, sizes from the
 arguments), in one process, on the launcher's own compiled programs:
 
-* ``per_checkpoint``: the launcher's checkpoint unit (``launch/sweep.py::_checkpoint``:
+* ``per_checkpoint``: the launcher's checkpoint unit (``launch/carry_store.py::save_unit``:
   carry to the host, learner file, batch checkpoint) written ``--repeats`` times at the
   library's default cadence -- the core carry *without* its replay buffer -- and with the
   replay (what ``replay_checkpoint_every`` adds when due): median seconds and the bytes
@@ -43,7 +43,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from homing_jax.io.run_store import RunStore
-from homing_jax.launch import programs, sweep
+from homing_jax.launch import carry_store, programs, sweep
 
 
 def _spec(a) -> dict:
@@ -86,7 +86,7 @@ def per_checkpoint(spec: dict, repeats: int, replay_repeats: int) -> dict:
     jax.block_until_ready((carry, m))
     compile_s = time.perf_counter() - t0
     metrics = {k: np.asarray(v) for k, v in jax.device_get(m).items()}
-    core, bulk = sweep.split_carry(carry)
+    core, bulk = carry_store.split_carry(carry)
     out = {"compile_plus_first_chunk_s": round(compile_s, 3), "core_nbytes": _nbytes(core),
            "replay_nbytes": _nbytes(bulk) if bulk is not None else 0}  # fmt: skip
     for name, with_bulk, n in (("core", False, repeats), ("with_replay", True, replay_repeats)):
@@ -97,7 +97,7 @@ def per_checkpoint(spec: dict, repeats: int, replay_repeats: int) -> dict:
                 store.begin(sweep.parse_spec(spec).to_dict(), records, spec["seeds"], False)
                 base = _dir_bytes(store.root)
                 t0 = time.perf_counter()
-                sweep._checkpoint(store, g, 0, i + 1, carry, metrics, runs, with_bulk)
+                carry_store.save_unit(store, g, 0, i + 1, carry, metrics, runs, with_bulk)
                 times.append(time.perf_counter() - t0)
                 written.append(_dir_bytes(store.root) - base)
         out[f"{name}_s"] = round(float(np.median(times)), 4)

@@ -73,7 +73,7 @@ def main() -> int:
     if a.gather_bytes is not None:  # many small gather programs instead of one
         sweep._GATHER_BYTES = a.gather_bytes
     if a.die_after_chunk is not None:
-        save = sweep._checkpoint
+        save = sweep.save_unit  # the launcher's checkpoint unit (launch/carry_store.py)
 
         def checkpoint_then_die(store, g, b, chunk, *args, **kw):
             save(store, g, b, chunk, *args, **kw)
@@ -81,7 +81,7 @@ def main() -> int:
                 print(f"process {jax.process_index()}: {a.signal} after chunk {chunk}", flush=True)
                 os.kill(os.getpid(), getattr(signal, a.signal))
 
-        sweep._checkpoint = checkpoint_then_die
+        sweep.save_unit = checkpoint_then_die
     argv = ["--distributed", "--platform", "cpu", "sweep", a.spec, "--out", a.out, "--quiet"]
     return cli.main(argv + (["--resume"] if a.resume else []))
 

@@ -62,7 +62,7 @@ from homing_jax.io.progress import ProgressBar
 from homing_jax.io.run_store import RunStore
 from homing_jax.launch import memory, stop
 from homing_jax.launch.budget import budget_spent, chunks_done, mark_budget_spent, progress_line
-from homing_jax.launch.carry_store import restore_unit, save_unit, split_carry  # noqa: F401
+from homing_jax.launch.carry_store import restore_unit, save_unit
 from homing_jax.launch.distributed import (
     _put,
     _same_everywhere,
