@@ -41,6 +41,7 @@ def main() -> None:
     ap.add_argument("--calibration", default=fc.DEFAULT_CALIBRATION)
     ap.add_argument("--samples", default="mjx", choices=("mjx", "table"))
     ap.add_argument("--seeds", type=int, nargs="+", default=list(range(10)))
+    ap.add_argument("--collect", default="uniform", help="the sets' recording policy (cached)")
     ap.add_argument("--repeats", type=int, default=256)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
@@ -52,7 +53,7 @@ def main() -> None:
     t0 = time.perf_counter()
     sets = []
     for seed in args.seeds:
-        s = cached_samples(args.samples, 2000, seed, calibration_name=own)
+        s = cached_samples(args.samples, 2000, seed, calibration_name=own, collect=args.collect)
         s = Cl.relabel(s, cal.threshold)
         row = {
             "seed": seed,
@@ -80,6 +81,7 @@ def main() -> None:
         "wall_s": round(time.perf_counter() - t0, 1),
         "calibration": args.calibration,
         "samples": args.samples,
+        "collect": args.collect,
         "bins_deg": list(Cl.BINS_DEG),
         "mean": {
             k: mean(k)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import chex
 import jax
 import jax.numpy as jnp
@@ -183,11 +185,12 @@ def test_terminated_and_truncated_transitions_differ():
 
     def q_after(terminated, truncated):
         tr = base.replace(terminated=jnp.bool_(terminated), truncated=jnp.bool_(truncated))
-        return np.asarray(_update(key, state, tr, hyper)[0].q.b)
+        return np.asarray(_update(key, state, tr, hyper)[0].q.w.sum(axis=1))
 
     plain, trunc, term = q_after(False, False), q_after(False, True), q_after(True, False)
     np.testing.assert_array_equal(plain, trunc)
-    # Bootstrap: 1 + 0.9 * 1 (masked 5s ignored) - 1 vs terminal 1 - 1 = 0: b[1] moves by 0.09.
+    # Bootstrap: 1 + 0.9 * 1 (masked 5s ignored) - 1 vs terminal 1 - 1 = 0: the weights of
+    # action 1 (features summing to 1; the bias b is held, not learned) move by 0.09 in all.
     np.testing.assert_allclose(trunc[1] - term[1], 0.1 * GAMMA * 1.0, rtol=1e-5)
 
 
@@ -279,3 +282,42 @@ def test_grow_perception_keeps_map_and_q():
     tr = Transition(jnp.full(4, 0.5), jnp.int32(0), 1.0, jnp.full(4, 0.4), False, False)
     new_state, _ = jax.jit(bigger.update)(jax.random.key(12), big_state, tr, hyper)
     assert np.isfinite(np.asarray(new_state.dsom.weights)).all()
+
+
+def test_without_bias_an_update_moves_only_its_own_state():
+    # One-hot features (states 0 and 1), Q = 0. The transition (s=0, a=1, r=1, terminal), rate
+    # 0.5: delta = 1. With a bias, w[1, 0] and b[1] both step by 0.5, so Q(s=0, 1) = 1.0 and
+    # the untouched state 1 moves too, Q(s=1, 1) = 0.5. Without (the paper's Q = w^T Phi),
+    # Q(s=0, 1) = 0.5 and state 1 keeps 0.
+    eye, mask = jnp.eye(2), jnp.ones(2, bool)
+    q0 = linear_q_init(2, 2)
+    with_b, d1 = td_update(q0, eye[0], 1, 1.0, eye[1], True, mask, 0.5, GAMMA)
+    without, d2 = td_update(q0, eye[0], 1, 1.0, eye[1], True, mask, 0.5, GAMMA, bias=False)
+    assert float(d1) == float(d2) == 1.0
+    np.testing.assert_allclose(q_values(with_b, eye[0]), [0.0, 1.0])
+    np.testing.assert_allclose(q_values(with_b, eye[1]), [0.0, 0.5])
+    np.testing.assert_allclose(q_values(without, eye[0]), [0.0, 0.5])
+    np.testing.assert_allclose(q_values(without, eye[1]), [0.0, 0.0])
+    np.testing.assert_array_equal(without.b, q0.b)
+    np.testing.assert_array_equal(without.w, with_b.w)
+
+
+def test_dsom_q_defaults_are_the_papers_q_layer_and_the_chosen_sigma():
+    assert DSOMQStatic().q_bias is False  # Q = w^T Phi(s)
+    assert DSOMQHyper().sigma == 0.02  # open choice, docs/facing.md "The Q layer's features"
+    hyper = DSOMQHyper(n_b=0.0, eps_l_after=0.1)
+    t = Transition(
+        obs=jnp.array([0.4, 0.9, 0.4]),
+        action=jnp.int32(2),
+        reward=jnp.float32(1.0),
+        next_obs=jnp.array([0.4, 0.9, 0.4]),
+        terminated=jnp.bool_(True),
+        truncated=jnp.bool_(False),
+    )
+    for q_bias in (False, True):
+        learner = DSOMQ(dataclasses.replace(SMALL, q_bias=q_bias))
+        state = learner.init(jax.random.key(3), hyper)
+        new, _ = learner.update(jax.random.key(4), state, t, hyper)
+        # the only update: delta = 1 at rate eps_l_after 0.1 (n_b 0 grows at init)
+        assert float(new.q.b[2]) == pytest.approx(0.1 if q_bias else 0.0)
+        assert float(jnp.sum(new.q.w[2])) == pytest.approx(0.1, rel=1e-5)  # phi sums to 1

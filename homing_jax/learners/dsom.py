@@ -84,12 +84,13 @@ class DSOMHyper:
             use 0.1). In [0, 1].
         eta: elasticity (paper: 1.0; the reference's figures use 1.75 to 2); larger is stiffer.
             Must be > 0.
-        sigma: width of the Gaussian activity (input-space units). Must be > 0.
+        sigma: width of the Gaussian activity (input-space units). Must be > 0. Default
+            0.02, as DSOM-Q's (``dsom_q.DSOMQHyper``).
     """
 
     eps: Array | float = 0.5
     eta: Array | float = 1.0
-    sigma: Array | float = 0.15
+    sigma: Array | float = 0.02
 
 
 @struct.dataclass

@@ -85,6 +85,10 @@ class DSOMQStatic:
         growth: ``(new, source)`` pairs enabled at ``n_b``; a dict is accepted and normalised.
         dim_growth: ``(new, source)`` input dims opened at ``n_p`` (perceptual growth; the new
             dims must be the last ones); empty (default): all dims active, no mask.
+        q_bias: the Q layer learns a bias per action, ``Q = W[a] . phi + b[a]``; False: the
+            paper's ``Q = w^T Phi(s)`` ("a linear combination of these basis functions"). With
+            features that sum to 1 a bias adds no expressiveness, but its update moves the
+            action's value in every state at once.
     """
 
     dsom: DSOMStatic = _PAPER_DSOM
@@ -92,6 +96,7 @@ class DSOMQStatic:
     initial_actions: tuple[int, ...] = (0, 1, 2)
     growth: GrowthMap | Mapping[int, int] = ((3, 0), (4, 1))
     dim_growth: GrowthMap | Mapping[int, int] = ()
+    q_bias: bool = False
 
     def __post_init__(self) -> None:
         growth = normalise_growth(self.growth)
@@ -129,7 +134,9 @@ class DSOMQHyper:
     Attributes:
         eps_d: DSOM learning rate.
         eta: DSOM elasticity.
-        sigma: width of the DSOM activity (features of the Q layer).
+        sigma: width of the DSOM activity (features of the Q layer). Not given by the paper:
+            0.02, chosen on the facing study's sample sets 0-9 and confirmed on sets 12-21
+            (docs/facing.md, "The Q layer's features"); the project's first value was 0.15.
         eps_l: Q learning rate before growth.
         eps_l_after: Q learning rate from the growth on (paper: 0.1 -> 0.01).
         gamma: discount.
@@ -141,7 +148,7 @@ class DSOMQHyper:
 
     eps_d: Array | float = 0.5
     eta: Array | float = 1.0
-    sigma: Array | float = 0.15
+    sigma: Array | float = 0.02
     eps_l: Array | float = 0.1
     eps_l_after: Array | float = 0.01
     gamma: Array | float = 0.9
@@ -331,6 +338,7 @@ class DSOMQ:
             state.mask,
             lr,
             hyper.gamma,
+            bias=static.q_bias,
         )
         metrics = {
             "td_error": delta,
@@ -371,7 +379,7 @@ def build_dsom_q(obs_spec: Any, num_actions: int, **static: Any) -> DSOMQ:
         num_actions: size of the task's full action set.
         **static: ``n_units``, ``topology``, ``nb_link``, ``graph_seed`` (the map; paper
             defaults), ``initial_actions`` and ``growth`` (the developmental schedule),
-            ``dim_growth`` (perceptual growth at ``n_p``).
+            ``dim_growth`` (perceptual growth at ``n_p``), ``q_bias`` (the Q layer's biases).
 
     Raises:
         ValueError: the observation is not 1-D.

@@ -1,4 +1,5 @@
-"""Linear Q layer: ``Q(s, a) = W[a] . phi(s) + b[a]``, learned online by TD(0) Q-learning.
+"""Linear Q layer: ``Q(s, a) = W[a] . phi(s) + b[a]``, learned online by TD(0) Q-learning
+(``bias=False`` keeps ``b`` at 0: ``Q = W[a] . phi(s)``).
 
 The paper writes the update as ``w <- w - eps_L * Delta`` with ``Delta`` the TD error; here it is
 semi-gradient descent on ``0.5 * delta^2`` with the target held fixed, i.e.
@@ -101,6 +102,7 @@ def td_update(
     next_mask: Array,
     lr: Array | float,
     gamma: Array | float,
+    bias: bool = True,
 ) -> tuple[LinearQState, Array]:
     """One TD(0) Q-learning step on the transition ``(phi, action, reward, next_phi)``.
 
@@ -114,6 +116,8 @@ def td_update(
         next_mask: [A] bool, actions the max over Q(s', .) may use.
         lr: learning rate eps_L.
         gamma: discount.
+        bias: learn the biases ``b`` (False: ``b`` keeps its value, 0 from
+            :func:`linear_q_init`, and ``Q = W . phi``, the paper's ``w^T Phi(s)``).
 
     Returns:
         ``(new_state, delta)`` with ``delta`` the TD error before the step.
@@ -126,9 +130,8 @@ def td_update(
     # Gradient of 0.5 * delta^2 w.r.t. (W[a], b[a]) is -delta * (phi, 1); descend it.
     step = (lr * delta).astype(state.w.dtype)
     onehot = jax.nn.one_hot(action, state.w.shape[0], dtype=state.w.dtype)
-    new = state.replace(
-        w=state.w + step * onehot[:, None] * phi[None, :], b=state.b + step * onehot
-    )
+    b = state.b + step * onehot if bias else state.b
+    new = state.replace(w=state.w + step * onehot[:, None] * phi[None, :], b=b)
     return new, delta
 
 
