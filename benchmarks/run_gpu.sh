@@ -24,7 +24,7 @@
 #        process per case (9 x 8 seeds, Table 1 setting) beside train/dqn_room8_table1_long.toml
 #        (greedy success against counted successes), each tested in room8; ~9 min
 #   bash benchmarks/run_gpu.sh cases OUT_DIR SPEC...  # any specs' cases, one process each
-#   bash benchmarks/run_gpu.sh rows OUT_DIR      # issue 32 item 3 with the final defaults: Table 2
+#   [ROWS="reward epsilon adaptive batch"] bash benchmarks/run_gpu.sh rows OUT_DIR  # issue 32 item 3 with the final defaults: Table 2
 #        from a room8 model (MODEL=file, else the Table 1 sweep first), the reward systems, epsilon
 #        strategies, adaptive lr on/off and the batch-size table, 8 seeds each, one process per
 #        group, each tested (room8; the batch table and Table 2 in room10_partitions too)
@@ -280,10 +280,14 @@ case $part in
       for f in $("$PY" train/scripts/split_cases.py "$1" train/.gpu --axis "$2" seeds=8 \
           vmap_width=); do names+=("$(basename "$f" .toml)"); done
     }
-    split train/dqn_reward_systems.toml reward
-    split train/dqn_epsilon_strategies.toml strategy
-    split train/dqn_adaptive_lr.toml adaptive_lr
-    split train/dqn_batch_size.toml batch_size
+    # ROWS picks the groups (default all four). One H200 with 17 one-robot processes ran each
+    # at about 4 moves/s (10 processes: about 25), too slow for a 10-minute call: at most about
+    # 8 processes a call, e.g. ROWS=reward (4 + Table 2) or ROWS="epsilon adaptive" (5 + 1).
+    rows=" ${ROWS:-reward epsilon adaptive batch} "
+    [[ $rows == *" reward "* ]] && split train/dqn_reward_systems.toml reward
+    [[ $rows == *" epsilon "* ]] && split train/dqn_epsilon_strategies.toml strategy
+    [[ $rows == *" adaptive "* ]] && split train/dqn_adaptive_lr.toml adaptive_lr
+    [[ $rows == *" batch "* ]] && split train/dqn_batch_size.toml batch_size
     for name in "${names[@]}"; do
       ( sweep_part "$name" "${SWEEP_S:-420}" "train/.gpu/$name.toml" 2>/dev/null
         case $name in
@@ -305,8 +309,8 @@ case $part in
         t2=(train/.gpu/dqn_partitions_table2.toml)
       fi
       sweep_part dqn_partitions_table2 "${T2_S:-430}" "${t2[@]}" 2>/dev/null
-      eval_part dqn_partitions_table2 eval_room10_partitions 50 2>/dev/null
-      eval_part dqn_partitions_table2 eval_room8 40 scene=room8 max_steps=60 2>/dev/null ) &
+      eval_part dqn_partitions_table2 eval_room10_partitions "${EVAL_S:-70}" 2>/dev/null
+      eval_part dqn_partitions_table2 eval_room8 "${EVAL_S:-70}" scene=room8 max_steps=60 2>/dev/null ) &
     wait
     tar czf "$final/$part.tgz" -C runs --exclude=ckpt --exclude=learner "${names[@]}" \
       dqn_partitions_table2 "logs_$part" $( [ -d runs/dqn_room8_table1 ] && echo dqn_room8_table1 )
