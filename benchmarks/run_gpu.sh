@@ -283,11 +283,17 @@ case $part in
     # ROWS picks the groups (default all four). One H200 with 17 one-robot processes ran each
     # at about 4 moves/s (10 processes: about 25), too slow for a 10-minute call: at most about
     # 8 processes a call, e.g. ROWS=reward (4 + Table 2) or ROWS="epsilon adaptive" (5 + 1).
+    # ROWS=none runs no group (Table 2 and CASES only).
     rows=" ${ROWS:-reward epsilon adaptive batch} "
     [[ $rows == *" reward "* ]] && split train/dqn_reward_systems.toml reward
     [[ $rows == *" epsilon "* ]] && split train/dqn_epsilon_strategies.toml strategy
     [[ $rows == *" adaptive "* ]] && split train/dqn_adaptive_lr.toml adaptive_lr
     [[ $rows == *" batch "* ]] && split train/dqn_batch_size.toml batch_size
+    for spec in ${CASES:-}; do  # CASES: specs whose [[axes.cases]] run beside (tested in room8)
+      for f in $("$PY" train/scripts/split_cases.py "$spec" train/.gpu); do
+        names+=("$(basename "$f" .toml)")
+      done
+    done
     for name in "${names[@]}"; do
       ( sweep_part "$name" "${SWEEP_S:-420}" "train/.gpu/$name.toml" 2>/dev/null
         case $name in
