@@ -29,7 +29,10 @@ Learner, required: ``num_actions``, ``update_mode`` (``"replay"`` or ``"online"`
 hyper fields are the learning rate, the discount and the own exploration rate; None where the
 learner has none) and ``capabilities``. Learner capabilities: ``"action_mask"``
 (``action_mask(state)``), ``"load_params"`` (``load_params(state, data)`` and
-``params(state)``), ``"q_values"`` (``q_values(state, obs, hyper)``), ``"inert_hyper"``.
+``params(state)``), ``"q_values"`` (``q_values(state, obs, hyper)``), ``"inert_hyper"``,
+``"growth_points"`` (``growth_points(hyper) -> {field: update index}``: the hyper fields that
+schedule a one-time change at an update count, such as DSOM-Q's ``n_b``; a value at or past the
+run's last update is never reached, and an override of it is refused).
 
 Optional on a task or on the trainer a preset returns (no capability: plain data):
 ``reference_levels``, a tuple of :class:`ReferenceLevel` -- the levels a learning curve is
@@ -103,6 +106,7 @@ LEARNER_CAPABILITIES: dict[str, tuple[str, ...]] = {
     "load_params": ("load_params", "params"),
     "q_values": ("q_values",),
     "inert_hyper": ("inert_hyper",),
+    "growth_points": ("growth_points",),
 }
 
 

@@ -138,3 +138,18 @@ def test_a_static_key_the_trainer_never_reads_is_refused():
     with pytest.raises(UserError, match="static key 'train.learning_starts' does not act"):
         overrides.resolve("generic", {"learner.name": "dsom_q", "task.name": "facing_table",
                                       "train.learning_starts": 10})  # fmt: skip
+
+
+def test_a_growth_point_the_run_never_reaches_is_refused():
+    # the quickstart's developmental case grows at n_b = 5000: a 5,000-iteration run never
+    # reaches it and would repeat "3 actions" under another name
+    spec = parse_spec("train/sweeps/quickstart.toml")
+    spec.overrides["n_iterations"] = 5000
+    with pytest.raises(UserError, match="learner.n_b = 5000 is at or past this run's 5,000"):
+        plan(spec)
+    spec.overrides["n_iterations"] = 6000  # 1,000 iterations after growth: it acts
+    groups, records = plan(spec)
+    assert {r["hyper"]["learner.n_b"] for r in records} == {0.0, 5000.0, 1e30}
+    with pytest.raises(UserError, match="learner.n_b = 30000 is at or past"):
+        overrides.resolve("facing", {"n_iterations": 20000, "learner.n_b": 30000.0})
+    overrides.resolve("facing", {"n_iterations": 20000, "learner.n_b": 1e30})  # "never": fine

@@ -87,6 +87,32 @@ def inert_hyper(trainer: Any, hyper: Any | None) -> dict[str, str]:
     return out
 
 
+def run_updates(trainer: Any) -> int:
+    """Learner updates in one run: every move of every robot (or every drawn transition) for
+    an online learner, one per move for a replay learner."""
+    st = trainer.static
+    per_move = st.n_envs if trainer.learner.update_mode == "online" else 1
+    return int(st.n_chunks) * int(st.steps_per_chunk) * int(per_move)
+
+
+def unreached_hyper(trainer: Any, hyper: Any) -> dict[str, str]:
+    """Growth points (learner capability ``growth_points``) at or past the run's last update
+    -> why: the change they schedule never happens in this run, so the run equals one without
+    it (e.g. the developmental case equals 3 actions)."""
+    if "growth_points" not in trainer.learner_contract.capabilities:
+        return {}
+    n = run_updates(trainer)
+    out = {}
+    for field, at in trainer.learner.growth_points(hyper.learner).items():
+        if at >= n:
+            out[f"learner.{field}"] = (
+                f"learner.{field} = {at:g} is at or past this run's {n:,} updates, so the "
+                "growth it schedules never happens (the run is the one without it); lower "
+                f"learner.{field} or lengthen the run (n_iterations / n_chunks)"
+            )
+    return out
+
+
 def inert_static(trainer: Any) -> dict[str, str]:
     """``TrainStatic`` fields this trainer never reads -> the reason (the inert-key rule for
     static keys: a preset key of the same name, or ``train.<field>``, is refused)."""

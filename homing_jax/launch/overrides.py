@@ -28,7 +28,7 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-from homing_jax.engine.inert import inert_static
+from homing_jax.engine.inert import inert_static, unreached_hyper
 from homing_jax.engine.loop import Trainer, hyper_leaves
 from homing_jax.engine.trainer import Trainer as EngineTrainer
 from homing_jax.errors import UserError
@@ -308,7 +308,8 @@ def check_acting(
     that the config's other values make inert (``trainer.inert_hyper(hyper)``, e.g. DSOM-Q's
     ``eps_l`` when ``n_b <= 0``) is refused when it is a swept axis (``axes``: the keys of a
     spec's grid and random axes), where it would repeat one result under several values; a
-    fixed override or a case's setting of it stays allowed. A trainer without
+    fixed override or a case's setting of it stays allowed. A growth point the run never
+    reaches (``engine/inert.py::unreached_hyper``) is refused however it is set. A trainer without
     ``inert_hyper`` (a user's own program) declares nothing.
 
     Raises:
@@ -318,6 +319,11 @@ def check_acting(
     declared = getattr(trainer, "inert_hyper", None)
     if not hyper_overrides or not callable(declared):
         return
+    if isinstance(trainer, EngineTrainer):  # a growth point the run never reaches, however set
+        unreached = unreached_hyper(trainer, hyper)
+        for key in hyper_overrides:
+            if key in unreached:
+                raise UserError(f"override '{key}' does not act: {unreached[key]}")
     by_static = declared(None)
     by_value = declared(hyper) if set(axes) & set(hyper_overrides) else {}
     for key in hyper_overrides:

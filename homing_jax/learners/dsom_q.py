@@ -232,7 +232,7 @@ class DSOMQ:
     static: DSOMQStatic = DSOMQStatic()
     num_actions: int = dataclasses.field(init=False)
     # the learner contract (homing_jax/contract.py): no learning rate the trainer may set
-    capabilities = frozenset({"action_mask", "q_values", "inert_hyper"})
+    capabilities = frozenset({"action_mask", "q_values", "inert_hyper", "growth_points"})
     hyper_names = HyperNames(lr=None, gamma="gamma", epsilon="eps_pi")
 
     def inert_hyper(self, hyper: DSOMQHyper | None = None) -> dict[str, str]:
@@ -241,6 +241,14 @@ class DSOMQ:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "num_actions", self.static.num_actions)
+
+    def growth_points(self, hyper: DSOMQHyper) -> dict[str, float]:
+        """Update indices of the one-time growths: ``n_b`` (motor), ``n_p`` (perceptual, with
+        ``dim_growth``); a value >= ``NEVER_GROWS`` is the explicit "never"."""
+        out = {"n_b": float(np.asarray(hyper.n_b))}
+        if self.static.dim_growth:
+            out["n_p"] = float(np.asarray(hyper.n_p))
+        return {k: v for k, v in out.items() if v < NEVER_GROWS}
 
     def init(self, key: Array, hyper: DSOMQHyper) -> DSOMQState:
         """Random map in [0, 1]^dim, zero Q layer, initial action mask (grown if ``n_b <= 0``)."""
