@@ -87,3 +87,23 @@ def test_gymnax_task_trains_under_the_step_schedule():
         inert_hyper(trainer, None)
     )
     assert "stop_at_budget" in inert_static(trainer)
+    assert {"exploration.n_episodes", "exploration.count_only_successes"} <= set(
+        inert_static(trainer)
+    )
+
+
+def test_an_exploration_field_the_strategy_never_reads_is_refused():
+    from homing_jax.errors import UserError
+    from homing_jax.launch import overrides
+
+    def generic(explore):
+        train = {"n_envs": 2, "steps_per_chunk": 10, "n_chunks": 2, "exploration": explore}
+        task = {"name": "homing", "scene": "room8", "obs": "lidar"}
+        return overrides.resolve("generic", {"task": task, "train": train})
+
+    with pytest.raises(UserError, match="'train.exploration.n_episodes' does not act"):
+        generic({"strategy": "linear_steps", "n_episodes": 50})
+    with pytest.raises(UserError, match="exploration.fraction is read only by strategy="):
+        generic({"strategy": "episodic", "fraction": 0.2})
+    trainer = generic({"strategy": "linear_steps", "fraction": 0.2})[0]  # both act
+    assert trainer.static.exploration.schedule_steps == 8

@@ -115,7 +115,8 @@ def unreached_hyper(trainer: Any, hyper: Any) -> dict[str, str]:
 
 def inert_static(trainer: Any) -> dict[str, str]:
     """``TrainStatic`` fields this trainer never reads -> the reason (the inert-key rule for
-    static keys: a preset key of the same name, or ``train.<field>``, is refused)."""
+    static keys: a preset key of the same name, or ``train.<field>``, is refused); fields of
+    its exploration config as ``exploration.<field>``."""
     st, name = trainer.static, type(trainer.learner).__name__
     out: dict[str, str] = {}
     if trainer.replay_static is None:
@@ -127,6 +128,9 @@ def inert_static(trainer: Any) -> dict[str, str]:
             out[f] = f"{f} {why}"
         if trainer.learner.update_mode == "online":
             out["batch_size"] = f"batch_size {why}"
+    if st.exploration is not None:
+        for f, why in st.exploration.inert_static().items():
+            out[f"exploration.{f}"] = why
     if st.exploration is not None and st.exploration.strategy == "linear_steps":
         out["stop_at_budget"] = (
             "stop_at_budget counts episodes, and strategy='linear_steps' counts env steps "

@@ -345,9 +345,15 @@ def check_static_acting(trainer: Trainer, static: Mapping[str, Any]) -> None:
         return
     inert = inert_static(trainer)
     nested = static.get("train") if isinstance(static.get("train"), Mapping) else {}
-    for key in [*static, *(f"train.{k}" for k in nested)]:
-        if key.removeprefix("train.") in inert:
-            raise UserError(f"static key '{key}' does not act: {inert[key.removeprefix('train.')]}")
+    explore = nested.get("exploration") if isinstance(nested.get("exploration"), Mapping) else {}
+    keys = [*static, *(f"train.{k}" for k in nested)]
+    keys += [f"train.exploration.{k}" for k in explore]
+    for key in keys:
+        field = key.removeprefix("train.")
+        if field not in inert and f"exploration.{field}" in inert:  # a flat preset's name
+            field = f"exploration.{field}"
+        if field in inert:
+            raise UserError(f"static key '{key}' does not act: {inert[field]}")
 
 
 def resolve(

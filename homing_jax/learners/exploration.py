@@ -90,6 +90,20 @@ class ExplorationStatic:
             )
         return max(1, round(self.fraction * self.total_steps))
 
+    def inert_static(self) -> dict[str, str]:
+        """Fields of this config its strategy never reads -> why (the inert-key rule for static
+        keys): the episode counts under 'linear_steps', the step fraction under the others."""
+        if self.strategy == "linear_steps":
+            return {
+                f: f"exploration.{f} counts episodes, and strategy='linear_steps' follows the "
+                "env steps alone; use an episodic strategy to set it"
+                for f in ("n_episodes", "count_only_successes")
+            }
+        return {
+            "fraction": f"exploration.fraction is read only by strategy='linear_steps' (this "
+            f"one is '{self.strategy}', counted in episodes: set n_episodes)"
+        }
+
     def inert_hyper(self) -> dict[str, str]:
         """``ExplorationHyper`` fields this strategy never reads -> why (the inert-key rule)."""
         if self.strategy == "episodic_action":
