@@ -157,12 +157,17 @@ class ReferenceLevel:
 
 
 def reference_levels(trainer: Any, metric: str) -> tuple[ReferenceLevel, ...]:
-    """The reference levels of ``metric`` declared by ``trainer`` (a preset sets its
-    ``reference_levels``) and by its task (attribute of the same name), in that order,
-    without repeats."""
+    """The reference levels of ``metric`` declared by ``trainer``'s preset
+    (``trainer.info.reference_levels``) and by its task (attribute ``reference_levels``), in
+    that order, without repeats."""
+    from homing_jax.engine.trainer_types import preset_info
+
     out: list[ReferenceLevel] = []
-    for owner in (trainer, getattr(trainer, "task", None)):
-        for ref in getattr(owner, "reference_levels", None) or ():
+    task = getattr(trainer, "task", None)
+    owners = [(trainer, preset_info(trainer).reference_levels)]
+    owners.append((task, getattr(task, "reference_levels", None)))
+    for owner, refs in owners:
+        for ref in refs or ():
             if not isinstance(ref, ReferenceLevel):
                 raise ContractError(
                     f"{type(owner).__name__}.reference_levels must hold ReferenceLevel, got {ref!r}"

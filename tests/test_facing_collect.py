@@ -81,12 +81,12 @@ def test_reward_free_set_refused_before_compile():
         match=r"sample set 0 \(seed 4, table/uniform, calibration "
         r"'paper_rule', threshold 1.4\) holds no rewarded transition",
     ):
-        tr.validate(hyper)
+        tr.info.validate(hyper)
     ok = T.build_facing(samples="table", sample_seed=4, n_iterations=10, eval_every=10)
-    ok.validate(T.facing_hyper(ok))  # the default (rule) set of seed 4 holds 31
+    ok.info.validate(T.facing_hyper(ok))  # the default (rule) set of seed 4 holds 31
     # the check follows the run's threshold: no stop of set 0 scores above 1.45
     with pytest.raises(ValueError, match="threshold 1.45"):
-        ok.validate(T.facing_hyper(ok).replace(task=T.facing_hyper(ok).task.replace(
+        ok.info.validate(T.facing_hyper(ok).replace(task=T.facing_hyper(ok).task.replace(
             threshold=1.45)))  # fmt: skip
 
 

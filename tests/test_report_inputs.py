@@ -181,7 +181,7 @@ def test_report_presets_take_the_report_values():
 
     for build, batch in ((table1, 32), (table2, 64)):
         trainer, _ = build(n_chunks=1, steps_per_chunk=4)
-        cfg, st = trainer.config, trainer.static
+        cfg, st = trainer.info.config, trainer.static
         assert dict(cfg.network_kwargs) == {"weight_init": "uniform", "input_scale": "report"}
         assert st.learning_starts == batch and st.batch_size == batch and not st.random_warmup
         task = trainer.task.static

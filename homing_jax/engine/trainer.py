@@ -9,8 +9,8 @@ and a learner that follows the learner protocol (``learners/base.py``)::
     scores = trainer.evaluate(learner_state, hyper, key)   # greedy test episodes (the task's)
 
 One *iteration* is one move of all ``n_envs`` robots (``data = "env"``) or one draw from a fixed
-transition set (``data = "dataset"``, the DSOM paper's regime; a task with ``relabel(transition,
-hyper)`` re-judges each drawn transition's reward by its current hyper-parameters)::
+transition set (``data = "dataset"``, the DSOM paper's regime; ``task.relabel(transition, hyper)``
+re-judges a drawn reward)::
 
     act (epsilon from the exploration schedule, or the learner's own) -> vmapped task.step
     -> replay add / fresh transitions -> frame stacks -> schedule -> learner updates
@@ -43,6 +43,7 @@ from homing_jax.engine.evaluation import task_evaluator
 from homing_jax.engine.inert import inert_hyper
 from homing_jax.engine.trainer_types import (
     DataHyper,
+    PresetInfo,
     TrainCarry,
     TrainHyper,
     TrainStatic,
@@ -71,8 +72,8 @@ class Trainer:
             sweep over independently collected sets needs one compile).
         evaluator: a protocol used instead of the task's (``contract.check_evaluator``).
         init_params: bytes of learner params to start from (``learner.load_params``).
-        name: run name (default ``static.name``).
-        primary_metric: the metric sweep summaries rank by.
+        name, primary_metric: run name (default ``static.name``); the metric summaries rank by.
+        info: what the preset that built it tells the launcher (:class:`PresetInfo`).
     """
 
     def __init__(
@@ -86,8 +87,9 @@ class Trainer:
         init_params: bytes | None = None,
         name: str | None = None,
         primary_metric: str = "success_rate",
+        info: PresetInfo | None = None,
     ):
-        self.task_contract = check_task(task)
+        self.task_contract, self.info = check_task(task), info or PresetInfo()
         self.learner_contract = lc = check_learner(learner)
         if learner.update_mode not in UPDATE_MODES:
             raise ValueError(f"learner update_mode must be one of {UPDATE_MODES}")
@@ -388,6 +390,7 @@ def make_trainer(task, learner, static: TrainStatic, **kwargs: Any) -> Trainer:
 
 __all__ = [
     "DataHyper",
+    "PresetInfo",
     "TrainCarry",
     "TrainHyper",
     "TrainStatic",

@@ -106,6 +106,40 @@ class TrainStatic:
             raise ValueError("stop_at_budget needs an exploration schedule (its n_episodes)")
 
 
+@dataclasses.dataclass(frozen=True)
+class PresetInfo:
+    """What a preset's builder tells the launcher about the trainer it built, given at
+    construction (``make_trainer(..., info=...)``) and read as ``trainer.info``; every field is
+    optional (a user's own trainer has the defaults).
+
+    Attributes:
+        config: the preset's flat static config (a dataclass), whose fields are its static keys
+            and which ``show`` prints; None: ``trainer.static``.
+        reference_levels: the levels its curves are compared to (``contract.reference_levels``).
+        calibration: the task's calibration (the facing study: threshold, turn noises).
+        static_keys: the static keys a ``**kwargs`` preset takes (None: the config's fields).
+        static_defaults: their defaults (``show``).
+        builder: the function whose ``Args:`` document those keys (``show``).
+        validate: ``validate(hyper)``, run by the launcher for every config before compiling;
+            raises ValueError for a config that cannot run (a sample set with no reward).
+    """
+
+    config: Any = None
+    reference_levels: tuple = ()
+    calibration: Any = None
+    static_keys: frozenset[str] | None = None
+    static_defaults: Any = None
+    builder: Any = None
+    validate: Any = None
+
+
+def preset_info(trainer: Any) -> PresetInfo:
+    """``trainer.info`` of an engine trainer; the empty :class:`PresetInfo` of any other
+    program the Python API is handed (it declares nothing)."""
+    info = getattr(trainer, "info", None)
+    return info if isinstance(info, PresetInfo) else PresetInfo()
+
+
 @struct.dataclass
 class TrainHyper:
     """Traced hyper-parameters: the learner's, the exploration schedule's, the task's, the

@@ -17,6 +17,7 @@ import jax
 import numpy as np
 
 from homing_jax.engine.loop import hyper_leaves
+from homing_jax.engine.trainer_types import preset_info
 from homing_jax.launch import overrides, presets
 
 _SECTION = re.compile(r"^(Attributes|Args|Arguments):\s*$")
@@ -121,12 +122,13 @@ def _static_rows(preset: presets.Preset, trainer: Any) -> list[dict[str, str]]:
     keys, _ = overrides.static_keys(preset, trainer)
     # the value the preset runs with: the built flat config's field (DQN homing), the preset's
     # keyword default, the builder's declared default (facing), the trainer's static field
-    config = getattr(trainer, "config", None)
+    info = preset_info(trainer)
+    config = info.config
     static = getattr(trainer, "static", None)
-    built_defaults = getattr(trainer, "static_defaults", {})
+    built_defaults = info.static_defaults or {}
     params = inspect.signature(preset.fn).parameters
     helps = field_helps(
-        [type(static), type(config), getattr(trainer, "builder", None), preset.fn],
+        [type(static), type(config), info.builder, preset.fn],
         _part_classes(trainer),
     )
     rows = []

@@ -31,6 +31,7 @@ from typing import Any
 from homing_jax.engine.inert import inert_static, unreached_hyper
 from homing_jax.engine.loop import Trainer, hyper_leaves
 from homing_jax.engine.trainer import Trainer as EngineTrainer
+from homing_jax.engine.trainer_types import preset_info
 from homing_jax.errors import UserError
 from homing_jax.launch import presets
 from homing_jax.launch.budget import check_learning_starts
@@ -61,7 +62,7 @@ def _default_of(key: str, preset: presets.Preset, trainer: Trainer) -> Any:
     param = inspect.signature(preset.fn).parameters.get(key)
     if param is not None and param.default is not inspect.Parameter.empty:
         return param.default
-    for static in (getattr(trainer, "config", None), getattr(trainer, "static", None)):
+    for static in (preset_info(trainer).config, getattr(trainer, "static", None)):
         if dataclasses.is_dataclass(static) and key in {f.name for f in dataclasses.fields(static)}:
             return getattr(static, key)
     return None
@@ -228,9 +229,10 @@ def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
     params = inspect.signature(preset.fn).parameters.values()
     keys = {p.name for p in params if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
     var_kw = any(p.kind == p.VAR_KEYWORD for p in params)
-    static = getattr(trainer, "config", None) or getattr(trainer, "static", None)
-    if var_kw and getattr(trainer, "static_keys", None):
-        keys |= set(trainer.static_keys)
+    info = preset_info(trainer)
+    static = info.config or getattr(trainer, "static", None)
+    if var_kw and info.static_keys:
+        keys |= set(info.static_keys)
     elif var_kw and dataclasses.is_dataclass(static):
         keys |= {f.name for f in dataclasses.fields(static)}
     return keys, var_kw
@@ -239,7 +241,7 @@ def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
 def _plain_default(key: str, preset: Preset, trainer: Trainer) -> bool:
     """Whether static ``key`` defaults to a plain value (a name, a number) in the preset or the
     trainer's builder: then ``key.x`` cannot be an entry of it."""
-    for fn in (preset.fn, getattr(trainer, "builder", None)):
+    for fn in (preset.fn, preset_info(trainer).builder):
         try:
             p = inspect.signature(fn).parameters.get(key)
         except (TypeError, ValueError):
@@ -386,7 +388,7 @@ def resolve(
     hyper = apply_hyper(apply_hyper(trainer.default_hyper(), preset_hyper), hyper_ov)
     check_acting(trainer, hyper, hyper_ov)
     check_static_acting(trainer, static)
-    validate = getattr(trainer, "validate", None)
-    if callable(validate):
+    validate = preset_info(trainer).validate
+    if validate is not None:
         validate(hyper)
     return trainer, hyper, static, hyper_ov

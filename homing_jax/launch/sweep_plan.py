@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from homing_jax.engine.loop import Trainer, hyper_leaves
+from homing_jax.engine.trainer_types import preset_info
 from homing_jax.errors import UserError
 from homing_jax.launch.overrides import (
     apply_hyper,
@@ -126,8 +127,8 @@ def plan(spec: SweepSpec) -> tuple[list[Group], list[dict[str, Any]]]:
             hyper = apply_hyper(g.trainer.default_hyper(), g.preset_hyper)
             hyper = apply_hyper(hyper, hyper_ov)
             check_acting(g.trainer, hyper, hyper_ov, axes)  # every overridden key must act
-            if callable(getattr(g.trainer, "validate", None)):
-                g.trainer.validate(hyper)
+            if (validate := preset_info(g.trainer).validate) is not None:
+                validate(hyper)
         except (KeyError, ValueError) as e:
             msg = e.args[0] if e.args else str(e)
             raise type(e)(f"{msg} (config {cid}: {str(overrides)[:200]})") from e

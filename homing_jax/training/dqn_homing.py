@@ -43,7 +43,13 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from homing_jax.engine.trainer import Trainer, TrainStatic, make_trainer, stacked_obs_spec
+from homing_jax.engine.trainer import (
+    PresetInfo,
+    Trainer,
+    TrainStatic,
+    make_trainer,
+    stacked_obs_spec,
+)
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dqn import build_dqn
 from homing_jax.tasks import layouts as lay
@@ -180,6 +186,7 @@ def build_dqn_homing(
     init_params: bytes | None = None,
     env: HomingTask | None = None,
     name: str = "dqn_homing",
+    reference_levels: tuple = (),
 ) -> Trainer:
     """The DQN homing program of ``static``.
 
@@ -189,6 +196,7 @@ def build_dqn_homing(
             the room8 model for the room10_partitions retrain (transfer learning).
         env: a prebuilt task (defaults to ``make_homing`` from ``static``).
         name: run name.
+        reference_levels: the report's levels its curves are drawn against.
     """
     env = env or make_homing(
         static.scene,
@@ -225,6 +233,6 @@ def build_dqn_homing(
         eval_in_chunk=static.eval_in_chunk,
         name=name,
     )
-    trainer = make_trainer(env, learner, train, init_params=init_params, name=name)
-    trainer.config = static  # the flat config: what presets and `show` expose
-    return trainer
+    # the flat config: what presets and `show` expose
+    info = PresetInfo(config=static, reference_levels=tuple(reference_levels))
+    return make_trainer(env, learner, train, init_params=init_params, name=name, info=info)

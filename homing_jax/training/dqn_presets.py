@@ -53,29 +53,24 @@ TABLE1_REFERENCE = ReferenceLevel(1.0, "report Table 1: 100/100 greedy test succ
 TABLE2_REFERENCE = ReferenceLevel(0.63, "report Table 2: 63/100 greedy test successes", _RATES)
 
 
-def _with_reference(built: tuple[Trainer, dict[str, Any]], ref: ReferenceLevel, scene: bool):
-    """The built preset with the report's level (``scene``: still in the report's room; a
-    preset moved to another scene has no reported level)."""
-    trainer, hyper = built
-    trainer.reference_levels = (ref,) if scene else ()
-    return trainer, hyper
-
-
 def _build(
     hyper: dict[str, Any],
     n_episodes: int,
     strategy: str = "episodic_action",
     count_only_successes: bool = True,
     init_params_path: str | None = None,
+    reference_levels: tuple = (),
     **static: Any,
 ) -> tuple[Trainer, dict[str, Any]]:
-    """A trainer from flat static kwargs (exploration fields flattened) and hyper overrides."""
+    """A trainer from flat static kwargs (exploration fields flattened) and hyper overrides;
+    ``reference_levels``: the report's levels its curves are drawn against."""
     explore = ex.ExplorationStatic(strategy, n_episodes, count_only_successes)
     init = None
     if init_params_path:
         with open(init_params_path, "rb") as f:
             init = f.read()
-    return build_dqn_homing(DQNHomingStatic(exploration=explore, **static), init), hyper
+    config = DQNHomingStatic(exploration=explore, **static)
+    return build_dqn_homing(config, init, reference_levels=reference_levels), hyper
 
 
 def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
@@ -93,8 +88,9 @@ def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
         **kw,
     }
     hyper = {"learner.gamma": 0.975, "exploration.eps_start": 0.5, "exploration.eps_end": 0.05}
-    built = _build(hyper, n_episodes, n_envs=n_envs, **kw)
-    return _with_reference(built, TABLE1_REFERENCE, kw["scene"] == "room8")
+    # the report's level, while the preset stays in the report's room
+    refs = (TABLE1_REFERENCE,) if kw["scene"] == "room8" else ()
+    return _build(hyper, n_episodes, n_envs=n_envs, reference_levels=refs, **kw)
 
 
 def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
@@ -112,8 +108,8 @@ def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
         **kw,
     }
     hyper = {"learner.gamma": 0.99, "exploration.eps_start": 0.1, "exploration.eps_end": 0.01}
-    built = _build(hyper, n_episodes, n_envs=n_envs, **kw)
-    return _with_reference(built, TABLE2_REFERENCE, kw["scene"] == "room10_partitions")
+    refs = (TABLE2_REFERENCE,) if kw["scene"] == "room10_partitions" else ()
+    return _build(hyper, n_episodes, n_envs=n_envs, reference_levels=refs, **kw)
 
 
 def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **kw):

@@ -7,7 +7,7 @@
   in MJX, or on the perception table; the recording policy is the static key ``collect``),
   reused; each iteration is one update on one sample drawn uniformly among those whose action
   the learner currently allows (DSOM-Q's developmental mask). A set without a rewarded
-  transition under the run's threshold is refused before compile (``trainer.validate``);
+  transition under the run's threshold is refused before compile (``trainer.info.validate``);
 * ``regime="online"`` -- the robot acts in the simulator, one update per move; the simulator
   is the perception table (``sim="table"``, cheap) or the full MJX task (``sim="mjx"``).
 
@@ -38,6 +38,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from homing_jax.engine.trainer import (
+    PresetInfo,
     Trainer,
     TrainHyper,
     TrainStatic,
@@ -205,7 +206,7 @@ def build_facing(
 
     Raises:
         ValueError: unknown regime/sim/collect, ``collect`` set in the online regime, or
-            ``n_iterations`` not a positive multiple of ``eval_every``. ``trainer.validate``
+            ``n_iterations`` not a positive multiple of ``eval_every``. ``trainer.info.validate``
             (called by the launcher before compiling) raises ValueError for a run whose sample
             set holds no rewarded transition under its threshold.
     """
@@ -271,20 +272,27 @@ def build_facing(
     evaluator = FacingPaperEval(
         table, eval_repeats, max_moves, cal.eval_noise_w, replicate=eval_replicate
     )
-    trainer = make_trainer(
-        task, agent, static, dataset=dataset, evaluator=evaluator, primary_metric="eval/success"
-    )
-    trainer.calibration = cal
+    validate = None
     if dataset is not None:
-        trainer.validate = _rewarded_check(
-            dataset, list(seeds), f"{samples}/{collect}", calibration
-        )
+        validate = _rewarded_check(dataset, list(seeds), f"{samples}/{collect}", calibration)
     # the static keys a preset built on this function takes (`homing-jax show`, overrides)
     params = inspect.signature(build_facing).parameters
-    trainer.static_keys = set(params) - {"learner_static"}
-    trainer.static_defaults = {k: p.default for k, p in params.items() if k != "learner_static"}
-    trainer.builder = build_facing  # its Args: document the keys (`homing-jax show`)
-    return trainer
+    info = PresetInfo(
+        calibration=cal,
+        static_keys=frozenset(params) - {"learner_static"},
+        static_defaults={k: p.default for k, p in params.items() if k != "learner_static"},
+        builder=build_facing,  # its Args: document the keys (`homing-jax show`)
+        validate=validate,
+    )
+    return make_trainer(
+        task,
+        agent,
+        static,
+        dataset=dataset,
+        evaluator=evaluator,
+        primary_metric="eval/success",
+        info=info,
+    )
 
 
 def _rewarded_check(dataset, seeds, source: str, cal_name: str):
@@ -314,7 +322,7 @@ def facing_hyper(trainer: Trainer, **scenario: Any) -> TrainHyper:
     """The trainer's defaults with the calibration's threshold and turn noise and a paper
     scenario."""
     hyper = trainer.default_hyper()
-    cal = trainer.calibration
+    cal = trainer.info.calibration
     drive = hyper.task.drive.replace(noise_w=cal.train_noise_w)  # the robot's turn noise
     task = hyper.task.replace(threshold=cal.threshold, drive=drive)
     learner = scenario_hyper(**scenario) if scenario else hyper.learner

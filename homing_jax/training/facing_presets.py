@@ -26,7 +26,7 @@ PAPER_SETTINGS: dict[str, dict] = {
 
 
 def _calibrated(trainer: Trainer, extra: dict[str, Any]) -> tuple[Trainer, dict[str, Any]]:
-    cal = trainer.calibration  # its threshold, and its robot's turn noise (online regimes)
+    cal = trainer.info.calibration  # its threshold, and its robot's turn noise (online regimes)
     return trainer, {
         "task.threshold": cal.threshold,
         "task.drive.noise_w": cal.train_noise_w,
