@@ -36,3 +36,18 @@ def test_a_user_file_task_sweeps_from_a_toml_spec(tmp_path):
     # the learner walks right: DQN learns the corridor within 450 moves of 4 robots
     success = np.stack([res.metrics[c]["success_rate"][:, -1] for c in range(4)])
     assert success.min() > 0.5, success
+
+
+def test_no_preset_sets_an_attribute_on_its_trainer_after_construction():
+    # every attribute a built-in preset's trainer holds is one Trainer.__init__ sets (what a
+    # preset tells the launcher is trainer.info, given at construction)
+    from homing_jax.engine.trainer_types import PresetInfo
+    from homing_jax.launch import overrides
+
+    base = set(vars(overrides.resolve("generic", {"task": {"obs": "lidar"}})[0]))
+    for name in ("facing", "facing_5a_eps0.1", "dqn_room8_table1", "dqn_partitions_table2"):
+        trainer = overrides.resolve(name)[0]
+        assert set(vars(trainer)) == base, name
+        assert isinstance(trainer.info, PresetInfo)
+    assert overrides.resolve("dqn_room8_table1")[0].info.reference_levels[0].value == 1.0
+    assert overrides.resolve("facing")[0].info.calibration.threshold == 1.4
