@@ -72,12 +72,14 @@ def facing_perceptual_growth(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
 
 
 # Not the paper's parameters: the two ablation levers that raised the level by 15,000 iterations
-# most (train/facing_ablations.toml, facing_tuned.toml; docs/facing.md "Ablations").
+# most under the earlier learner (sigma 0.15, a bias per action). Under the defaults (the paper's
+# Q layer, sigma 0.02) it is worse than the paper's values, 0.180 against 0.282 (docs/facing.md,
+# "Ablations on the default sets"); kept so the earlier tables can be rerun.
 TUNED = {"learner.eps_l": 0.5, "learner.eps_l_after": 0.5, "learner.sigma": 0.05}
 
 
 def facing_tuned(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
-    """DSOM-Q facing, 5 actions, tuned beyond the paper: eps_L 0.5, sigma 0.05 (else paper)."""
+    """DSOM-Q facing, 5 actions, eps_L 0.5, sigma 0.05 (tuned for the earlier learner)."""
     return _calibrated(build_facing(**kw), {**scenario_overrides("5a_eps0.1"), **TUNED})
 
 
