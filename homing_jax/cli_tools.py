@@ -39,11 +39,16 @@ def add_parsers(sub) -> None:
     s.set_defaults(fn=cmd_bench)
 
     s = sub.add_parser("rollout", help="batched random-policy rollout: throughput + picture")
-    s.add_argument("--scene", default="room8", help="scene name (default room8)")
+    s.add_argument(
+        "--task", default="homing", help="a registered task with an MJX scene (default homing)"
+    )
+    s.add_argument("--scene", default=None, help="scene name (default: the task's own)")
     s.add_argument("--n-envs", type=int, default=64, help="robots stepped in parallel")
     s.add_argument("--steps", type=int, default=60, help="moves of every robot")
-    s.add_argument("--max-steps", type=int, default=60, help="episode step limit")
-    s.add_argument("--reward", default="simple", help="reward system (default simple)")
+    s.add_argument(
+        "--max-steps", type=int, default=None, help="episode step limit (default: the task's)"
+    )
+    s.add_argument("--reward", default=None, help="reward system (default: the task's)")
     s.add_argument("--seed", type=int, default=0, help="PRNG seed")
     s.add_argument(
         "--out", default="out", help="folder of rollout_summary.json and rollout.png (default out)"
@@ -91,25 +96,37 @@ def cmd_rollout(args) -> int:
     import jax
     import numpy as np
 
+    from homing_jax.contract import check_task
     from homing_jax.engine.rollout import make_rollout
     from homing_jax.io.checkpoint import atomic_write_bytes
     from homing_jax.io.console import compiling
     from homing_jax.io.plots import plot_trajectories
     from homing_jax.io.results import check_writable_dir
-    from homing_jax.tasks.homing import make_homing
+    from homing_jax.registry import make_task
+    from homing_jax.tasks.core import RobotTask
 
     for flag, v in (
         ("--n-envs", args.n_envs),
         ("--steps", args.steps),
         ("--max-steps", args.max_steps),
     ):
-        if v < 1:
+        if v is not None and v < 1:
             raise UserError(f"{flag} must be >= 1, got {v}")
     if Path(args.out).exists() and not Path(args.out).is_dir():
         raise UserError(f"--out {args.out} is a file; expected a folder for the rollout's files")
     check_writable_dir(Path(args.out), "--out ")
-    env = make_homing(args.scene, reward=args.reward, max_steps=args.max_steps)
+    kw = {k: v for k, v in (("reward", args.reward), ("max_steps", args.max_steps)) if v}
+    try:
+        env = make_task(args.task, args.scene, **kw)
+    except TypeError as e:  # a keyword the task's factory does not take
+        raise UserError(f"task {args.task!r}: {e}") from None
+    if "scene" not in check_task(env).capabilities or not isinstance(env, RobotTask):
+        raise UserError(
+            f"task {args.task!r} has no MJX scene to roll robots out in (a table task?); "
+            "rollout steps robot tasks (homing, facing, a registered one)"
+        )
     hyper, model = env.default_hyper(), env.scene.mjx_model
+    scene = env.info.name
     fn = make_rollout(env, args.n_envs, args.steps)
     t0 = time.perf_counter()
     with compiling(f"the rollout ({args.n_envs} envs x {args.steps} steps)", quiet=args.quiet):
@@ -124,7 +141,8 @@ def cmd_rollout(args) -> int:
     episodes = float(m["episode_done"].sum())
     real = ~(np.asarray(tss.first) & ~np.asarray(tss.done))
     summary = {
-        "scene": args.scene,
+        "task": args.task,
+        "scene": scene,
         "device": str(jax.devices()[0]),
         "n_envs": args.n_envs,
         "steps": args.steps,
@@ -132,8 +150,11 @@ def cmd_rollout(args) -> int:
         "agent_steps_per_s": round(agent_steps / run_s, 1),
         "physics_steps_per_s": round(agent_steps * env.static.drive.substeps / run_s, 1),
         "episodes": int(episodes),
-        "success_rate": float(m["success"].sum() / max(episodes, 1)),
-        "collision_rate": float(m["collision"].sum() / max(episodes, 1)),
+        **{
+            f"{k}_rate": float(m[k].sum() / max(episodes, 1))
+            for k in ("success", "collision")
+            if k in m
+        },
         # a next_step autoreset call (first & ~done) is no transition: its reward is no sample
         "mean_reward": float(np.asarray(tss.reward)[real].mean()) if real.any() else 0.0,
     }
@@ -146,7 +167,7 @@ def cmd_rollout(args) -> int:
         env.scene,
         np.asarray(poses),
         np.asarray(tss.done),
-        title=f"random policy in {args.scene}: the first {min(args.n_envs, 16)} robots' paths",
+        title=f"random policy in {scene}: the first {min(args.n_envs, 16)} robots' paths",
         first=np.asarray(tss.first),
         targets=np.asarray(targets),
     )

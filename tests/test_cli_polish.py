@@ -144,3 +144,14 @@ def test_eval_carries_the_case_column(tmp_path, capsys):
     assert header[:2] == ["config_id", "case"]
     rows = json.loads((out / "eval.json").read_text())
     assert [(r["config_id"], r["case"]) for r in rows] == [(0, "slow"), (1, "fast")]
+
+
+def test_rollout_takes_any_scene_task_and_refuses_a_table_one(tmp_path, capsys):
+    # the refusals come before any compile
+    assert main(["rollout", "--task", "facing_table", "--out", str(tmp_path / "a")]) == 2
+    assert "task 'facing_table' has no MJX scene to roll robots out in" in capsys.readouterr().err
+    assert main(["rollout", "--task", "nope", "--out", str(tmp_path / "b")]) == 2
+    assert "nope" in capsys.readouterr().err
+    args = ["rollout", "--task", "facing", "--reward", "simple", "--out", str(tmp_path / "c")]
+    assert main(args) == 2  # the facing task's factory takes no reward keyword
+    assert "task 'facing':" in capsys.readouterr().err
