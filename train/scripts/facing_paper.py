@@ -4,7 +4,7 @@ Reads a facing sweep -- a run directory, or the compact copy ``<prefix>.npz`` /
 ``<prefix>.json`` written by :func:`compact` (successes out of 42 per evaluation as uint8, the
 configs, the launcher's summary and timing) -- and the committed references:
 ``benchmarks/results/facing_optimum.json`` (the planned optimum of the calibration) and
-``benchmarks/results/facing_ceiling_<samples>.json`` (each sample set's data ceiling). Writes
+``benchmarks/results/facing_ceiling_<samples>.json`` (each sample set's certainty-equivalent reference). Writes
 into ``--out``, for ``--name`` (default: the sweep's name):
 
 * ``<name>_table.json`` / ``.md``: per case, pooled over sample sets and seeds -- the level by
@@ -135,7 +135,7 @@ def markdown(rows: list[dict]) -> str:
     ceil = "ceiling" in rows[0]
     head = (
         "| setting | runs | level by 15k (+- se) | of optimum | "
-        + ("data ceiling | of ceiling | " if ceil else "")
+        + ("CE reference | of CE reference | " if ceil else "")
         + "late level | jitter (consecutive tests) | overall | rank (sets 0-4 / 5-9) |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
@@ -310,7 +310,7 @@ def fig4(path: Path, x, cases, opt, ceil) -> None:
         )
         if ceil is not None:
             c = ceil["mean"][f"ceiling{n}"]
-            ax.axhline(c, ls=":", color="grey", lw=0.8, label=f"data ceiling (mean) {c:.3f}")
+            ax.axhline(c, ls=":", color="grey", lw=0.8, label=f"certainty-equivalent reference (mean) {c:.3f}")
         ax.set_title(f"{name}: 10 trajectories of sample set 0 (points every 100 it.)", fontsize=9)
         ax.legend(fontsize=7, loc="upper left")
     for ax in axes[1]:
