@@ -134,10 +134,15 @@ class PresetInfo:
 
 
 def preset_info(trainer: Any) -> PresetInfo:
-    """``trainer.info`` of an engine trainer; the empty :class:`PresetInfo` of any other
-    program the Python API is handed (it declares nothing)."""
+    """``trainer.info`` of an engine trainer. Any other program the Python API is handed (a
+    user's own trainer class) may declare the same fields as plain attributes
+    (``validate``, ``reference_levels``, ...): they are read here, the one place the launcher
+    looks for them."""
     info = getattr(trainer, "info", None)
-    return info if isinstance(info, PresetInfo) else PresetInfo()
+    if isinstance(info, PresetInfo):
+        return info
+    names = [f.name for f in dataclasses.fields(PresetInfo)]
+    return PresetInfo(**{n: getattr(trainer, n) for n in names if hasattr(trainer, n)})
 
 
 @struct.dataclass
