@@ -4,8 +4,8 @@ Reads a facing sweep -- a run directory, or the compact copy ``<prefix>.npz`` /
 ``<prefix>.json`` written by :func:`compact` (successes out of 42 per evaluation as uint8, the
 configs, the launcher's summary and timing) -- and the committed references:
 ``benchmarks/results/facing_optimum.json`` (the planned optimum of the calibration) and
-``benchmarks/results/facing_ceiling_<samples>.json`` (each sample set's certainty-equivalent reference). Writes
-into ``--out``, for ``--name`` (default: the sweep's name):
+``benchmarks/results/facing_ceiling_<samples>.json`` (each sample set's certainty-equivalent
+reference). Writes into ``--out``, for ``--name`` (default: the sweep's name):
 
 * ``<name>_table.json`` / ``.md``: per case, pooled over sample sets and seeds -- the level by
   15,000 iterations (mean of the evaluations in (14,000, 15,000]), its share of the data
@@ -310,7 +310,8 @@ def fig4(path: Path, x, cases, opt, ceil) -> None:
         )
         if ceil is not None:
             c = ceil["mean"][f"ceiling{n}"]
-            ax.axhline(c, ls=":", color="grey", lw=0.8, label=f"certainty-equivalent reference (mean) {c:.3f}")
+            label = f"certainty-equivalent reference (mean) {c:.3f}"
+            ax.axhline(c, ls=":", color="grey", lw=0.8, label=label)
         ax.set_title(f"{name}: 10 trajectories of sample set 0 (points every 100 it.)", fontsize=9)
         ax.legend(fontsize=7, loc="upper left")
     for ax in axes[1]:
