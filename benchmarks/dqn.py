@@ -34,14 +34,13 @@ import numpy as np
 
 from homing_jax.engine.loop import as_arrays
 from homing_jax.engine.trainer import Trainer
-from homing_jax.learners import exploration as ex
 from homing_jax.learners import replay as rp
-from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
+from homing_jax.training.dqn_homing import build_dqn_homing
 
 
-def _static(a, n_envs: int, batch: int, **kw) -> DQNHomingStatic:
-    """The benchmark's DQN homing config (report's CNN by default, learning from step 0)."""
-    return DQNHomingStatic(
+def _static(a, n_envs: int, batch: int, **kw) -> dict:
+    """The benchmark's DQN homing keys (report's CNN by default, learning from step 0)."""
+    return dict(
         scene=a.scene,
         obs=a.obs,
         network=a.network,
@@ -53,7 +52,9 @@ def _static(a, n_envs: int, batch: int, **kw) -> DQNHomingStatic:
         replay_size=max(a.replay_per_env * n_envs, 10 * batch),
         learning_starts=kw.pop("learning_starts", 0),
         steps_per_chunk=a.steps_per_chunk,
-        exploration=ex.ExplorationStatic("episodic_action", a.n_episodes, True),
+        strategy="episodic_action",
+        n_episodes=a.n_episodes,
+        count_only_successes=True,
         **kw,
     )
 
@@ -79,7 +80,7 @@ def _compile(tr: Trainer, hyper):
 
 def throughput(a, n_envs: int, batch: int) -> dict:
     """Steady-state env steps/s and updates/s of training chunks (learning from step 0)."""
-    tr = build_dqn_homing(_static(a, n_envs, batch))
+    tr = build_dqn_homing(**_static(a, n_envs, batch))
     hyper = _hyper(tr)
     _, chunk, carry, compile_s = _compile(tr, hyper)
     carry, m = chunk(carry, hyper)  # warm-up: fills the replay past one batch
@@ -109,7 +110,7 @@ def throughput(a, n_envs: int, batch: int) -> dict:
 
 def time_to_skill(a, n_envs: int, batch: int) -> dict:
     """Wall time (compile excluded) until greedy success >= ``a.target`` over 100 episodes."""
-    tr = build_dqn_homing(_static(a, n_envs, batch, learning_starts=a.learning_starts))
+    tr = build_dqn_homing(**_static(a, n_envs, batch, learning_starts=a.learning_starts))
     hyper = _hyper(tr)
     _, chunk, carry, compile_s = _compile(tr, hyper)
     t0 = time.perf_counter()
@@ -180,7 +181,7 @@ def _part(fn, args, a, donate: tuple[int, ...] = (), chain: int | None = None):
 
 def breakdown(a, n_envs: int, batch: int) -> dict:
     """ms per training move of each part alone vs the generic trainer's iteration."""
-    tr = build_dqn_homing(_static(a, n_envs, batch))
+    tr = build_dqn_homing(**_static(a, n_envs, batch))
     hyper = _hyper(tr)
     task, learner, rs = tr.task, tr.learner, tr.replay_static
     _, chunk, carry, compile_s = _compile(tr, hyper)

@@ -32,8 +32,8 @@ update``. ``sum_over_chunk`` checks the parts against the whole. Prints one JSON
     python benchmarks/move_breakdown.py --n-envs 1024 4096 16384 --steps 10 --repeats 5  # GPU
     homing-jax bench move_breakdown --n-envs 1 4
 
-``--set key=value`` passes preset overrides (``DQNHomingStatic`` fields, e.g. ``--set
-batch_size=64``); ``--ab key=value`` adds chunk timings of that override beside the
+``--set key=value`` passes preset overrides (flat keys of ``training/dqn_homing.py::ALIASES``,
+e.g. ``--set batch_size=64``); ``--ab key=value`` adds chunk timings of that override beside the
 default, interleaved in the same rounds (same process, same machine), with their ratio.
 """
 
@@ -426,7 +426,7 @@ def main() -> None:
         nargs="*",
         default=[],
         metavar="KEY=VALUE",
-        help="preset overrides of dqn_room8_table1 (DQNHomingStatic fields)",
+        help="preset overrides of dqn_room8_table1 (its flat keys, e.g. n_envs)",
     )
     p.add_argument(
         "--ab",

@@ -1,7 +1,5 @@
 """DQN homing trainer: chunk shapes, learning in room8 (state obs), counted episodes, transfer."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,10 +10,10 @@ from homing_jax.engine import metrics as tm
 from homing_jax.engine.loop import as_arrays
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dqn import params_to_bytes
-from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
+from homing_jax.training.dqn_homing import build_dqn_homing
 
 # One static config for every compiled test (the mjx step scan costs most of the compile).
-STATIC = DQNHomingStatic(
+STATIC = dict(
     scene="room8",
     obs="state",
     reward="simple",
@@ -29,9 +27,9 @@ STATIC = DQNHomingStatic(
     replay_size=20_000,
     batch_size=64,
     learning_starts=1000,
-    exploration=ex.ExplorationStatic(
-        strategy="episodic", n_episodes=300, count_only_successes=False
-    ),
+    strategy="episodic",
+    n_episodes=300,
+    count_only_successes=False,
 )
 KEYS = (
     "env_steps", "updates", "episodes", "successes", "counted_episodes", "training_done",
@@ -52,14 +50,14 @@ def _hyper(trainer):
 @pytest.fixture(scope="module")
 def run():
     """Four chunks of the tiny run (about 12 s after a ~25 s compile on 2 cores)."""
-    tr = build_dqn_homing(STATIC)
+    tr = build_dqn_homing(**STATIC)
     hyper = _hyper(tr)
     # 800 moves of 16 robots run here: optimised, but at backend level 1, which compiles
     # about 15 % faster than the default and runs as fast (the same metrics)
     chunk = jax.jit(tr.run_chunk, compiler_options={"xla_backend_optimization_level": 1})
     carry = jit_quick(tr.init)(jax.random.PRNGKey(0), hyper)  # runs once: a cheap compile
     out = []
-    for _ in range(STATIC.n_chunks):
+    for _ in range(STATIC["n_chunks"]):
         carry, m = chunk(carry, hyper)
         out.append(jax.tree.map(np.asarray, m))
     return tr, carry, out
@@ -73,7 +71,7 @@ def test_chunk_metrics_shapes_and_finite(run):
     for k, v in m.items():
         assert v.shape == (1,), k
         assert np.all(np.isfinite(v)), k
-    assert m["env_steps"][0] == STATIC.n_envs * STATIC.steps_per_chunk
+    assert m["env_steps"][0] == STATIC["n_envs"] * STATIC["steps_per_chunk"]
     assert out[-1]["updates"][0] > 0 and out[-1]["lr"][0] > 0
 
 
@@ -89,7 +87,8 @@ def test_count_only_successful_episodes(run):
     env = run[0].task
     for only, expect in ((True, 1), (False, 3)):
         static = ex.ExplorationStatic(strategy="episodic", n_episodes=10, count_only_successes=only)
-        tr = build_dqn_homing(dataclasses.replace(STATIC, exploration=static, n_envs=4), env=env)
+        flat = {"strategy": "episodic", "n_episodes": 10, "count_only_successes": only}
+        tr = build_dqn_homing(env=env, **{**STATIC, **flat, "n_envs": 4})
         assert tr.static.exploration == static
         hyper = tr.default_hyper()
         carry = _FakeCarry(ex.exploration_init(static, hyper.exploration, (4,)), jnp.int32(0))
@@ -119,7 +118,7 @@ class _FakeTs:
 def test_transfer_loads_params_exactly_and_vmapped_seeds_differ(run):
     tr, carry, _ = run
     saved = params_to_bytes(carry.learner.params)
-    tr2 = build_dqn_homing(STATIC, init_params=saved, env=tr.task)
+    tr2 = build_dqn_homing(init_params=saved, env=tr.task, **STATIC)
     hyper = _hyper(tr2)
     loaded = jit_quick(tr2.init_learner)(jax.random.PRNGKey(7), hyper)  # what tr2.init uses
     leaves = zip(jax.tree.leaves(carry.learner.params), jax.tree.leaves(loaded.params), strict=True)
@@ -136,8 +135,9 @@ def test_transfer_loads_params_exactly_and_vmapped_seeds_differ(run):
 
 def test_reset_calls_leave_exploration_unchanged(run):
     static = ex.ExplorationStatic(strategy="episodic_action", n_episodes=10)
-    config = dataclasses.replace(STATIC, exploration=static, n_envs=2)
-    tr = build_dqn_homing(config, env=run[0].task)
+    flat = {"strategy": "episodic_action", "n_episodes": 10, "count_only_successes": True}
+    tr = build_dqn_homing(env=run[0].task, **{**STATIC, **flat, "n_envs": 2})
+    assert tr.static.exploration == static
     hyper = tr.default_hyper()
     explore = ex.exploration_init(static, hyper.exploration, (2,)).replace(
         epsilon=jnp.array([0.5, 0.5], jnp.float32)
@@ -175,11 +175,9 @@ def test_replay_slots_follow_the_next_step_autoreset(run):
 
 def test_nstep_chunk_runs_with_finite_loss(run):
     """n_step=3 wired through: the replay ring gets it, one short chunk learns (finite loss)."""
-    static = dataclasses.replace(
-        STATIC, n_envs=4, steps_per_chunk=40, n_chunks=1, replay_size=400, batch_size=16,
-        learning_starts=48, n_step=3,
-    )  # fmt: skip
-    tr = build_dqn_homing(static, env=run[0].task)
+    small = dict(n_envs=4, steps_per_chunk=40, n_chunks=1, replay_size=400, batch_size=16,
+                 learning_starts=48, n_step=3)  # fmt: skip
+    tr = build_dqn_homing(env=run[0].task, **{**STATIC, **small})
     assert tr.replay_static.n_step == 3
     hyper = _hyper(tr)
     carry = jit_quick(tr.init)(jax.random.PRNGKey(0), hyper)
@@ -187,5 +185,5 @@ def test_nstep_chunk_runs_with_finite_loss(run):
     assert float(m["updates"][0]) > 0
     for k in ("loss", "q_mean", "td_abs_mean"):
         assert np.isfinite(m[k][0]) and (k != "loss" or m[k][0] > 0), k
-    with pytest.raises(ValueError, match="n_step must be >= 1"):
-        DQNHomingStatic(n_step=0)
+    with pytest.raises(ValueError, match="n_step must be an integer >= 1"):
+        build_dqn_homing(env=run[0].task, n_step=0)

@@ -69,12 +69,11 @@ def test_evaluate_greedy_episodes_end_to_end(homing_env):
 
     from homing_jax.learners.dqn import DQNHyper
     from homing_jax.tasks.homing_eval import make_evaluator
-    from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
+    from homing_jax.training.dqn_homing import build_dqn_homing
     from homing_jax.types import EvalPolicy
 
-    static = DQNHomingStatic(obs="state", reward="simple", network="mlp", n_envs=2,
-                             replay_size=100)  # fmt: skip
-    tr = build_dqn_homing(static, env=homing_env)
+    flat = {"obs": "state", "reward": "simple", "network": "mlp", "n_envs": 2}
+    tr = build_dqn_homing(env=homing_env, replay_size=100, **flat)
     hyper = tr.default_hyper()
     learner = tr.learner.init(jax.random.PRNGKey(0), DQNHyper())
 

@@ -51,3 +51,28 @@ def test_no_preset_sets_an_attribute_on_its_trainer_after_construction():
         assert isinstance(trainer.info, PresetInfo)
     assert overrides.resolve("dqn_room8_table1")[0].info.reference_levels[0].value == 1.0
     assert overrides.resolve("facing")[0].info.calibration.threshold == 1.4
+
+
+def test_every_dqn_preset_is_a_value_of_the_generic_preset():
+    # a DQN preset's flat keys (their values as `show` lists them) translated into the generic
+    # preset's tables build the same task, learner and training statics: the preset holds
+    # values, and each default lives in its component's class
+    from homing_jax.launch import overrides
+    from homing_jax.launch.generic_preset import generic_parts
+    from homing_jax.training.dqn_homing import ALIASES, DQN_HOMING, to_tables
+
+    for name in ("dqn_homing", "dqn_room8_table1", "dqn_partitions_table2", "dqn_batch_size",
+                 "dqn_fast"):  # fmt: skip
+        trainer = overrides.resolve(name)[0]
+        values = trainer.info.static_defaults
+        assert set(values) == set(ALIASES), name
+        tables = to_tables({k: v for k, v in values.items() if v is not None})
+        task, learner, static = generic_parts(**tables, name=trainer.static.name)
+        assert static == trainer.static, name
+        assert task.static == trainer.task.static, name
+        assert learner.static == trainer.learner.static, name
+    # the dqn_homing preset states only what differs from the components' defaults
+    from homing_jax.engine.trainer import TrainStatic
+
+    assert DQN_HOMING["n_envs"] != TrainStatic().n_envs
+    assert "replay_size" not in DQN_HOMING  # TrainStatic's default, stated once

@@ -15,22 +15,20 @@ import pytest
 from homing_jax.engine.loop import as_arrays
 from homing_jax.engine.trainer import TrainStatic
 from homing_jax.launch import sweep
-from homing_jax.learners import exploration as ex
 from homing_jax.tasks import layouts as lay
-from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
+from homing_jax.training.dqn_homing import build_dqn_homing
 
 SCENE = "room10_partitions"
 SPEC = Path(__file__).parents[1] / "train" / "dqn_layouts_resampled_camera.toml"
 
 
-def _static(**kw) -> DQNHomingStatic:
+def _static(**kw) -> dict:
     # 4-move episodes: in one-move chunks about one call in five ends an episode
-    return DQNHomingStatic(
+    return dict(
         scene=SCENE, obs="state", reward="simple", max_steps=4,
         network_kwargs={"hidden_sizes": (8,)}, n_envs=4, steps_per_chunk=1, n_chunks=1,
-        replay_size=64, batch_size=4, learning_starts=8,
-        exploration=ex.ExplorationStatic(strategy="episodic", n_episodes=10), layouts=True,
-        collision_reset="new", **kw,
+        replay_size=64, batch_size=4, learning_starts=8, strategy="episodic", n_episodes=10,
+        layouts=True, collision_reset="new", **kw,
     )  # fmt: skip
 
 
@@ -48,7 +46,7 @@ def _on_sites(xy, layout: lay.LayoutFields, sites) -> np.ndarray:
 
 
 def test_layouts_change_exactly_where_episodes_end():
-    tr = build_dqn_homing(_static(resample_layouts=True))
+    tr = build_dqn_homing(**_static(resample_layouts=True))
     assert tr.static.resample_layouts and tr.static.resample_pool == 0
     sites = lay.spawn_sites(tr.task.scene)
     hyper = as_arrays(tr.default_hyper())
@@ -71,9 +69,8 @@ def test_layouts_change_exactly_where_episodes_end():
 
 
 def test_off_keeps_layouts_and_key_stream():
-    st = _static()
-    assert st.resample_layouts is False and TrainStatic().resample_layouts is False
-    tr = build_dqn_homing(st)
+    tr = build_dqn_homing(**_static())
+    assert tr.static.resample_layouts is False and TrainStatic().resample_layouts is False
     hyper = as_arrays(tr.default_hyper())
     carry = jax.jit(tr.init)(jax.random.PRNGKey(0), hyper)
     layout0, key = carry.layout, carry.key
@@ -92,7 +89,7 @@ def test_bad_config_is_refused():
     with pytest.raises(ValueError, match="resample_pool"):
         TrainStatic(n_envs=2, layouts=lay.LayoutStatic(), resample_layouts=True, resample_pool=3)
     with pytest.raises(ValueError, match="collision_reset='new'"):  # the report's restart
-        DQNHomingStatic(layouts=True, resample_layouts=True)
+        build_dqn_homing(layouts=True, resample_layouts=True)
 
 
 def test_resampled_spec_runs_as_a_tiny_privileged_sweep(tmp_path):

@@ -8,13 +8,13 @@ from mujoco import mjx
 from sensor_helpers import jit_quick
 
 from homing_jax.engine.loop import as_arrays
-from homing_jax.learners import exploration as ex
+from homing_jax.engine.trainer import TrainStatic
 from homing_jax.sensors.camera import CameraStatic, make_camera, render, render_grey_u8
 from homing_jax.sensors.lidar import cast_lidar
 from homing_jax.sim import robot
 from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.homing import make_homing
-from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
+from homing_jax.training.dqn_homing import build_dqn_homing
 
 SCENE = "room10_partitions"
 
@@ -183,7 +183,7 @@ def test_vmapped_step_over_layouts_compiles_once(env):
 
 
 def test_trainer_with_layouts_runs_a_chunk():
-    static = DQNHomingStatic(
+    tr = build_dqn_homing(
         scene=SCENE,
         obs="state",
         reward="simple",
@@ -195,15 +195,13 @@ def test_trainer_with_layouts_runs_a_chunk():
         replay_size=400,
         batch_size=8,
         learning_starts=16,
-        exploration=ex.ExplorationStatic(strategy="episodic", n_episodes=10),
+        strategy="episodic",
+        n_episodes=10,
         layouts={"p_remove": 0.5, "length_scale": [0.8, 1.2]},
     )
-    assert isinstance(static.layouts, lay.LayoutStatic) and static.layouts.length_scale == (
-        0.8,
-        1.2,
-    )
-    tr = build_dqn_homing(static)
-    assert tr.static.layouts == static.layouts
+    layouts = tr.static.layouts
+    assert isinstance(layouts, lay.LayoutStatic) and layouts.length_scale == (0.8, 1.2)
+    assert layouts.p_remove == 0.5
     hyper = as_arrays(tr.default_hyper())
     carry = jit_quick(tr.init)(jax.random.PRNGKey(0), hyper)  # compiled: not op by op
     assert carry.layout.geom_pos.shape[0] == 4
@@ -212,4 +210,4 @@ def test_trainer_with_layouts_runs_a_chunk():
         assert np.isfinite(np.asarray(v)).all(), k
     assert float(m["env_steps"][0]) == 40.0 and float(m["updates"][0]) > 0
     # the off default keeps no layout in the carry
-    assert DQNHomingStatic().layouts is None
+    assert TrainStatic().layouts is None

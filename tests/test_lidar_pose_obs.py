@@ -71,11 +71,10 @@ def test_unknown_obs_lists_known_modes():
 
 
 def test_trainer_builds_an_mlp_on_it(room8):
-    from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
+    from homing_jax.training.dqn_homing import build_dqn_homing
 
     env = homing.HomingTask(room8, homing.HomingStatic(obs="lidar_pose", image_px=N_BEAMS))
-    st = DQNHomingStatic(obs="lidar_pose", network="mlp", n_envs=2, replay_size=100)
-    tr = build_dqn_homing(st, env=env)
+    tr = build_dqn_homing(env=env, obs="lidar_pose", network="mlp", n_envs=2, replay_size=100)
     rs = tr.replay_static
     assert rs.frame_shape == (N_BEAMS + 9,) and rs.frame_dtype == "float32"
     assert tr.learner.static.obs_shape == (N_BEAMS + 9, 1)

@@ -18,7 +18,6 @@ from homing_jax.sensors.lidar import scan
 from homing_jax.sim import robot
 from homing_jax.sim.scene import load_scene
 from homing_jax.tasks.homing import TARGET_GREEN, HomingStatic, HomingTask
-from homing_jax.training.dqn_homing import DQNHomingStatic
 
 # room8: robot at the centre facing the target at (2.8, 2.8)
 FACING_TARGET = [(0.0, 0.0, math.pi / 4)]
@@ -181,16 +180,18 @@ def test_report_presets_take_the_report_values():
 
     for build, batch in ((table1, 32), (table2, 64)):
         trainer, _ = build(n_chunks=1, steps_per_chunk=4)
-        cfg, st = trainer.info.config, trainer.static
-        assert dict(cfg.network_kwargs) == {"weight_init": "uniform", "input_scale": "report"}
+        net, st = trainer.learner.static.network_kwargs, trainer.static
+        assert dict(net) == {"weight_init": "uniform", "input_scale": "report"}
         assert st.learning_starts == batch and st.batch_size == batch and not st.random_warmup
         task = trainer.task.static
         assert task.vfov_deg == 48.8 and task.lidar_range_m == 3.0
         assert task.target_rgb == TARGET_GREEN and task.collision_reset == "initial"
     # the project's earlier values stay one setting away
-    cfg = DQNHomingStatic(target_rgb="geom", vfov_deg="square", collision_reset="new")
+    cfg = HomingStatic(target_rgb="geom", vfov_deg="square", collision_reset="new")
     assert cfg.target_rgb is None and cfg.vfov_deg is None
     with pytest.raises(ValueError, match="target_rgb"):
-        DQNHomingStatic(target_rgb="green")
+        HomingStatic(target_rgb="green")
+    with pytest.raises(ValueError, match="vfov_deg"):
+        HomingStatic(vfov_deg="tall")
     with pytest.raises(ValueError, match="collision_reset"):
         HomingStatic(collision_reset="respawn")

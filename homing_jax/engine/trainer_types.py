@@ -26,11 +26,13 @@ class TrainStatic:
     Attributes:
         n_envs: robots acting in parallel (``data="env"``), or transitions drawn per iteration
             (``data="dataset"``).
-        steps_per_chunk: iterations per ``run_chunk``; n_chunks: chunks in the run.
+        steps_per_chunk: iterations per ``run_chunk``.
+        n_chunks: chunks in the run.
         stack: 0 feeds the raw observation; k >= 1 the last k frames on a trailing axis.
         data: ``"env"`` (robots act in the task) or ``"dataset"`` (a fixed transition set).
         replay_size: transitions kept in total, split over the robots (replay learners).
-        batch_size: transitions per replay update; n_step: steps per replay transition.
+        batch_size: transitions per replay update.
+        n_step: steps per replay transition (1: one-step targets).
         updates_per_step: learner updates per iteration.
         learning_starts: transitions stored before replay updates begin.
         random_warmup: act uniformly at random (epsilon 1) until ``learning_starts``

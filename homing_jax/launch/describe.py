@@ -61,7 +61,10 @@ def _part_classes(trainer: Any) -> list[type]:
     # the static dataclasses of the built parts: the classes that document their own fields
     parts = (trainer, getattr(trainer, "learner", None), getattr(trainer, "task", None))
     statics = [getattr(p, "static", None) for p in parts]
-    return [type(s) for s in statics if dataclasses.is_dataclass(s)]
+    statics.append(getattr(statics[0], "exploration", None))  # the schedule's own fields
+    out = [type(s) for s in statics if dataclasses.is_dataclass(s)]
+    # a class's inherited fields read as their declaring class documents them
+    return out + [b for c in out for b in c.__mro__[1:] if dataclasses.is_dataclass(b)]
 
 
 def field_helps(owners: list[Any], documented: list[type]) -> dict[str, str]:

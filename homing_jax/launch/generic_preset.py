@@ -42,7 +42,9 @@ def train_static(train: Mapping[str, Any] | None, name: str = "generic") -> Trai
     if isinstance(fields.get("exploration"), Mapping):
         fields["exploration"] = ExplorationStatic(**fields["exploration"])
     layouts = fields.get("layouts")
-    if layouts is True or isinstance(layouts, Mapping):
+    if "layouts" in fields and not layouts:  # False, {}, None: off
+        fields["layouts"] = None
+    elif layouts is True or isinstance(layouts, Mapping):
         from homing_jax.tasks.layouts import LayoutStatic
 
         fields["layouts"] = (
@@ -57,6 +59,37 @@ def train_static(train: Mapping[str, Any] | None, name: str = "generic") -> Trai
             static, exploration=dataclasses.replace(explore, total_steps=total)
         )
     return static
+
+
+def generic_parts(
+    task: Mapping[str, Any] | None = None,
+    learner: Mapping[str, Any] | None = None,
+    train: Mapping[str, Any] | None = None,
+    env: Any = None,
+    name: str = "generic",
+) -> tuple[Any, Any, TrainStatic]:
+    """``(task, learner, train_static)`` of the three tables (see :func:`generic`); ``env``: a
+    prebuilt task instead of the ``task`` table's.
+
+    Raises:
+        ValueError: ``resample_layouts`` with a task that restarts a collided episode from its
+            start (a new room each episode leaves no start to return to).
+    """
+    t = _frozen(task or {})
+    if env is None:
+        env = make_task(t.pop("name", "homing"), t.pop("scene", None), **t)
+    static = train_static(train, name)
+    if static.resample_layouts and getattr(env.static, "collision_reset", None) == "initial":
+        raise ValueError(
+            "resample_layouts gives every episode a new room, so the robot cannot be reset "
+            "to its initial position after a collision: set collision_reset='new'"
+        )
+    lk = dict(learner or {})
+    lname = lk.pop("name", "dqn")
+    if isinstance(lk.get("network_kwargs"), Mapping):
+        lk["network_kwargs"] = _frozen(lk["network_kwargs"])
+    agent = make_learner(lname, stacked_obs_spec(env, static.stack), env.num_actions, **lk)
+    return env, agent, static
 
 
 def generic(
@@ -74,12 +107,5 @@ def generic(
         train: fields of ``TrainStatic`` (``n_envs``, ``steps_per_chunk``, ``n_chunks``,
             ``batch_size``, ``learning_starts``, ``exploration``, ``adaptive_lr``, ...).
     """
-    t = _frozen(task or {})
-    env = make_task(t.pop("name", "homing"), t.pop("scene", None), **t)
-    static = train_static(train)
-    lk = dict(learner or {})
-    lname = lk.pop("name", "dqn")
-    if isinstance(lk.get("network_kwargs"), Mapping):
-        lk["network_kwargs"] = _frozen(lk["network_kwargs"])
-    agent = make_learner(lname, stacked_obs_spec(env, static.stack), env.num_actions, **lk)
+    env, agent, static = generic_parts(task, learner, train)
     return make_trainer(env, agent, static, name=static.name)

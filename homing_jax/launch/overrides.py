@@ -62,7 +62,10 @@ def _default_of(key: str, preset: presets.Preset, trainer: Trainer) -> Any:
     param = inspect.signature(preset.fn).parameters.get(key)
     if param is not None and param.default is not inspect.Parameter.empty:
         return param.default
-    for static in (preset_info(trainer).config, getattr(trainer, "static", None)):
+    info = preset_info(trainer)
+    if isinstance(info.static_defaults, dict) and key in info.static_defaults:
+        return info.static_defaults[key]  # what a flat preset runs with (DQN homing)
+    for static in (info.config, getattr(trainer, "static", None)):
         if dataclasses.is_dataclass(static) and key in {f.name for f in dataclasses.fields(static)}:
             return getattr(static, key)
     return None

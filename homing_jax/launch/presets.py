@@ -8,7 +8,7 @@ choices such as ``reward="max_distance"`` or ``n_envs=64``) returning a :class:`
 
     @register_preset("my_dqn", description="DQN homing, my defaults")
     def my_dqn(reward: str = "max_distance", n_envs: int = 64, **static):
-        return build_dqn_homing(DQNHomingStatic(reward=reward, n_envs=n_envs, **static)), {}
+        return build_dqn_homing(reward=reward, n_envs=n_envs, **static), {}
 
 The built-in presets (``training/dqn_presets.py``, ``training/facing_presets.py``) are entries
 of :data:`PRESETS` from the start, imported on first lookup; a name taken by a built-in or an

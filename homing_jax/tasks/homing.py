@@ -92,12 +92,12 @@ class HomingStatic(RobotTaskStatic):
             ``state`` mode (the Pi camera v2's 62.2 deg).
         vfov_deg: vertical field of view of the camera. The report resized the Pi camera's
             640x480 image (48.8 deg vertical) to 84x84, which keeps 48.8 deg (the default);
-            ``None`` renders square pixels (62.2 deg vertical at 84x84).
+            ``None`` (or "square") renders square pixels (62.2 deg vertical at 84x84).
         image_px: camera width = height = lidar beams of the rendering modes (report: 84).
         target_rgb: the colour the camera marks as target (the report compared pixels with
             "the colour of the target", a fixed green: the scenes' ``target_green``);
-            ``None`` reads the target geom's own colour at every render (the camera then
-            follows the target geom when it is recoloured).
+            ``None`` (or "geom") reads the target geom's own colour at every render (the camera
+            then follows the target geom when it is recoloured).
         lidar_range_m: the lidar's valid range ("up to 3m away in the simulation", report
             2.1.2.2); beams beyond read 10 m.
         collision_reset: after an episode that ended in a collision, ``"initial"`` starts
@@ -125,7 +125,17 @@ class HomingStatic(RobotTaskStatic):
             raise ValueError(
                 f"collision_reset must be one of {COLLISION_RESETS}, got {self.collision_reset!r}"
             )
-        if self.target_rgb is not None:
+        if self.vfov_deg == "square":  # the name of None
+            object.__setattr__(self, "vfov_deg", None)
+        elif isinstance(self.vfov_deg, str):
+            raise ValueError(f"vfov_deg must be a number or 'square', got {self.vfov_deg!r}")
+        if self.target_rgb == "geom":  # the name of None
+            object.__setattr__(self, "target_rgb", None)
+        elif self.target_rgb is not None:  # TOML gives a list: keep the config hashable
+            if isinstance(self.target_rgb, str) or len(self.target_rgb) != 3:
+                raise ValueError(
+                    f"target_rgb must be 3 values in [0, 1] or 'geom', got {self.target_rgb!r}"
+                )
             object.__setattr__(self, "target_rgb", tuple(float(c) for c in self.target_rgb))
         if self.obs not in OBSERVATIONS:
             known = ", ".join(OBSERVATIONS.names())

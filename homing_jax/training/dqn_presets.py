@@ -7,7 +7,8 @@ imports nothing of it); the TOML specs in ``train/`` build on them:
 * ``dqn_partitions_table2`` -- the Table 2 retrain in room10_partitions;
 * ``dqn_batch_size`` -- section 2.2.2.1 (room10_partitions = B.2.2), batch size a static axis;
 * ``dqn_fast`` -- GPU scale: many robots, double DQN, clipped gradients, k updates per move;
-* ``dqn_homing`` -- any :class:`~homing_jax.training.dqn_homing.DQNHomingStatic` field.
+* ``dqn_homing`` -- the generic DQN homing preset, any flat key of
+  :data:`~homing_jax.training.dqn_homing.ALIASES`.
 """
 
 from __future__ import annotations
@@ -16,8 +17,7 @@ from typing import Any
 
 from homing_jax.contract import ReferenceLevel
 from homing_jax.engine.trainer import Trainer
-from homing_jax.learners import exploration as ex
-from homing_jax.training.dqn_homing import DQNHomingStatic, build_dqn_homing
+from homing_jax.training.dqn_homing import build_dqn_homing
 
 _REPORT_CNN = {"obs": "camera_lidar", "network": "nature_cnn", "stack": 4}
 # What the report states of its network and training loop (section 3.1), for its own
@@ -56,21 +56,20 @@ TABLE2_REFERENCE = ReferenceLevel(0.63, "report Table 2: 63/100 greedy test succ
 def _build(
     hyper: dict[str, Any],
     n_episodes: int,
-    strategy: str = "episodic_action",
-    count_only_successes: bool = True,
     init_params_path: str | None = None,
     reference_levels: tuple = (),
-    **static: Any,
+    **flat: Any,
 ) -> tuple[Trainer, dict[str, Any]]:
-    """A trainer from flat static kwargs (exploration fields flattened) and hyper overrides;
+    """A trainer from flat keys (``training/dqn_homing.py::ALIASES``) and hyper overrides;
     ``reference_levels``: the report's levels its curves are drawn against."""
-    explore = ex.ExplorationStatic(strategy, n_episodes, count_only_successes)
     init = None
     if init_params_path:
         with open(init_params_path, "rb") as f:
             init = f.read()
-    config = DQNHomingStatic(exploration=explore, **static)
-    return build_dqn_homing(config, init, reference_levels=reference_levels), hyper
+    trainer = build_dqn_homing(
+        init, reference_levels=reference_levels, n_episodes=n_episodes, **flat
+    )
+    return trainer, hyper
 
 
 def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
@@ -155,5 +154,5 @@ def fast(scene: str = "room8", n_envs: int = 1024, n_episodes: int = 20_000, **k
 
 
 def generic(n_episodes: int = 100, **kw):
-    """DQN homing from DQNHomingStatic fields (exploration flattened), report hyper."""
+    """DQN homing from flat keys (training/dqn_homing.py ALIASES), the report's hyper."""
     return _build({}, n_episodes, **kw)
