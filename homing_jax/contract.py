@@ -21,6 +21,9 @@ None) and ``capabilities``. Task capabilities:
 * ``"layouts"`` -- ``layout_base_model``, ``sample_layouts``, ``layout_models``,
   ``renew_layouts`` (per-robot procedural rooms);
 * ``"scene"`` -- ``scene`` (an MJX scene: its model is what ``step`` runs in);
+* ``"scene_twin"`` -- ``scene_twin()``: a task without a scene that tabulates one (the facing
+  perception table) returns the MJX task it stands for (same observations, actions and hyper),
+  which episode videos run and draw;
 * ``"inert_hyper"`` -- ``inert_hyper(hyper) -> {field: reason}``: the task's own hyper fields
   that this static config (or, where a value decides, ``hyper``) never reads (see below).
 
@@ -89,6 +92,7 @@ TASK_CAPABILITIES: dict[str, tuple[str, ...]] = {
     "relabel": ("relabel", "relabel_reads"),
     "layouts": ("layout_base_model", "sample_layouts", "layout_models", "renew_layouts"),
     "scene": ("scene",),
+    "scene_twin": ("scene_twin",),
     "inert_hyper": ("inert_hyper",),
 }
 LEARNER_REQUIRED = (

@@ -72,17 +72,13 @@ def _next_step_task(task: Any) -> Any:
 
 def _episode_task(trainer: Any) -> tuple[Any, Any]:
     """``(task, model)`` to run the episodes in: the trainer's task, or, for a task without a
-    scene (the facing perception table), the MJX task it tabulates (same observation, actions
-    and hyper), so that there is a map and a camera to draw."""
+    scene, the MJX task it tabulates (task capability ``scene_twin``: same observation,
+    actions and hyper), so that there is a map and a camera to draw."""
     task = trainer.task
     if "scene" in trainer.task_contract.capabilities:
         return _next_step_task(task), trainer.model
-    if hasattr(task, "table"):  # FacingTableEnv: its MJX original (its arena, its stripes)
-        from homing_jax.tasks.facing import RETINA3, RETINA5, make_facing
-
-        retina = RETINA5 if int(task.obs_spec.shape[-1]) == 5 else RETINA3
-        arena = getattr(task, "arena", "facing_arena")
-        twin = make_facing(arena, max_steps=task.static.max_steps, retina=retina)
+    if "scene_twin" in trainer.task_contract.capabilities:  # a table task's MJX original
+        twin = task.scene_twin()
         return _next_step_task(twin), twin.scene.mjx_model
     raise ValueError(f"{type(task).__name__} has no scene to draw an episode in")
 

@@ -20,8 +20,12 @@ from homing_jax.tasks.core import Timestep, tree_where
 from homing_jax.tasks.facing import (
     ACTION_NAMES,
     REFERENCE_LEVELS,
+    RETINA3,
+    RETINA5,
     FacingHyper,
+    FacingTask,
     PerceptionTable,
+    make_facing,
     reward_of,
     table_move,
     table_retina,
@@ -63,7 +67,7 @@ class FacingTableEnv:
     obs_spec = ObsSpec(shape=(3,), dtype=jnp.float32)
     reference_levels = REFERENCE_LEVELS  # the paper's hand-made scores (contract.py)
     # the task contract (homing_jax/contract.py)
-    capabilities = frozenset({"relabel", "inert_hyper"})
+    capabilities = frozenset({"relabel", "inert_hyper", "scene_twin"})
     success_metric = "success"
     relabel_reads = ("threshold",)
 
@@ -78,6 +82,12 @@ class FacingTableEnv:
         self.arena = arena  # the scene the table was rendered in (what an episode video films)
         # the table's stripes: 3, or 5 for perceptual growth (tasks/facing.py::RETINA5)
         self.obs_spec = ObsSpec(shape=(int(table.retina.shape[-1]),), dtype=jnp.float32)
+
+    def scene_twin(self) -> FacingTask:
+        """The MJX facing task this table tabulates: its arena, its stripes, its episode length
+        (what an episode video runs and films)."""
+        retina = RETINA5 if int(self.obs_spec.shape[-1]) == 5 else RETINA3
+        return make_facing(self.arena, max_steps=self.static.max_steps, retina=retina)
 
     def default_hyper(self) -> FacingHyper:
         """The facing task's traced parameters (turn noise, reward threshold)."""
