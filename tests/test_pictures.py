@@ -123,3 +123,54 @@ def test_homing_actions_are_named_by_their_motion(homing_env):
     assert action_names("basic") == ("fwd", "back", "turn left 0.6", "turn right 0.6", "stop")
     assert describe_action(-1.0, 0.25) == "back left 0.25"
     assert len(homing_env.action_names) == homing_env.num_actions
+
+
+def test_curve_labels_name_the_grid_and_pool_the_data_sets(tmp_path, monkeypatch):
+    # two cases x a sigma grid x two data sets: a label names the case and the grid value (not
+    # the case's own keys), and the curves pool the data sets like seeds
+    import json
+
+    from homing_jax.io.results import SweepResults
+
+    configs, cid = [], 0
+    for case, n_b in (("5 actions", 0.0), ("3 actions", 1e30)):
+        for sigma in (0.15, 0.02):
+            for data in (0, 1):
+                ov = {"case": case, "learner.n_b": n_b, "learner.sigma": sigma, "data.index": data}
+                configs.append({"config_id": cid, "group": 0, "overrides": ov, "hyper": {}})
+                cid += 1
+    (tmp_path / "configs.json").write_text(json.dumps({"configs": configs, "runs": []}))
+    (tmp_path / "spec.toml").write_text('name = "t"\npreset = "facing"\n')
+    res = SweepResults(tmp_path, complete=False)
+    row = {"config_id": 0, **configs[0]["overrides"]}
+    assert res.label(row) == "5 actions, learner.sigma=0.15, data.index=0"
+    assert res.label(row, drop=("data.index",)) == "5 actions, learner.sigma=0.15"
+
+    # write_summary draws one curve per setting, its runs pooled over the data sets
+    import numpy as np
+
+    from homing_jax.io import run_outputs
+
+    class Fake:
+        varying_keys = res.varying_keys
+        summary = [{"config_id": c["config_id"], "group": 0, **c["overrides"]} for c in configs]
+        metrics = {
+            c["config_id"]: {"eval/success": np.full((3, 4), float(c["config_id"]))}
+            for c in configs
+        }
+
+        def label(self, row, drop=()):
+            return res.label(row, drop)
+
+        def group_info(self, g):
+            return {"iterations_per_chunk": 10, "n_chunks": 4}
+
+    drawn = {}
+
+    def capture(path, curves, *a, **k):
+        drawn.update({label: y for label, _, y in curves})
+
+    monkeypatch.setattr(run_outputs, "plot_curves", capture)
+    run_outputs.write_summary(tmp_path, Fake(), "eval/success")
+    assert len(drawn) == 4 and drawn["3 actions, learner.sigma=0.02"].shape == (6, 4)
+    np.testing.assert_array_equal(np.unique(drawn["5 actions, learner.sigma=0.15"]), [0.0, 1.0])

@@ -296,11 +296,20 @@ class SweepResults:
         vals = lambda k: {json.dumps(c["overrides"].get(k), default=str) for c in self.configs}
         return [k for k in keys if len(vals(k)) > 1]
 
-    def label(self, row: dict[str, Any]) -> str:
-        """A short label of a config for legends: its case name and other swept values."""
-        keys = self.varying_keys
-        if "case" in keys:  # a case's keys are named by its label
-            in_case = {k for c in self.configs if "case" in c["overrides"] for k in c["overrides"]}
+    def label(self, row: dict[str, Any], drop: tuple[str, ...] = ()) -> str:
+        """A short label of a config for legends: its case name and the other swept values
+        (those of ``drop`` left out)."""
+        keys = [k for k in self.varying_keys if k not in drop]
+        if "case" in keys:  # a case's own keys (one value per case) are named by its label
+            by_case: dict[str, set[str]] = {}
+            for c in self.configs:
+                ov = c["overrides"]
+                for k in ov:
+                    by_case.setdefault(k, set()).add(
+                        json.dumps([ov.get("case"), ov.get(k)], default=str)
+                    )
+            cases = {json.dumps(c["overrides"].get("case"), default=str) for c in self.configs}
+            in_case = {k for k, pairs in by_case.items() if len(pairs) <= len(cases)}
             keys = ["case"] + [k for k in keys if k not in in_case]
         parts = [
             str(row[k])

@@ -45,6 +45,9 @@ def write_metrics(root: Path, groups, metric: str, group_metrics) -> None:
     checkpoint.atomic_write_bytes(root / "metrics" / "index.json", doc)
 
 
+REPLICATE_KEYS = ("data.index",)  # swept keys whose values are replicates (fixed data sets)
+
+
 def write_summary(root: Path, res: SweepResults, metric: str, references=()) -> None:
     """``summary.csv``, ``summary.json`` and ``curves.png`` (``metric`` per config, seed
     means, diverged seeds left out; ``references``: the levels of ``metric`` its task or preset
@@ -58,7 +61,9 @@ def write_summary(root: Path, res: SweepResults, metric: str, references=()) -> 
     checkpoint.atomic_write_bytes(root / "summary.csv", text.getvalue().encode())
     doc = json.dumps(rows, indent=1, default=str).encode()
     checkpoint.atomic_write_bytes(root / "summary.json", doc)
-    curves = []
+    # data sets are replicates, like seeds: a curve pools a setting's runs over them
+    pooled = tuple(k for k in REPLICATE_KEYS if k in res.varying_keys)
+    curves: dict[str, tuple[np.ndarray, list[np.ndarray]]] = {}
     for r in rows:
         m = res.metrics[r["config_id"]]
         if metric in m:
@@ -68,5 +73,10 @@ def write_summary(root: Path, res: SweepResults, metric: str, references=()) -> 
                 res.group_info(r["group"])["iterations_per_chunk"],
                 res.group_info(r["group"])["n_chunks"],
             )
-            curves.append((res.label(r), x, y[~diverged_runs(m)]))
-    plot_curves(root / "curves.png", curves, metric, references)
+            label = res.label(r, drop=pooled)
+            if label in curves and curves[label][0].shape != x.shape:  # another run length
+                label = f"{label} ({len(x)} points)"
+            curves.setdefault(label, (x, []))[1].append(y[~diverged_runs(m)])
+    drawn = [(label, x, np.concatenate(ys)) for label, (x, ys) in curves.items()]
+    runs = "runs (seeds x data sets)" if pooled else "seeds"
+    plot_curves(root / "curves.png", drawn, metric, references, runs=runs)

@@ -144,7 +144,10 @@ def metric_words(metric: str) -> str:
 
 
 def curves_figure(
-    curves: list[tuple[str, np.ndarray, np.ndarray]], metric: str, references: Sequence = ()
+    curves: list[tuple[str, np.ndarray, np.ndarray]],
+    metric: str,
+    references: Sequence = (),
+    runs: str = "seeds",
 ):
     """The matplotlib ``Figure`` of :func:`plot_curves` (object API, no pyplot).
 
@@ -173,8 +176,8 @@ def curves_figure(
         ax.axhline(value, color="0.25", ls=styles[j % 3], lw=1.2, label=label, gid="reference")
     ax.set_xlabel("iteration")
     ax.set_ylabel(metric_words(metric))
-    n_seeds = max((y.shape[0] for _, _, y in curves), default=0)
-    ax.set_title(f"line: mean over {n_seeds} seeds; band: mean +- 1 std over seeds", fontsize=9)
+    n = max((y.shape[0] for _, _, y in curves), default=0)
+    ax.set_title(f"line: mean over {n} {runs}; band: mean +- 1 std over them", fontsize=9)
     ax.grid(alpha=0.3)
     if drawn or len(references):
         ax.legend(fontsize=7, loc="best")
@@ -189,15 +192,17 @@ def plot_curves(
     curves: list[tuple[str, np.ndarray, np.ndarray]],
     metric: str,
     references: Sequence = (),
+    runs: str = "seeds",
 ) -> Path:
-    """PNG of (label, x [T], y [seeds, T]) curves: seed mean and +-1 std band, and the task's
-    reference levels of ``metric`` (``references``: ``contract.ReferenceLevel``, see
-    :func:`~homing_jax.contract.reference_levels`) as labelled dashed lines.
+    """PNG of (label, x [T], y [runs, T]) curves: the runs' mean and +-1 std band, and the
+    task's reference levels of ``metric`` (``references``: ``contract.ReferenceLevel``, see
+    :func:`~homing_jax.contract.reference_levels`) as labelled dashed lines; ``runs`` names
+    what the rows of ``y`` are (seeds, or seeds x data sets) in the title.
 
     Uses matplotlib's object API (no pyplot): it leaves the caller's backend and figures alone
     and is safe off the main thread.
     """
-    fig = curves_figure(curves, metric, references)
+    fig = curves_figure(curves, metric, references, runs)
     buf = io.BytesIO()  # rendered in memory, then written atomically like every result file
     fig.savefig(buf, format="png", dpi=120)
     return checkpoint.atomic_write_bytes(path, buf.getvalue())
