@@ -193,7 +193,7 @@ def test_curves_of_a_facing_sweep_get_the_papers_hand_made_levels(facing_run, mo
 
     seen = {}
 
-    def capture(path, curves, metric, references=()):
+    def capture(path, curves, metric, references=(), runs="seeds"):
         seen.update(metric=metric, refs=list(references), n=len(curves))
         return path
 
