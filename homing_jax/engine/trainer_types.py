@@ -115,18 +115,16 @@ class PresetInfo:
     optional (a user's own trainer has the defaults).
 
     Attributes:
-        config: the preset's flat static config (a dataclass), whose fields are its static keys
-            and which ``show`` prints; None: ``trainer.static``.
         reference_levels: the levels its curves are compared to (``contract.reference_levels``).
         calibration: the task's calibration (the facing study: threshold, turn noises).
-        static_keys: the static keys a ``**kwargs`` preset takes (None: the config's fields).
-        static_defaults: their defaults (``show``).
+        static_keys: the static keys a ``**kwargs`` preset takes (None: the fields of
+            ``trainer.static``).
+        static_defaults: the values the preset runs them with (``show``, the type checks).
         builder: the function whose ``Args:`` document those keys (``show``).
         validate: ``validate(hyper)``, run by the launcher for every config before compiling;
             raises ValueError for a config that cannot run (a sample set with no reward).
     """
 
-    config: Any = None
     reference_levels: tuple = ()
     calibration: Any = None
     static_keys: frozenset[str] | None = None

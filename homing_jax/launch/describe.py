@@ -123,23 +123,20 @@ def _fields(obj: Any) -> set[str]:
 
 def _static_rows(preset: presets.Preset, trainer: Any) -> list[dict[str, str]]:
     keys, _ = overrides.static_keys(preset, trainer)
-    # the value the preset runs with: the built flat config's field (DQN homing), the preset's
-    # keyword default, the builder's declared default (facing), the trainer's static field
+    # the value the preset runs with: the preset's keyword default, the values its builder
+    # declares (DQN homing: resolved; facing: the builder's defaults), the trainer's static field
     info = preset_info(trainer)
-    config = info.config
     static = getattr(trainer, "static", None)
     built_defaults = info.static_defaults or {}
     params = inspect.signature(preset.fn).parameters
     helps = field_helps(
-        [type(static), type(config), info.builder, preset.fn],
+        [type(static), info.builder, preset.fn],
         _part_classes(trainer),
     )
     rows = []
     for key in sorted(keys):
         p = params.get(key)
-        if key in _fields(config):
-            default = getattr(config, key)
-        elif p is not None and p.default is not inspect.Parameter.empty:
+        if p is not None and p.default is not inspect.Parameter.empty:
             default = p.default
         elif key in built_defaults:
             default = built_defaults[key]

@@ -65,9 +65,9 @@ def _default_of(key: str, preset: presets.Preset, trainer: Trainer) -> Any:
     info = preset_info(trainer)
     if isinstance(info.static_defaults, dict) and key in info.static_defaults:
         return info.static_defaults[key]  # what a flat preset runs with (DQN homing)
-    for static in (info.config, getattr(trainer, "static", None)):
-        if dataclasses.is_dataclass(static) and key in {f.name for f in dataclasses.fields(static)}:
-            return getattr(static, key)
+    static = getattr(trainer, "static", None)
+    if dataclasses.is_dataclass(static) and key in {f.name for f in dataclasses.fields(static)}:
+        return getattr(static, key)
     return None
 
 
@@ -233,7 +233,7 @@ def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
     keys = {p.name for p in params if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
     var_kw = any(p.kind == p.VAR_KEYWORD for p in params)
     info = preset_info(trainer)
-    static = info.config or getattr(trainer, "static", None)
+    static = getattr(trainer, "static", None)
     if var_kw and info.static_keys:
         keys |= set(info.static_keys)
     elif var_kw and dataclasses.is_dataclass(static):
