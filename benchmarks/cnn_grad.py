@@ -31,9 +31,9 @@ import time
 import jax
 
 from homing_jax.engine.loop import as_arrays
+from homing_jax.experiments.homing.presets import table1
 from homing_jax.learners import networks
 from homing_jax.learners import replay as rp
-from homing_jax.training.dqn_presets import table1
 
 _LOOP_SAFE = networks.loop_safe_conv
 _DATA = networks.data_conv

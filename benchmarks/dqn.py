@@ -34,8 +34,8 @@ import numpy as np
 
 from homing_jax.engine.loop import as_arrays
 from homing_jax.engine.trainer import Trainer
+from homing_jax.experiments.homing.build import build_dqn_homing
 from homing_jax.learners import replay as rp
-from homing_jax.training.dqn_homing import build_dqn_homing
 
 
 def _static(a, n_envs: int, batch: int, **kw) -> dict:

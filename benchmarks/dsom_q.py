@@ -37,8 +37,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from homing_jax.engine.loop import as_arrays
-from homing_jax.training.facing import build_facing, facing_hyper, scenario_hyper
-from homing_jax.training.facing_presets import PAPER_SETTINGS, scenario_overrides
+from homing_jax.experiments.facing.build import build_facing, facing_hyper, scenario_hyper
+from homing_jax.experiments.facing.presets import PAPER_SETTINGS, scenario_overrides
 
 
 def _timed(fn, *args):

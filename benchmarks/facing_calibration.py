@@ -33,9 +33,9 @@ def near(rows: list[dict], row: dict, d_threshold: float, d_noise: float) -> lis
 
 def planned(table, row: dict, repeats: int) -> dict:
     """The planned 3- and 5-action policies (``facing_eval.best_planned``) under ``row``."""
+    from homing_jax.experiments.facing import protocol as E
     from homing_jax.sim.robot import DriveHyper
     from homing_jax.tasks.facing import FacingHyper
-    from homing_jax.training import facing_eval as E
 
     hyper = FacingHyper(threshold=row["threshold"], drive=DriveHyper(noise_w=row["noise_w"]))
     reps = E.eval_repeats(row["noise_w"], repeats)
@@ -47,8 +47,8 @@ def planned(table, row: dict, repeats: int) -> dict:
 
 
 def main() -> None:
-    from homing_jax.tasks.facing_cache import cached_table
-    from homing_jax.training import facing_calibration as C
+    from homing_jax.experiments.facing import calibration as C
+    from homing_jax.experiments.facing.cache import cached_table
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--select-repeats", type=int, default=C.CalibrationGrid.select_repeats)

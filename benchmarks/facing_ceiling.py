@@ -1,4 +1,4 @@
-"""Data ceiling of every facing sample set (``tasks/facing_ceiling.py``) beside the optimum.
+"""Data ceiling of every facing sample set (``experiments/facing/ceiling.py``) beside the optimum.
 
 For each sample set of a calibration: its rewarded transitions (all actions, and those of the
 3-action scenario), and the best exact protocol score of the greedy policy of the set's
@@ -30,12 +30,12 @@ OPTIMUM = Path(__file__).resolve().parent / "results" / "facing_optimum.json"
 
 
 def main() -> None:
+    from homing_jax.experiments.facing import ceiling as Cl
+    from homing_jax.experiments.facing import protocol as E
+    from homing_jax.experiments.facing.cache import cached_table
+    from homing_jax.experiments.facing.data import cached_samples
     from homing_jax.sim.robot import DriveHyper
     from homing_jax.tasks import facing as fc
-    from homing_jax.tasks import facing_ceiling as Cl
-    from homing_jax.tasks.facing_cache import cached_table
-    from homing_jax.tasks.facing_data import cached_samples
-    from homing_jax.training import facing_eval as E
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calibration", default=fc.DEFAULT_CALIBRATION)

@@ -7,7 +7,7 @@ unstated things are searched: the diamond's size (a scale of ``facing_arena``'s 
 sets the stripe values, hence the rewarded zone) and one turn noise ``noise_w`` (the same for
 the sample sets and the test). "Best hand-made" is computed, not chosen: for every row the
 optimal reactive 3- and 5-action policies on the perception table
-(``tasks/facing_optimum.py``: exact scores on the yaw grid, value-iteration seeds, exact local
+(``experiments/facing/optimum.py``: exact scores on the yaw grid, value-iteration seeds, exact local
 improvement), then scored by the project's protocol (``facing_eval.evaluate``, continuous yaw,
 ``--repeats`` noisy episodes per start). The chosen row minimises the worst relative error of
 the two protocol scores against the paper's. At the chosen row the simple rules are reference
@@ -72,10 +72,10 @@ def scaled_table(scale: float, window_deg: float = 46.0):
 
 def optimum_row(table, threshold: float, noise_w: float, repeats: int, key) -> tuple[dict, dict]:
     """Grid-exact and protocol scores of the optimal 3/5-action policies (and the policies)."""
+    from homing_jax.experiments.facing import optimum as O
+    from homing_jax.experiments.facing import protocol as E
     from homing_jax.sim.robot import DriveHyper
-    from homing_jax.tasks import facing_optimum as O
     from homing_jax.tasks.facing import FacingHyper
-    from homing_jax.training import facing_eval as E
 
     model = O.GridModel(table, threshold, noise_w)
     hyper = FacingHyper(threshold=threshold, drive=DriveHyper(noise_w=noise_w))
@@ -100,10 +100,10 @@ def optimum_row(table, threshold: float, noise_w: float, repeats: int, key) -> t
 def references(table, threshold: float, noise_w: float, repeats: int, key) -> dict:
     """The simple rules at one row: rule3, best rule5 / overshoot5 (grid over their levels,
     picked on one episode set, scored on another), the earlier VI plans."""
+    from homing_jax.experiments.facing import calibration as C
+    from homing_jax.experiments.facing import protocol as E
     from homing_jax.sim.robot import DriveHyper
     from homing_jax.tasks.facing import FacingHyper
-    from homing_jax.training import facing_calibration as C
-    from homing_jax.training import facing_eval as E
 
     grid = C.CalibrationGrid(thresholds=(threshold,), noise_w=(noise_w,), score_repeats=repeats)
     thr = jnp.asarray([threshold], jnp.float32)
@@ -123,8 +123,8 @@ def references(table, threshold: float, noise_w: float, repeats: int, key) -> di
 
 
 def main() -> None:
+    from homing_jax.experiments.facing.calibration import rewarded_zone_deg
     from homing_jax.tasks import facing as fc
-    from homing_jax.training.facing_calibration import rewarded_zone_deg
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scales", type=float, nargs="+",

@@ -32,7 +32,7 @@ update``. ``sum_over_chunk`` checks the parts against the whole. Prints one JSON
     python benchmarks/move_breakdown.py --n-envs 1024 4096 16384 --steps 10 --repeats 5  # GPU
     homing-jax bench move_breakdown --n-envs 1 4
 
-``--set key=value`` passes preset overrides (flat keys of ``training/dqn_homing.py::ALIASES``,
+``--set key=value`` passes preset overrides (flat keys of ``experiments/homing/build.py::ALIASES``,
 e.g. ``--set batch_size=64``); ``--ab key=value`` adds chunk timings of that override beside the
 default, interleaved in the same rounds (same process, same machine), with their ratio.
 """
@@ -59,12 +59,12 @@ import numpy as np
 from homing_jax.engine import metrics as tm
 from homing_jax.engine import updates
 from homing_jax.engine.loop import as_arrays
+from homing_jax.experiments.homing.presets import table1
 from homing_jax.learners import dqn as dqn_mod
 from homing_jax.learners import replay as rp
 from homing_jax.learners.framestack import framestack_push
 from homing_jax.sensors.camera import render_grey_u8
 from homing_jax.sensors.lidar import scan as lidar_scan
-from homing_jax.training.dqn_presets import table1
 
 PARTS = (
     "physics",

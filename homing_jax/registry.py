@@ -183,7 +183,7 @@ TASKS = Registry(
     {
         "homing": "homing_jax.tasks.homing:make_homing",
         "facing": "homing_jax.tasks.facing:make_facing",
-        "facing_table": "homing_jax.tasks.facing_table:make_facing_table",
+        "facing_table": "homing_jax.experiments.facing.table:make_facing_table",
     },
 )
 """Task factories: ``factory(scene=None, **static) -> env`` (env protocol, ``tasks/core.py``)."""

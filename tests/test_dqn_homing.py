@@ -8,9 +8,9 @@ from sensor_helpers import jit_quick
 
 from homing_jax.engine import metrics as tm
 from homing_jax.engine.loop import as_arrays
+from homing_jax.experiments.homing.build import build_dqn_homing
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dqn import params_to_bytes
-from homing_jax.training.dqn_homing import build_dqn_homing
 
 # One static config for every compiled test (the mjx step scan costs most of the compile).
 STATIC = dict(

@@ -67,9 +67,9 @@ def test_evaluate_greedy_episodes_end_to_end(homing_env):
     import jax
     import jax.numpy as jnp
 
+    from homing_jax.experiments.homing.build import build_dqn_homing
     from homing_jax.learners.dqn import DQNHyper
     from homing_jax.tasks.homing_eval import make_evaluator
-    from homing_jax.training.dqn_homing import build_dqn_homing
     from homing_jax.types import EvalPolicy
 
     flat = {"obs": "state", "reward": "simple", "network": "mlp", "n_envs": 2}

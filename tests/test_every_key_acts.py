@@ -69,8 +69,8 @@ def _observable(trainer, base) -> list:
 def _evaluation_acts(trainer, base, key: str) -> bool:
     # an eval.* key acts in the test protocol only: an untrained learner's greedy policy
     # (the facing one stops at once, where turn noise cannot act) is replaced by the paper's
-    # turning rule (training/facing_eval.py::rule_policy)
-    from homing_jax.training.facing_eval import rule_policy
+    # turning rule (experiments/facing/protocol.py::rule_policy)
+    from homing_jax.experiments.facing.protocol import rule_policy
     from homing_jax.types import EvalPolicy
 
     rule = jax.vmap(rule_policy(trainer.task.num_actions))

@@ -9,12 +9,12 @@ import pytest
 from sensor_helpers import jit_quick
 
 from homing_jax.engine.loop import as_arrays
+from homing_jax.experiments.facing import build as T
+from homing_jax.experiments.facing import protocol as E
+from homing_jax.experiments.facing.cache import load_table
+from homing_jax.experiments.facing.data import CACHE_DIR, collect_samples_table
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as F
-from homing_jax.tasks.facing_cache import load_table
-from homing_jax.tasks.facing_data import CACHE_DIR, collect_samples_table
-from homing_jax.training import facing as T
-from homing_jax.training import facing_eval as E
 
 PAPER2 = F.calibration("paper2")  # this file checks the facing_arena geometry and its zone
 NOISE_FREE = F.FacingHyper(threshold=PAPER2.threshold, drive=DriveHyper())

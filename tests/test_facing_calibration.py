@@ -5,11 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from homing_jax.experiments.facing import calibration as C
+from homing_jax.experiments.facing import protocol as E
+from homing_jax.experiments.facing.cache import cached_table
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as F
-from homing_jax.tasks.facing_cache import cached_table
-from homing_jax.training import facing_calibration as C
-from homing_jax.training import facing_eval as E
 
 LEGACY = F.calibration("legacy_noise_free")
 # Noise free, so one episode per start is exact; top_k covers every member, so the three

@@ -5,16 +5,16 @@ import jax
 import numpy as np
 import pytest
 
-from homing_jax.tasks import facing as F
-from homing_jax.tasks.facing_cache import cached_table
-from homing_jax.tasks.facing_data import (
+from homing_jax.experiments.facing import build as T
+from homing_jax.experiments.facing.cache import cached_table
+from homing_jax.experiments.facing.collect import collector, sample_set
+from homing_jax.experiments.facing.data import (
     COLLECT_POLICIES,
     cached_samples,
     collect_samples_table,
     rewarded_count,
 )
-from homing_jax.training import facing as T
-from homing_jax.training.facing_collect import collector, sample_set
+from homing_jax.tasks import facing as F
 
 
 def _record(key, table, hyper, n, policy):
@@ -98,7 +98,7 @@ def test_replicate_is_an_independent_test(tables):
             return ()
 
         def act(self, state, obs, first):
-            from homing_jax.training.facing_eval import rule_policy
+            from homing_jax.experiments.facing.protocol import rule_policy
 
             return jax.vmap(rule_policy(3, threshold=1.4))(obs), state
 
@@ -116,7 +116,7 @@ def test_mjx_collection_with_a_policy():
     # two MJX robots, two rounds of moves; the learner picks the actions and learns from them
     # (the path every recording policy but uniform takes in MJX; one MJX compile)
     policy = "learner"
-    from homing_jax.tasks.facing_data import collect_samples_mjx
+    from homing_jax.experiments.facing.data import collect_samples_mjx
 
     task = F.make_facing(F.calibration("paper_rule").scene)
     out = collect_samples_mjx(jax.random.PRNGKey(0), task, F.task_hyper("paper_rule"), n=4,

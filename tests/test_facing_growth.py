@@ -10,12 +10,12 @@ import pytest
 from sensor_helpers import jit_quick
 
 from homing_jax.engine.loop import as_arrays
+from homing_jax.experiments.facing.cache import cached_table
+from homing_jax.experiments.facing.presets import facing_perceptual_growth
 from homing_jax.learners import dsom as D
 from homing_jax.learners.base import Transition
 from homing_jax.learners.dsom_q import DSOMQ, DSOMQHyper, DSOMQStatic, maybe_grow_perception
 from homing_jax.tasks import facing as F
-from homing_jax.tasks.facing_cache import cached_table
-from homing_jax.training.facing_presets import facing_perceptual_growth
 
 HYPER = D.DSOMHyper(eps=0.5, eta=1.0, sigma=0.15)
 STATIC5 = D.DSOMStatic(n_units=16, dim=5, topology="small_world", nb_link=1)

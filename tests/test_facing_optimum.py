@@ -9,13 +9,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from homing_jax.experiments.facing import ceiling as Cl
+from homing_jax.experiments.facing import optimum as O
+from homing_jax.experiments.facing import protocol as E
+from homing_jax.experiments.facing.cache import cached_table
+from homing_jax.experiments.facing.calibration import rewarded_zone_deg
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as F
-from homing_jax.tasks import facing_ceiling as Cl
-from homing_jax.tasks import facing_optimum as O
-from homing_jax.tasks.facing_cache import cached_table
-from homing_jax.training import facing_eval as E
-from homing_jax.training.facing_calibration import rewarded_zone_deg
 from homing_jax.types import Transition
 
 LEGACY = F.calibration("legacy_noise_free")
@@ -131,7 +131,7 @@ def test_paper_rule_calibration_is_its_search():
 
 
 def test_tuned_preset_apart_from_the_paper_default():
-    from homing_jax.training.facing_presets import TUNED, facing, facing_tuned
+    from homing_jax.experiments.facing.presets import TUNED, facing, facing_tuned
 
     tiny = dict(n_iterations=40, eval_every=20, n_units=16, samples="table")
     tr, ov = facing_tuned(**tiny)

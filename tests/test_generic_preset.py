@@ -57,9 +57,9 @@ def test_every_dqn_preset_is_a_value_of_the_generic_preset():
     # a DQN preset's flat keys (their values as `show` lists them) translated into the generic
     # preset's tables build the same task, learner and training statics: the preset holds
     # values, and each default lives in its component's class
+    from homing_jax.experiments.homing.build import ALIASES, DQN_HOMING, to_tables
     from homing_jax.launch import overrides
     from homing_jax.launch.generic_preset import generic_parts
-    from homing_jax.training.dqn_homing import ALIASES, DQN_HOMING, to_tables
 
     for name in ("dqn_homing", "dqn_room8_table1", "dqn_partitions_table2", "dqn_batch_size",
                  "dqn_fast"):  # fmt: skip

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from homing_jax.engine.loop import as_arrays
-from homing_jax.training.facing import build_facing, facing_hyper
+from homing_jax.experiments.facing.build import build_facing, facing_hyper
 
 
 @pytest.fixture(autouse=True)

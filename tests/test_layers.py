@@ -21,7 +21,7 @@ OVER_LIMIT_ALLOWED: set[str] = set()  # every module is within the limit
 # the cycle test ignores exactly these edges (remove an entry once its cycle is gone).
 KNOWN_CYCLE_EDGES: set[tuple[str, str]] = set()
 # layer -> layers it must not import (``homing_jax.<layer>`` and everything under it)
-UPPER = ("engine", "launch", "training")
+UPPER = ("engine", "launch", "experiments")
 FORBIDDEN = {
     "sim": ("sensors", "tasks", *UPPER),
     "sensors": ("tasks", "learners", *UPPER),
@@ -30,7 +30,7 @@ FORBIDDEN = {
     "rewards": ("tasks", "sensors", *UPPER),
     "io": ("sensors", "tasks", "learners", *UPPER),
     # the engine runs any task x learner: it knows no spec, preset, run directory or experiment
-    "engine": ("launch", "training"),
+    "engine": ("launch", "experiments"),
 }
 
 

@@ -14,9 +14,9 @@ import pytest
 
 from homing_jax.engine.loop import as_arrays
 from homing_jax.engine.trainer import TrainStatic
+from homing_jax.experiments.homing.build import build_dqn_homing
 from homing_jax.launch import sweep
 from homing_jax.tasks import layouts as lay
-from homing_jax.training.dqn_homing import build_dqn_homing
 
 SCENE = "room10_partitions"
 SPEC = Path(__file__).parents[1] / "train" / "dqn_layouts_resampled_camera.toml"

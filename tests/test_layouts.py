@@ -9,12 +9,12 @@ from sensor_helpers import jit_quick
 
 from homing_jax.engine.loop import as_arrays
 from homing_jax.engine.trainer import TrainStatic
+from homing_jax.experiments.homing.build import build_dqn_homing
 from homing_jax.sensors.camera import CameraStatic, make_camera, render, render_grey_u8
 from homing_jax.sensors.lidar import cast_lidar
 from homing_jax.sim import robot
 from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.homing import make_homing
-from homing_jax.training.dqn_homing import build_dqn_homing
 
 SCENE = "room10_partitions"
 

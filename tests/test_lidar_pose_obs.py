@@ -71,7 +71,7 @@ def test_unknown_obs_lists_known_modes():
 
 
 def test_trainer_builds_an_mlp_on_it(room8):
-    from homing_jax.training.dqn_homing import build_dqn_homing
+    from homing_jax.experiments.homing.build import build_dqn_homing
 
     env = homing.HomingTask(room8, homing.HomingStatic(obs="lidar_pose", image_px=N_BEAMS))
     tr = build_dqn_homing(env=env, obs="lidar_pose", network="mlp", n_envs=2, replay_size=100)

@@ -126,7 +126,7 @@ def test_eval_of_a_half_finished_run_is_refused_unless_partial(tmp_path, capsys)
 
 # --------------------------------------------------------------------------- 4. sample cache
 def test_damaged_sample_cache_is_recorded_again(tmp_path, monkeypatch, capsys):
-    from homing_jax.tasks import facing_data
+    from homing_jax.experiments.facing import data as facing_data
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     good = facing_data.cached_samples("table", n=64, seed=123)

@@ -93,9 +93,9 @@ def test_curves_draw_each_reference_level_as_a_labelled_line():
 
 def test_reference_levels_are_declared_by_the_task_or_preset_for_their_metric_only():
     from homing_jax.contract import ContractError, reference_levels
+    from homing_jax.experiments.facing.table import FacingTableEnv
+    from homing_jax.experiments.homing import presets as dqn_presets
     from homing_jax.tasks.facing import FacingTask
-    from homing_jax.tasks.facing_table import FacingTableEnv
-    from homing_jax.training import dqn_presets
 
     for task_cls in (FacingTask, FacingTableEnv):
         refs = reference_levels(type("T", (), {"task": task_cls})(), "eval/success")

@@ -176,7 +176,7 @@ def test_collision_resets_to_the_initial_position(room8, mode):
 
 
 def test_report_presets_take_the_report_values():
-    from homing_jax.training.dqn_presets import table1, table2
+    from homing_jax.experiments.homing.presets import table1, table2
 
     for build, batch in ((table1, 32), (table2, 64)):
         trainer, _ = build(n_chunks=1, steps_per_chunk=4)

@@ -23,6 +23,7 @@ from sensor_helpers import jit_quick
 import homing_jax as hj
 from homing_jax.engine.loop import as_arrays
 from homing_jax.engine.trainer import TrainStatic, make_trainer
+from homing_jax.experiments.facing.build import build_facing, facing_hyper
 from homing_jax.launch import overrides, presets, sweep
 from homing_jax.launch.runs import learner_of_run
 from homing_jax.learners import exploration as ex
@@ -36,7 +37,6 @@ from homing_jax.registry import (
 )
 from homing_jax.tasks import homing
 from homing_jax.tasks.core import Timestep
-from homing_jax.training.facing import build_facing, facing_hyper
 from homing_jax.types import ObsSpec
 
 # -- (a) DQN x facing table ------------------------------------------------------------------

@@ -10,9 +10,9 @@ choices such as ``reward="max_distance"`` or ``n_envs=64``) returning a :class:`
     def my_dqn(reward: str = "max_distance", n_envs: int = 64, **static):
         return build_dqn_homing(reward=reward, n_envs=n_envs, **static), {}
 
-The built-in presets (``training/dqn_presets.py``, ``training/facing_presets.py``) are entries
-of :data:`PRESETS` from the start, imported on first lookup; a name taken by a built-in or an
-earlier registration is refused unless ``replace=True``. Third-party code calls
+The built-in presets (``experiments/homing/presets.py``, ``experiments/facing/presets.py``) are
+entries of :data:`PRESETS` from the start, imported on first lookup; a name taken by a built-in or
+an earlier registration is refused unless ``replace=True``. Third-party code calls
 :func:`register_preset` (directly or in a file named by ``imports``) before running a sweep.
 
 Override keys are classified against the built trainer by :mod:`homing_jax.launch.overrides`
@@ -48,17 +48,17 @@ _SETTINGS = (
 )
 _BUILTINS = {
     "generic": "homing_jax.launch.generic_preset:generic",
-    "dqn_homing": "homing_jax.training.dqn_presets:generic",
-    "dqn_room8_table1": "homing_jax.training.dqn_presets:table1",
-    "dqn_partitions_table2": "homing_jax.training.dqn_presets:table2",
-    "dqn_batch_size": "homing_jax.training.dqn_presets:batch_table",
-    "dqn_fast": "homing_jax.training.dqn_presets:fast",
-    "facing": "homing_jax.training.facing_presets:facing",
-    "dqn_facing": "homing_jax.training.facing_presets:dqn_facing",
-    "facing_perceptual_growth": "homing_jax.training.facing_presets:facing_perceptual_growth",
-    "facing_tuned": "homing_jax.training.facing_presets:facing_tuned",
+    "dqn_homing": "homing_jax.experiments.homing.presets:generic",
+    "dqn_room8_table1": "homing_jax.experiments.homing.presets:table1",
+    "dqn_partitions_table2": "homing_jax.experiments.homing.presets:table2",
+    "dqn_batch_size": "homing_jax.experiments.homing.presets:batch_table",
+    "dqn_fast": "homing_jax.experiments.homing.presets:fast",
+    "facing": "homing_jax.experiments.facing.presets:facing",
+    "dqn_facing": "homing_jax.experiments.facing.presets:dqn_facing",
+    "facing_perceptual_growth": "homing_jax.experiments.facing.presets:facing_perceptual_growth",
+    "facing_tuned": "homing_jax.experiments.facing.presets:facing_tuned",
     **{
-        f"facing_{s}": "homing_jax.training.facing_presets:facing_" + s.replace(".", "_")
+        f"facing_{s}": "homing_jax.experiments.facing.presets:facing_" + s.replace(".", "_")
         for s in _SETTINGS
     },
 }

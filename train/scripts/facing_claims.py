@@ -35,8 +35,8 @@ from scipy import stats
 
 N_STARTS = 42
 ALPHA = 0.05
-# the hand-made optimum (tasks/facing_optimum.py, benchmarks/results/facing_optimum.json) and the
-# paper's own hand-made scores, by action count
+# the hand-made optimum (experiments/facing/optimum.py, benchmarks/results/facing_optimum.json) and
+# the paper's own hand-made scores, by action count
 OPTIMUM = {"3": 0.1385, "5": 0.402}
 PAPER = {"3": 0.138, "5": 0.39}
 TARGET = {"3": 0.10, "5": 0.29}  # the study's targets by 15,000 iterations

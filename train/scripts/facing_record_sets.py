@@ -1,5 +1,5 @@
 """Record the facing study's fixed sample sets into ``train/facing_cache/`` and print how many
-rewarded transitions each holds (``training/facing_collect.py::record_sets``).
+rewarded transitions each holds (``experiments/facing/collect.py::record_sets``).
 
     python train/scripts/facing_record_sets.py --collect rule --seeds 0-11
     python train/scripts/facing_record_sets.py --collect rule --source mjx --seeds 0-11
@@ -12,9 +12,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from homing_jax.tasks.facing_cache import CACHE_DIR
-from homing_jax.tasks.facing_data import COLLECT_POLICIES
-from homing_jax.training.facing_collect import record_sets
+from homing_jax.experiments.facing.cache import CACHE_DIR
+from homing_jax.experiments.facing.collect import record_sets
+from homing_jax.experiments.facing.data import COLLECT_POLICIES
 
 
 def _seeds(text: str) -> list[int]:

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from homing_jax.experiments.facing.protocol import summarise
 from homing_jax.io.results import SweepResults
-from homing_jax.training.facing_eval import summarise
 
 OPTIMUM = Path(__file__).resolve().parents[2] / "benchmarks" / "results" / "facing_optimum.json"
 

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from homing_jax.experiments.facing.cache import cached_table
 from homing_jax.tasks.core import Timestep, tree_where
 from homing_jax.tasks.facing import (
     ACTION_NAMES,
@@ -30,7 +31,6 @@ from homing_jax.tasks.facing import (
     table_move,
     table_retina,
 )
-from homing_jax.tasks.facing_cache import cached_table
 from homing_jax.types import ObsSpec
 
 Array = jax.Array

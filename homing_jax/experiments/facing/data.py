@@ -13,13 +13,13 @@ recording. Which policy recorded a set is a declared setting, ``collect``
   DSOM-Q at the paper's parameters (5 actions, eps_L 0.1) learns online from each move it makes,
   and the recorded moves are then frozen and reused like any other set.
 
-The policies themselves are built in ``training/facing_collect.py`` (they read the hand-made
+The policies themselves are built in ``experiments/facing/collect.py`` (they read the hand-made
 rule and the learner); here a policy is a :class:`Collector`.
 :func:`collect_samples_mjx` records a set in MJX (physics, camera, retina);
 :func:`collect_samples_table` on the table simulator. Both are host-side helpers run once;
 :func:`cached_table` and :func:`cached_samples` keep the results in
 ``.npz`` files so a study on CPU does not re-render (``train/facing_cache/``); the table itself
-is cached by ``tasks/facing_cache.py::cached_table``.
+is cached by ``experiments/facing/cache.py::cached_table``.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from homing_jax import resources
+from homing_jax.experiments.facing.cache import CACHE_DIR, cached_table
+from homing_jax.experiments.facing.table import FacingTableEnv, FacingTableStatic
 from homing_jax.io.checkpoint import savez_atomic
 from homing_jax.tasks.facing import (
     RETINA5,
@@ -45,8 +47,6 @@ from homing_jax.tasks.facing import (
     reward_of,
     task_hyper,
 )
-from homing_jax.tasks.facing_cache import CACHE_DIR, cached_table
-from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
 from homing_jax.types import Transition
 
 Array = jax.Array
@@ -60,7 +60,7 @@ DEFAULT_COLLECT = "rule"
 class Collector(NamedTuple):
     """A recording policy: ``init(key) -> state``, ``act(key, state, obs) -> action`` (int32),
     ``observe(key, state, transition) -> state`` (what it learns from its own move). The named
-    policies are built by ``training/facing_collect.py::collector`` (they read the hand-made
+    policies are built by ``experiments/facing/collect.py::collector`` (they read the hand-made
     rule and the learner, which this layer does not import)."""
 
     init: Callable[[Array], Any]
@@ -280,7 +280,7 @@ def cached_samples(
     ``collect``: the recording policy's name (:data:`COLLECT_POLICIES`; files of a policy other
     than ``"uniform"`` carry it, ``samples_<calibration tag>_<policy>_<source>_...``);
     ``collector``: that policy, needed only to record a missing set of a policy other than
-    uniform (``training/facing_collect.py::sample_set`` passes it).
+    uniform (``experiments/facing/collect.py::sample_set`` passes it).
 
     ``stripes=5`` records the 5-stripe retina (``tasks.facing.RETINA5``; files
     ``samples5_...``) with the same seed, hence the same random actions: its dims 0-2 are the
@@ -306,7 +306,7 @@ def cached_samples(
     if collect != "uniform" and collector is None:
         raise ValueError(
             f"{name}: a '{collect}' set is recorded by its policy; call "
-            "training.facing_collect.sample_set (or pass collector=)"
+            "experiments.facing.collect.sample_set (or pass collector=)"
         )
     key = jax.random.PRNGKey(seed)
     if calibration_name is None:

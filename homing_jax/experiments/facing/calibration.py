@@ -5,13 +5,13 @@ actions and 0.39 with 5. Both depend on how wide the rewarded zone is (here: the
 threshold, which the perception table turns into a yaw window) and on the turn noise during
 evaluation, so the two are searched together: for every (threshold, noise) row of a grid, the
 best member of each hand-made family is found and scored with the project's protocol
-(:func:`~homing_jax.training.facing_eval.evaluate` on the perception table).
+(:func:`~homing_jax.experiments.facing.protocol.evaluate` on the perception table).
 
 Families (parameters searched on a grid, the blind action in both directions):
 
-* ``rule3`` -- :func:`~homing_jax.training.facing_eval.rule_policy` with 3 actions;
+* ``rule3`` -- :func:`~homing_jax.experiments.facing.protocol.rule_policy` with 3 actions;
 * ``rule5`` -- the same with 5 actions, ``slow_below`` searched;
-* ``overshoot5`` -- :func:`~homing_jax.training.facing_eval.overshoot_policy`, both B2 levels
+* ``overshoot5`` -- :func:`~homing_jax.experiments.facing.protocol.overshoot_policy`, both B2 levels
   (``slow_above <= fast_above``) searched.
 
 Noisy scores are maxima over many members, so picking the best and reporting its score on the
@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from homing_jax.experiments.facing import protocol as E
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks.facing import (
     PAPER_HAND_MADE_SCORES,
@@ -38,7 +39,6 @@ from homing_jax.tasks.facing import (
     facing_score,
     table_retina,
 )
-from homing_jax.training import facing_eval as E
 
 Array = jax.Array
 

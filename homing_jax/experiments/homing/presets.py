@@ -8,7 +8,7 @@ imports nothing of it); the TOML specs in ``train/`` build on them:
 * ``dqn_batch_size`` -- section 2.2.2.1 (room10_partitions = B.2.2), batch size a static axis;
 * ``dqn_fast`` -- GPU scale: many robots, double DQN, clipped gradients, k updates per move;
 * ``dqn_homing`` -- the generic DQN homing preset, any flat key of
-  :data:`~homing_jax.training.dqn_homing.ALIASES`.
+  :data:`~homing_jax.experiments.homing.build.ALIASES`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any
 
 from homing_jax.contract import ReferenceLevel
 from homing_jax.engine.trainer import Trainer
-from homing_jax.training.dqn_homing import build_dqn_homing
+from homing_jax.experiments.homing.build import build_dqn_homing
 
 _REPORT_CNN = {"obs": "camera_lidar", "network": "nature_cnn", "stack": 4}
 # What the report states of its network and training loop (section 3.1), for its own
@@ -60,7 +60,7 @@ def _build(
     reference_levels: tuple = (),
     **flat: Any,
 ) -> tuple[Trainer, dict[str, Any]]:
-    """A trainer from flat keys (``training/dqn_homing.py::ALIASES``) and hyper overrides;
+    """A trainer from flat keys (``experiments/homing/build.py::ALIASES``) and hyper overrides;
     ``reference_levels``: the report's levels its curves are drawn against."""
     init = None
     if init_params_path:
@@ -154,5 +154,5 @@ def fast(scene: str = "room8", n_envs: int = 1024, n_episodes: int = 20_000, **k
 
 
 def generic(n_episodes: int = 100, **kw):
-    """DQN homing from flat keys (training/dqn_homing.py ALIASES), the report's hyper."""
+    """DQN homing from flat keys (experiments/homing/build.py ALIASES), the report's hyper."""
     return _build({}, n_episodes, **kw)

@@ -26,8 +26,8 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import numpy as np
 
+from homing_jax.experiments.facing.optimum import GridModel, exact_score
 from homing_jax.tasks.facing import PerceptionTable, reward_of
-from homing_jax.tasks.facing_optimum import GridModel, exact_score
 
 BINS_DEG = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 

@@ -2,7 +2,7 @@
 
 Built-in entries of the preset registry (``launch/presets.py`` names them; this module
 imports nothing of it). Every preset takes the keywords of
-:func:`~homing_jax.training.facing.build_facing` as static keys.
+:func:`~homing_jax.experiments.facing.build.build_facing` as static keys.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from homing_jax.engine.trainer import Trainer
-from homing_jax.training.facing import build_facing, scenario_hyper
+from homing_jax.experiments.facing.build import build_facing, scenario_hyper
 
 # setting name -> scenario_hyper arguments; the paper's Figs. 4 and 5 settings
 PAPER_SETTINGS: dict[str, dict] = {

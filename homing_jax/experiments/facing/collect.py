@@ -1,7 +1,7 @@
 """The recording policies of the facing study's fixed sample sets (the static key ``collect``).
 
 The paper records its 2,000 samples once on the robot and does not say how the robot chose its
-moves meanwhile; ``tasks/facing_data.py`` records a set with any :class:`~homing_jax.tasks.
+moves meanwhile; ``experiments/facing/data.py`` records a set with any :class:`~homing_jax.tasks.
 facing_data.Collector`, and this module builds the named ones (``COLLECT_POLICIES``):
 ``"uniform"`` (a uniformly random action), ``"rule"`` (the paper's eps-greedy ``eps_pi`` = 0.25
 around the best hand-made 5-action rule) and ``"learner"`` (DSOM-Q at the paper's parameters,
@@ -17,12 +17,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from homing_jax.experiments.facing import data as D
+from homing_jax.experiments.facing.cache import CACHE_DIR, cached_table
+from homing_jax.experiments.facing.data import COLLECT_POLICIES, Collector
+from homing_jax.experiments.facing.protocol import rule_policy
 from homing_jax.learners.dsom_q import DSOMQHyper, build_dsom_q
-from homing_jax.tasks import facing_data as D
 from homing_jax.tasks.facing import RETINA5, calibration, make_facing, task_hyper
-from homing_jax.tasks.facing_cache import CACHE_DIR, cached_table
-from homing_jax.tasks.facing_data import COLLECT_POLICIES, Collector
-from homing_jax.training.facing_eval import rule_policy
 from homing_jax.types import ObsSpec, Transition
 
 COLLECT_EPS = 0.25  # the paper's epsilon-greedy exploration, eps_pi
@@ -94,7 +94,7 @@ def record_sets(
     n: int = 2000,
 ) -> dict[int, int]:
     """Record the 3- and 5-stripe sets of ``seeds`` into ``out_dir`` (files named as
-    ``tasks/facing_data.py::cached_samples`` reads them; existing files are kept) -> seed:
+    ``experiments/facing/data.py::cached_samples`` reads them; existing files are kept) -> seed:
     rewarded transitions.
 
     The 5-stripe set is recorded and its dims 0-2 are the 3-stripe set (the moves read dims
@@ -145,7 +145,7 @@ def sample_set(
     cache_dir: Path = CACHE_DIR,
 ) -> Transition:
     """The fixed sample set recorded by ``collect`` (cached; recorded on first use): as
-    ``tasks/facing_data.py::cached_samples``, with the named policy built here.
+    ``experiments/facing/data.py::cached_samples``, with the named policy built here.
 
     Raises:
         ValueError: an unknown policy, or a policy other than uniform for the earlier

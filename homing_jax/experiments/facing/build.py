@@ -3,11 +3,12 @@
 :func:`build_facing` binds a facing task, a learner and a data regime into one
 :class:`~homing_jax.engine.trainer.Trainer`:
 
-* ``regime="fixed"`` -- the paper's: a set of transitions recorded once (``tasks/facing_data.py``:
-  in MJX, or on the perception table; the recording policy is the static key ``collect``),
-  reused; each iteration is one update on one sample drawn uniformly among those whose action
-  the learner currently allows (DSOM-Q's developmental mask). A set without a rewarded
-  transition under the run's threshold is refused before compile (``trainer.info.validate``);
+* ``regime="fixed"`` -- the paper's: a set of transitions recorded once
+  (``experiments/facing/data.py``: in MJX, or on the perception table; the recording policy
+  is the static key ``collect``), reused; each iteration is one update on one sample drawn
+  uniformly among those whose action the learner currently allows (DSOM-Q's developmental
+  mask). A set without a rewarded transition under the run's threshold is refused before
+  compile (``trainer.info.validate``);
 * ``regime="online"`` -- the robot acts in the simulator, one update per move; the simulator
   is the perception table (``sim="table"``, cheap) or the full MJX task (``sim="mjx"``).
 
@@ -45,16 +46,16 @@ from homing_jax.engine.trainer import (
     make_trainer,
     stacked_obs_spec,
 )
+from homing_jax.experiments.facing.cache import cached_table
+from homing_jax.experiments.facing.collect import sample_set
+from homing_jax.experiments.facing.data import COLLECT_POLICIES, DEFAULT_COLLECT
+from homing_jax.experiments.facing.protocol import evaluate as paper_protocol
+from homing_jax.experiments.facing.table import FacingTableEnv, FacingTableStatic
 from homing_jax.learners import exploration as ex
 from homing_jax.learners.dsom_q import DSOMQHyper
 from homing_jax.registry import make_learner
 from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as fc
-from homing_jax.tasks.facing_cache import cached_table
-from homing_jax.tasks.facing_data import COLLECT_POLICIES, DEFAULT_COLLECT
-from homing_jax.tasks.facing_table import FacingTableEnv, FacingTableStatic
-from homing_jax.training.facing_collect import sample_set
-from homing_jax.training.facing_eval import evaluate as paper_protocol
 
 Array = jax.Array
 REGIMES = ("fixed", "online")
@@ -175,7 +176,7 @@ def build_facing(
         learner: registered learner name (``"dsom_q"``, ``"dqn"``, ...).
         samples: source of the fixed set, ``"mjx"`` or ``"table"``; ``n_samples`` of them,
             collected with ``sample_seed``.
-        collect: the policy that recorded the fixed set (``training/facing_collect.py``:
+        collect: the policy that recorded the fixed set (``experiments/facing/collect.py``:
             ``"uniform"``, ``"rule"`` -- eps-greedy 0.25 around the hand-made 5-action rule,
             ``"learner"`` -- the learner's own eps-greedy 0.25 while it learns online); None:
             ``DEFAULT_COLLECT`` for the calibrations with their own sets (``paper_rule``),
@@ -298,7 +299,7 @@ def build_facing(
 def _rewarded_check(dataset, seeds, source: str, cal_name: str):
     """``validate(hyper)``: refuse a run whose sample set has no rewarded transition at its
     threshold (every TD target would be 0, Q stays 0 and the greedy policy never stops)."""
-    from homing_jax.tasks.facing_data import rewarded_count
+    from homing_jax.experiments.facing.data import rewarded_count
 
     cache: dict[tuple[int, float], int] = {}
 

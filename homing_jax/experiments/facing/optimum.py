@@ -8,7 +8,7 @@ Gaussian factor ``1 + noise_w N(0, 1)`` of ``tasks.facing.table_move``, integrat
 grid cell), and the probability of a reward within 12 moves is propagated forward from each
 start. No Monte Carlo, hence no standard error; the Monte Carlo protocol
 (``facing_eval.evaluate``, continuous yaw, interpolated retina) scores the same policy through
-:func:`~homing_jax.training.facing_eval.planned_policy` to check the grid.
+:func:`~homing_jax.experiments.facing.protocol.planned_policy` to check the grid.
 
 * :func:`exact_score` -- the protocol's ``success`` of a row policy.
 * :func:`informed_bound` -- the best score of a robot that knows its yaw and the move count
