@@ -53,6 +53,9 @@ _LAZY = {
     "list_presets": ("homing_jax.launch.presets", "list_presets"),
     "register_task": ("homing_jax.registry", "register_task"),
     "register_learner": ("homing_jax.registry", "register_learner"),
+    "register_dataset": ("homing_jax.registry", "register_dataset"),
+    "register_evaluator": ("homing_jax.registry", "register_evaluator"),
+    "FixedData": ("homing_jax.engine.trainer_types", "FixedData"),
     "register_observation": ("homing_jax.tasks.homing", "register_observation"),
     "register_network": ("homing_jax.learners.networks", "register_network"),
     "make_learner": ("homing_jax.registry", "make_learner"),
@@ -164,6 +167,7 @@ def evaluate(run_dir: str | Path, seed: int = 1, overrides: dict | None = None) 
 
 
 __all__ = [
+    "FixedData",
     "RewardInputs",
     "SweepResults",
     "TrainStatic",
@@ -175,6 +179,8 @@ __all__ = [
     "make",
     "make_learner",
     "make_trainer",
+    "register_dataset",
+    "register_evaluator",
     "register_learner",
     "register_network",
     "register_observation",

@@ -136,12 +136,14 @@ class LearnerContract:
 @dataclasses.dataclass(frozen=True)
 class EvaluatorContract:
     """A checked evaluation protocol: ``evaluate(key, policy, task_hyper, model[, eval_hyper])``,
-    optionally ``eval_hyper()`` (its own traced parameters) and ``task_reads`` (the task hyper
-    fields it reads; None: any)."""
+    optionally ``eval_hyper()`` (its own traced parameters), ``task_reads`` (the task hyper
+    fields it reads; None: any) and ``primary_metric`` (the key of its result that ranks runs,
+    logged as ``eval/<key>``; None: the trainer's default)."""
 
     obj: Any
     eval_hyper: bool
     task_reads: tuple[str, ...] | None
+    primary: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -264,10 +266,16 @@ def check_evaluator(evaluator: Any) -> EvaluatorContract:
     if not callable(getattr(evaluator, "evaluate", None)):
         raise ContractError(f"evaluator {type(evaluator).__name__} has no 'evaluate'")
     reads = evaluator.task_reads if _has(evaluator, "task_reads") else None
+    primary = evaluator.primary_metric if _has(evaluator, "primary_metric") else None
+    if primary is not None and not isinstance(primary, str):
+        raise ContractError(
+            f"evaluator {type(evaluator).__name__}: primary_metric must be a str or None"
+        )
     return EvaluatorContract(
         obj=evaluator,
         eval_hyper=callable(getattr(evaluator, "eval_hyper", None)),
         task_reads=None if reads is None else tuple(reads),
+        primary=primary,
     )
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import importlib.util
 import inspect
 import sys
 from collections.abc import Callable, Iterator, Mapping
@@ -65,6 +66,11 @@ class Registry:
                     f"{self.kind} '{name}' is already registered; pass replace=True to replace it"
                 )
             self._items[name] = o
+            if isinstance(o, str) and ":" in o:  # "module:attribute", imported on first use
+                self._descriptions.pop(name, None)
+                if description:
+                    self._descriptions[name] = description
+                return o
             doc = description or (inspect.getdoc(o) or "").split("\n")[0]
             self._descriptions[name] = doc
             return o
@@ -134,11 +140,15 @@ class Registry:
 
 
 def module_source(module: str) -> Path | None:
-    """The source file of a module of this package, found without importing it (None for a
-    module of another package or one that does not exist)."""
+    """The source file of a module, found without importing it (None for one that does not
+    exist, or a submodule of another package, whose parents a lookup would import)."""
     root, _, rest = module.partition(".")
     if root != __name__.split(".")[0]:
-        return None
+        if rest:
+            return None
+        spec = importlib.util.find_spec(module)  # a top-level module: nothing is imported
+        origin = spec.origin if spec is not None else None
+        return Path(origin) if origin and origin.endswith(".py") else None
     base = Path(__file__).resolve().parent.joinpath(*rest.split(".")) if rest else None
     for path in (base.with_suffix(".py"), base / "__init__.py") if base else ():
         if path.is_file():
@@ -198,6 +208,21 @@ LEARNERS = Registry(
 """Learner builders: ``build(obs_spec, num_actions, **static) -> learner`` (learners/base.py)."""
 
 
+DATASETS = Registry(
+    "dataset",
+    {"facing_samples": "homing_jax.experiments.facing.slots:facing_samples"},
+)
+"""Fixed data-set factories: ``factory(task, **static) -> FixedData`` (``engine/trainer_types``):
+the transition sets of the generic preset's ``data`` table (``data.name`` picks one)."""
+
+EVALUATORS = Registry(
+    "evaluator",
+    {"facing_paper": "homing_jax.experiments.facing.slots:paper_test"},
+)
+"""Evaluator factories: ``factory(task, **static) -> evaluator`` (an object with ``evaluate``,
+``contract.check_evaluator``): the generic preset's ``eval`` table (``eval.name`` picks one)."""
+
+
 def register_task(name: str, factory: Callable | None = None, *, replace: bool = False) -> Any:
     """Register a task factory ``factory(scene=None, **static) -> env``; usable as a decorator.
 
@@ -210,6 +235,18 @@ def register_task(name: str, factory: Callable | None = None, *, replace: bool =
 def register_learner(name: str, build: Callable | None = None, *, replace: bool = False) -> Any:
     """Register a learner builder ``build(obs_spec, num_actions, **static) -> learner``."""
     return LEARNERS.register(name, build, replace=replace)
+
+
+def register_dataset(name: str, factory: Callable | None = None, *, replace: bool = False) -> Any:
+    """Register a data-set factory ``factory(task, **static) -> FixedData``; usable as a
+    decorator. The generic preset's ``data = {name = ..., ...}`` table builds it."""
+    return DATASETS.register(name, factory, replace=replace)
+
+
+def register_evaluator(name: str, factory: Callable | None = None, *, replace: bool = False) -> Any:
+    """Register an evaluator factory ``factory(task, **static) -> evaluator``; usable as a
+    decorator. The generic preset's ``eval = {name = ..., ...}`` table builds it."""
+    return EVALUATORS.register(name, factory, replace=replace)
 
 
 def make_task(name: str, scene: str | None = None, **static: Any) -> Any:

@@ -8,6 +8,7 @@ import pytest
 from homing_jax.experiments.facing import build as T
 from homing_jax.experiments.facing.cache import cached_table
 from homing_jax.experiments.facing.collect import collector, sample_set
+from homing_jax.experiments.facing.slots import FacingPaperEval
 from homing_jax.experiments.facing.data import (
     COLLECT_POLICIES,
     cached_samples,
@@ -91,7 +92,7 @@ def test_reward_free_set_refused_before_compile():
 
 
 def test_replicate_is_an_independent_test(tables):
-    ev = T.FacingPaperEval(tables[0], noise_w=0.09, replicate=True)
+    ev = FacingPaperEval(tables[0], noise_w=0.09, replicate=True)
 
     class Rule:  # the hand-made 3-action rule as a policy of the evaluator's protocol
         def init(self, obs):

@@ -164,11 +164,10 @@ def test_perceptual_growth_preset_chunk():
     trainer, overrides = facing_perceptual_growth(**tiny)
     assert overrides["learner.n_p"] == 5000.0 and overrides["learner.n_b"] == 0.0
     assert trainer.task.obs_spec.shape == (5,)
+    assert "task.threshold" not in overrides  # the calibration's: the task's own default
     hyper = trainer.default_hyper()
-    hyper = hyper.replace(
-        task=hyper.task.replace(threshold=overrides["task.threshold"]),
-        learner=hyper.learner.replace(n_b=0.0, n_p=20.0),
-    )
+    assert float(hyper.task.threshold) == F.calibration(F.DEFAULT_CALIBRATION).threshold
+    hyper = hyper.replace(learner=hyper.learner.replace(n_b=0.0, n_p=20.0))
     hyper = as_arrays(hyper)
     carry = jit_quick(trainer.init)(jax.random.PRNGKey(0), hyper)
     run_chunk = jit_quick(trainer.run_chunk)

@@ -137,7 +137,8 @@ def test_tuned_preset_apart_from_the_paper_default():
     tr, ov = facing_tuned(**tiny)
     assert ov["learner.eps_l"] == ov["learner.eps_l_after"] == 0.5 == TUNED["learner.eps_l"]
     assert ov["learner.sigma"] == 0.05 and ov["learner.n_b"] == 0.0
-    assert ov["task.threshold"] == 1.4 and ov["task.drive.noise_w"] == 0.09
+    task = tr.default_hyper().task  # the calibration's, as the task's defaults
+    assert float(task.threshold) == 1.4 and float(task.drive.noise_w) == 0.09
     # the default preset keeps the paper's stated parameters
     tr0, ov0 = facing(**tiny)
     h = tr0.default_hyper().learner

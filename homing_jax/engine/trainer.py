@@ -21,11 +21,11 @@ frame stacking and the replay ring for ``update_mode = "replay"``; the report's 
 strategies and adaptive learning rate when ``exploration`` is set; per-robot procedural
 layouts (task capability ``layouts``) when ``layouts`` is set. An online learner
 (``update_mode = "online"``) is updated on every robot's fresh transition, in robot order; reset
-calls of a ``next_step`` autoreset (no transition) are skipped. Evaluation is the task's:
-``task.evaluate(key, policy, hyper, model)`` (or an ``evaluator`` passed in) runs the greedy
+calls of a ``next_step`` autoreset (no transition) are skipped. Evaluation is the task's,
+``task.evaluate(key, policy, hyper, model)``, or an ``evaluator`` passed in: it runs the greedy
 :class:`~homing_jax.types.EvalPolicy` the trainer builds from the learner and its frame stack;
-with ``eval_in_chunk`` every chunk ends with one evaluation, logged as ``eval/<name>``.
-Metrics leave a chunk with a leading axis of length 1 (see :mod:`homing_jax.engine.metrics`).
+with ``eval_in_chunk`` every chunk ends with one evaluation, logged as ``eval/<name>``. Metrics
+leave a chunk with a leading axis of length 1 (:mod:`homing_jax.engine.metrics`).
 """
 
 from __future__ import annotations
@@ -72,7 +72,8 @@ class Trainer:
             sweep over independently collected sets needs one compile).
         evaluator: a protocol used instead of the task's (``contract.check_evaluator``).
         init_params: bytes of learner params to start from (``learner.load_params``).
-        name, primary_metric: run name (default ``static.name``); the metric summaries rank by.
+        name, primary_metric: run name (default ``static.name``); the ranking metric (None:
+            ``eval/<key>`` of the evaluator's declared ``primary_metric``, else success_rate).
         info: what the preset that built it tells the launcher (:class:`PresetInfo`).
     """
 
@@ -86,7 +87,7 @@ class Trainer:
         evaluator: Any = None,
         init_params: bytes | None = None,
         name: str | None = None,
-        primary_metric: str = "success_rate",
+        primary_metric: str | None = None,
         info: PresetInfo | None = None,
     ):
         self.task_contract, self.info = check_task(task), info or PresetInfo()
@@ -114,7 +115,8 @@ class Trainer:
         self.task, self.learner, self.static = task, learner, static
         self._evaluator = None if evaluator is None else check_evaluator(evaluator)
         self.name = name or static.name
-        self.primary_metric = primary_metric
+        declared = self._evaluator and self._evaluator.primary  # the evaluator's ranking key
+        self.primary_metric = primary_metric or (f"eval/{declared}" if declared else "success_rate")
         self._success = self.task_contract.success_metric  # the declared names: metric,
         self._gamma = operator.attrgetter(lc.names.gamma or "gamma")  # hyper fields
         self._lr = None if lc.names.lr is None else operator.attrgetter(lc.names.lr)
@@ -134,9 +136,7 @@ class Trainer:
 
     def default_hyper(self) -> TrainHyper:
         """Defaults of every part (the learner's, the schedule's, the task's, the evaluator's)."""
-        # only an evaluator given can have traced parameters: building the task's own one
-        # here would precompute its test geometry at every plan
-        ev = self._evaluator
+        ev = self._evaluator  # only one given has traced parameters (the task's: not built here)
         return TrainHyper(
             learner=self.learner.default_hyper(),
             exploration=None if self.static.exploration is None else ex.ExplorationHyper(),

@@ -116,7 +116,6 @@ class PresetInfo:
 
     Attributes:
         reference_levels: the levels its curves are compared to (``contract.reference_levels``).
-        calibration: the task's calibration (the facing study: threshold, turn noises).
         static_keys: the static keys a ``**kwargs`` preset takes (None: the fields of
             ``trainer.static``).
         static_defaults: the values the preset runs them with (``show``, the type checks).
@@ -126,10 +125,24 @@ class PresetInfo:
     """
 
     reference_levels: tuple = ()
-    calibration: Any = None
     static_keys: frozenset[str] | None = None
     static_defaults: Any = None
     builder: Any = None
+    validate: Any = None
+
+
+@dataclasses.dataclass(frozen=True)
+class FixedData:
+    """What a data-set factory (``registry.register_dataset``) gives a trainer: the transition
+    sets it holds (the traced ``data.index`` picks one per run) and an optional check.
+
+    Attributes:
+        sets: one or more sets of equal size (``Transition`` with a leading axis ``[N]``).
+        validate: ``validate(hyper)``, raising ValueError for a run its set cannot teach (it
+            becomes the trainer's ``info.validate``); None: none.
+    """
+
+    sets: tuple
     validate: Any = None
 
 

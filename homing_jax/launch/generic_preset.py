@@ -10,6 +10,16 @@ tables::
     train = { n_envs = 4, steps_per_chunk = 200 }      # fields of TrainStatic
     "learner.lr" = 1e-3                                # traced keys as for any preset
 
+Two more tables are optional slots: ``data`` (a registered data-set kind and its factory's
+keywords: a fixed transition set instead of robots acting, ``train.data = "dataset"``) and
+``eval`` (a registered evaluator kind: the test protocol instead of the task's own). The
+facing study is written this way (``experiments/facing/slots.py``)::
+
+    task = { name = "facing_table", calibration = "paper_rule" }
+    learner = { name = "dsom_q" }
+    data = { name = "facing_samples", collect = "rule" }
+    eval = { name = "facing_paper" }
+
 Defaults live in one place each: the task factory's, the learner builder's, and
 :class:`~homing_jax.engine.trainer_types.TrainStatic`'s. ``train.exploration`` is a table of
 :class:`~homing_jax.learners.exploration.ExplorationStatic` fields (absent: the learner's own
@@ -26,8 +36,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from homing_jax.engine.trainer import Trainer, TrainStatic, make_trainer, stacked_obs_spec
+from homing_jax.engine.trainer_types import FixedData, PresetInfo
 from homing_jax.learners.exploration import ExplorationStatic
-from homing_jax.registry import make_learner, make_task
+from homing_jax.registry import DATASETS, EVALUATORS, make_learner, make_task
 
 
 def _frozen(d: Mapping[str, Any]) -> dict[str, Any]:
@@ -92,12 +103,55 @@ def generic_parts(
     return env, agent, static
 
 
+def generic_slots(
+    env: Any, data: Mapping[str, Any] | None = None, evaluation: Mapping[str, Any] | None = None
+) -> tuple[FixedData | None, Any]:
+    """``(fixed_data, evaluator)`` of the ``data`` and ``eval`` tables for the task ``env``
+    (None where a table is absent): ``name`` picks the registered kind, the other entries are
+    its factory's keywords.
+
+    Raises:
+        KeyError: an unknown kind (the message lists the known ones).
+        TypeError: a factory does not return a :class:`FixedData`.
+    """
+    fixed = ev = None
+    if data:
+        d = _frozen(data)
+        fixed = DATASETS.get(d.pop("name", "facing_samples"))(env, **d)
+        if not isinstance(fixed, FixedData):
+            raise TypeError(f"a data-set factory must return a FixedData, got {type(fixed)}")
+    if evaluation:
+        e = _frozen(evaluation)
+        ev = EVALUATORS.get(e.pop("name", "facing_paper"))(env, **e)
+    return fixed, ev
+
+
+def with_data_source(train: Mapping[str, Any] | None, data: Any) -> dict[str, Any]:
+    """The ``train`` table with ``data = "dataset"`` when a ``data`` table is given.
+
+    Raises:
+        ValueError: a ``data`` table beside ``train.data = "env"`` (the set would not act).
+    """
+    out = dict(train or {})
+    if data:
+        if out.get("data", "dataset") != "dataset":
+            raise ValueError(
+                f"a data table trains on a fixed set: train.data = {out['data']!r} would "
+                "leave it unread; drop train.data or the data table"
+            )
+        out["data"] = "dataset"
+    return out
+
+
 def generic(
     task: Mapping[str, Any] | None = None,
     learner: Mapping[str, Any] | None = None,
     train: Mapping[str, Any] | None = None,
+    data: Mapping[str, Any] | None = None,
+    eval: Mapping[str, Any] | None = None,  # noqa: A002 - the table's name in specs
 ) -> Trainer:
-    """Any registered task x learner (keys task.*, learner.*, train.*), by make_trainer.
+    """Any registered task x learner (keys task.*, learner.*, train.*, data.*, eval.*), by
+    make_trainer.
 
     Args:
         task: ``name`` (a registered task; default ``"homing"``), ``scene`` and the task
@@ -106,6 +160,19 @@ def generic(
             keywords (DQN: ``network``, ``network_kwargs``, ``loss``, ``target_update``, ...).
         train: fields of ``TrainStatic`` (``n_envs``, ``steps_per_chunk``, ``n_chunks``,
             ``batch_size``, ``learning_starts``, ``exploration``, ``adaptive_lr``, ...).
+        data: ``name`` (a registered data-set kind, ``registry.register_dataset``; default
+            ``"facing_samples"``) and its factory's keywords: train on fixed sets.
+        eval: ``name`` (a registered evaluator kind, ``registry.register_evaluator``; default
+            ``"facing_paper"``) and its factory's keywords: the test instead of the task's.
     """
-    env, agent, static = generic_parts(task, learner, train)
-    return make_trainer(env, agent, static, name=static.name)
+    env, agent, static = generic_parts(task, learner, with_data_source(train, data))
+    fixed, evaluator = generic_slots(env, data, eval)
+    return make_trainer(
+        env,
+        agent,
+        static,
+        dataset=None if fixed is None else list(fixed.sets),
+        evaluator=evaluator,
+        name=static.name,
+        info=PresetInfo(validate=None if fixed is None else fixed.validate),
+    )

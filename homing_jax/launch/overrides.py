@@ -12,7 +12,7 @@ preset's trainer, before anything compiles:
   >= 1 (:func:`check_static`);
 * a traced key the built trainer declares inert (``trainer.inert_hyper(hyper)``, see
   ``engine/inert.py``: e.g. ``learner.lr`` under ``adaptive_lr``) is *refused*, with the reason
-  naming both keys (:func:`check_acting`); so is anything unknown, listing the known keys.
+  naming both keys (``launch/acting.py``); so is anything unknown, listing the known keys.
 
 Values are checked and cast per leaf (:func:`apply_hyper`); the user code a spec or
 ``--import`` names is imported here too, its failures reported as
@@ -28,12 +28,11 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-from homing_jax.engine.inert import inert_static, unreached_hyper
 from homing_jax.engine.loop import Trainer, hyper_leaves
-from homing_jax.engine.trainer import Trainer as EngineTrainer
 from homing_jax.engine.trainer_types import preset_info
 from homing_jax.errors import UserError
 from homing_jax.launch import presets
+from homing_jax.launch.acting import check_acting, check_static_acting
 from homing_jax.launch.budget import check_learning_starts
 from homing_jax.launch.presets import Preset, get_preset
 from homing_jax.launch.suggest import did_you_mean, table_entry, table_keys
@@ -162,7 +161,17 @@ def classify(
     return items, keys
 
 
-_SELECTORS = ("name", "scene")
+_SELECTORS = ("name", "scene", "calibration")  # entries that pick what a table builds
+
+
+def _selected(static: Mapping[str, Any]) -> dict[str, Any]:
+    """``static`` with each table cut to its selectors: a table's entries are judged against
+    the trainer its selectors (name, scene, a facing task's calibration, which picks its
+    arena) build."""
+    return {
+        k: {n: v[n] for n in _SELECTORS if n in v} if isinstance(v, dict) else v
+        for k, v in static.items()
+    }
 
 
 def settle(
@@ -177,11 +186,7 @@ def settle(
         KeyError: the split does not settle (a key flips between static and traced).
     """
     applied = {k: v for k, v in overrides.items() if k != "case"}
-    # a table's entries are judged against the trainer its selectors (name, scene) build
-    static = {
-        k: {n: v[n] for n in _SELECTORS if n in v} if isinstance(v, dict) else v
-        for k, v in static.items()
-    }
+    static = _selected(static)
     for _ in range(4):
         try:
             trainer = build(static)
@@ -218,8 +223,12 @@ def _unknown_static(
     name = m and (m.group(1) if m.group(1) in static else table_entry(m.group(1), static))
     if not name:  # neither a static key nor an entry of a static table (train.n_env)
         return None
-    keys = [k for k in overrides if k == name or k.startswith(name + ".")] or [name]
-    return _unknown_key(", ".join(keys), preset, build({}))
+    entry = f"{name}.{m.group(1)}"  # the table entry the factory refused, when it is one
+    keys = [entry] if entry in overrides else []
+    keys = keys or [k for k in overrides if k == name or k.startswith(name + ".")] or [name]
+    # judged against the trainer the tables' selectors build (task.name: that task's keys)
+    rest = {k: v for k, v in static.items() if k != name}  # without the refused key
+    return _unknown_key(", ".join(keys), preset, build(_selected(rest)))
 
 
 def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
@@ -244,14 +253,16 @@ def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
 def _plain_default(key: str, preset: Preset, trainer: Trainer) -> bool:
     """Whether static ``key`` defaults to a plain value (a name, a number) in the preset or the
     trainer's builder: then ``key.x`` cannot be an entry of it."""
-    for fn in (preset.fn, preset_info(trainer).builder):
+    info = preset_info(trainer)
+    for fn in (preset.fn, info.builder):
         try:
             p = inspect.signature(fn).parameters.get(key)
         except (TypeError, ValueError):
             continue
         if p is not None and p.default is not p.empty:
             return isinstance(p.default, str | int | float | bool)
-    return False
+    declared = (info.static_defaults or {}).get(key)  # a flat-key preset's (its values)
+    return isinstance(declared, str | int | float | bool)
 
 
 def split_overrides(
@@ -301,64 +312,7 @@ def split_overrides(
     return static, hyper
 
 
-# ----------------------------------------------------------------------------- values
-
-
-def check_acting(
-    trainer: Trainer, hyper: Any, hyper_overrides: Mapping[str, Any], axes: Any = ()
-) -> None:
-    """Refuse a traced override that ``trainer`` never reads (the inert-key rule).
-
-    Any override the static config makes inert (``trainer.inert_hyper(None)``) is refused; one
-    that the config's other values make inert (``trainer.inert_hyper(hyper)``, e.g. DSOM-Q's
-    ``eps_l`` when ``n_b <= 0``) is refused when it is a swept axis (``axes``: the keys of a
-    spec's grid and random axes), where it would repeat one result under several values; a
-    fixed override or a case's setting of it stays allowed. A growth point the run never
-    reaches (``engine/inert.py::unreached_hyper``) is refused however it is set. A trainer without
-    ``inert_hyper`` (a user's own program) declares nothing.
-
-    Raises:
-        UserError: ``override 'learner.lr' does not act: learner.lr is set every move by
-            adaptive_lr=true; set adaptive_lr=false to sweep it``.
-    """
-    declared = getattr(trainer, "inert_hyper", None)
-    if not hyper_overrides or not callable(declared):
-        return
-    if isinstance(trainer, EngineTrainer):  # a growth point the run never reaches, however set
-        unreached = unreached_hyper(trainer, hyper)
-        for key in hyper_overrides:
-            if key in unreached:
-                raise UserError(f"override '{key}' does not act: {unreached[key]}")
-    by_static = declared(None)
-    by_value = declared(hyper) if set(axes) & set(hyper_overrides) else {}
-    for key in hyper_overrides:
-        if key in by_static:
-            raise UserError(f"override '{key}' does not act: {by_static[key]}")
-        if key in axes and key in by_value:
-            raise UserError(f"swept key '{key}' does not act in this config: {by_value[key]}")
-
-
-def check_static_acting(trainer: Trainer, static: Mapping[str, Any]) -> None:
-    """Refuse a static override naming a ``TrainStatic`` field the built trainer never reads
-    (``trainer.inert_static()``: e.g. ``batch_size`` for an online learner), as a preset key of
-    that name or as ``train.<field>`` of the generic preset.
-
-    Raises:
-        UserError: ``static key 'batch_size' does not act: batch_size is read only with ...``.
-    """
-    if not static or not isinstance(trainer, EngineTrainer):
-        return
-    inert = inert_static(trainer)
-    nested = static.get("train") if isinstance(static.get("train"), Mapping) else {}
-    explore = nested.get("exploration") if isinstance(nested.get("exploration"), Mapping) else {}
-    keys = [*static, *(f"train.{k}" for k in nested)]
-    keys += [f"train.exploration.{k}" for k in explore]
-    for key in keys:
-        field = key.removeprefix("train.")
-        if field not in inert and f"exploration.{field}" in inert:  # a flat preset's name
-            field = f"exploration.{field}"
-        if field in inert:
-            raise UserError(f"static key '{key}' does not act: {inert[field]}")
+# ---------------------------------------------------------------------------- resolve
 
 
 def resolve(

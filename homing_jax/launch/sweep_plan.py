@@ -16,9 +16,9 @@ import numpy as np
 from homing_jax.engine.loop import Trainer, hyper_leaves
 from homing_jax.engine.trainer_types import preset_info
 from homing_jax.errors import UserError
+from homing_jax.launch.acting import check_acting
 from homing_jax.launch.overrides import (
     apply_hyper,
-    check_acting,
     check_trainer,
     classify,
     import_user_code,

@@ -178,6 +178,9 @@ class FacingStatic(RobotTaskStatic):
         autoreset: ``"same_step"``: the facing trainers pair consecutive Timesteps into
             transitions, which a ``next_step`` reset call would corrupt; the price is a second
             render per call, the retina of the fresh spawn (see ``tasks/core.py``).
+        calibration: a name of :data:`CALIBRATIONS` (its scene is the task's, its threshold
+            and training turn noise the defaults of :class:`FacingHyper`), or None: the
+            default calibration's threshold and noise in any scene.
     """
 
     scene: str = "facing_arena"
@@ -188,6 +191,14 @@ class FacingStatic(RobotTaskStatic):
     turn_gain: float = 1.031
     camera: CameraStatic = CameraStatic(width=128, height=128, sky_rgb=(0.5, 0.5, 0.5))
     retina: RetinaStatic = RETINA3
+    calibration: str | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.calibration and (arena := calibration(self.calibration).scene) != self.scene:
+            raise ValueError(
+                f"calibration {self.calibration!r} is of {arena!r}, not {self.scene!r}"
+            )
 
 
 @struct.dataclass
@@ -234,8 +245,10 @@ class FacingTask(RobotTask):
         self._angles = jnp.deg2rad(jnp.asarray(ACTION_ANGLES_DEG, jnp.float32))
 
     def default_hyper(self) -> FacingHyper:
-        """Default calibration's threshold, 10 % turn noise, no position jitter."""
-        return FacingHyper()
+        """The calibration's threshold and training turn noise (``static.calibration``; None:
+        the default calibration's), no position jitter."""
+        cal = self.static.calibration
+        return FacingHyper() if cal is None else task_hyper(cal)
 
     def command(self, action: Array, hyper: FacingHyper) -> tuple[Array, Array]:
         """In-place turn: ``v = 0``, ``w = gain * angle / move duration``."""
@@ -273,8 +286,12 @@ class FacingTask(RobotTask):
         return data, hit | hit2
 
 
-def make_facing(scene: str = "facing_arena", **static_kwargs) -> FacingTask:
-    """Build a :class:`FacingTask` (other :class:`FacingStatic` fields as kwargs)."""
+def make_facing(scene: str | None = None, **static_kwargs) -> FacingTask:
+    """Build a :class:`FacingTask` (other :class:`FacingStatic` fields as kwargs); ``scene``
+    None: the calibration's (``calibration=``), else ``"facing_arena"``."""
+    if scene is None:
+        cal = static_kwargs.get("calibration")
+        scene = "facing_arena" if cal is None else calibration(cal).scene
     static = FacingStatic(scene=scene, **static_kwargs)
     return FacingTask(load_scene(scene), static)
 

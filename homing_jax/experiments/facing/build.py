@@ -1,22 +1,31 @@
-"""The facing study (the DSOM paper's Figs. 4 and 5) as generic-trainer programs.
+"""The facing study (the DSOM paper's Figs. 4 and 5) as values of the generic preset.
 
-:func:`build_facing` binds a facing task, a learner and a data regime into one
-:class:`~homing_jax.engine.trainer.Trainer`:
+:func:`build_facing` takes the study's flat keys and builds through the generic preset's parts
+(``launch/generic_preset.py``): a facing task, a learner, a :class:`TrainStatic`, and the
+``data`` and ``eval`` slots of ``experiments/facing/slots.py``. :data:`ALIASES` names the
+generic key each flat key stands for, :data:`FACING` the study's values where they differ from
+the components' defaults (which stay the one place each default lives), and :data:`DERIVED` the
+few keys of the study's own that choose between tables:
 
-* ``regime="fixed"`` -- the paper's: a set of transitions recorded once
-  (``experiments/facing/data.py``: in MJX, or on the perception table; the recording policy
-  is the static key ``collect``), reused; each iteration is one update on one sample drawn
-  uniformly among those whose action the learner currently allows (DSOM-Q's developmental
-  mask). A set without a rewarded transition under the run's threshold is refused before
-  compile (``trainer.info.validate``);
+* ``regime="fixed"`` -- the paper's: a set of transitions recorded once (the ``data`` table,
+  kind ``facing_samples``: in MJX, or on the perception table; the recording policy is the key
+  ``collect``), reused; each iteration is one update on one sample drawn uniformly among those
+  whose action the learner currently allows (DSOM-Q's developmental mask). A set without a
+  rewarded transition under the run's threshold is refused before compile
+  (``trainer.info.validate``);
 * ``regime="online"`` -- the robot acts in the simulator, one update per move; the simulator
   is the perception table (``sim="table"``, cheap) or the full MJX task (``sim="mjx"``).
+* ``n_iterations`` and ``eval_every`` are ``train.n_chunks * train.steps_per_chunk`` and
+  ``train.steps_per_chunk``; ``n_episodes > 0`` sets the report's episodic epsilon schedule
+  (``train.exploration``); ``perception="grow"`` is ``task.stripes = 5`` with DSOM-Q's outer
+  dims masked until ``learner.n_p`` (``learner.dim_growth``).
 
 Every ``eval_every`` iterations the greedy policy is scored with the paper's protocol on the
-perception table (:class:`FacingPaperEval`: 42 start angles, at most 12 moves, turn noise
-``eval.noise_w``), logged as ``eval/success`` (the primary metric), ``eval/reward_per_move``
-and ``eval/success_unique``. The learner is ``"dsom_q"`` (the paper's) or any registered one,
-e.g. ``"dqn"`` with an MLP on the retina.
+perception table (the ``eval`` table, kind ``facing_paper``: 42 start angles, at most 12
+moves, turn noise ``eval.noise_w``), logged as ``eval/success`` (the primary metric),
+``eval/reward_per_move`` and ``eval/success_unique``. The learner is ``"dsom_q"`` (the
+paper's) or any registered one, e.g. ``"dqn"`` with an MLP on the retina. The task's
+calibration (``calibration``) gives its threshold and turn noise as the hyper defaults.
 
 Scenarios are hyper-parameters (so a sweep vmaps over them): 3 actions is ``n_b = 1e30`` (never), 5
 actions ``n_b = 0`` (grown at init, ``eps_l_after = eps_l``), developmental ``n_b = N_B`` with
@@ -31,94 +40,143 @@ start: ``n_p = 0``), so growth, like the motor one, is a traced hyper-parameter 
 
 from __future__ import annotations
 
-import inspect
+from collections.abc import Mapping
 from typing import Any
 
-import jax
-import jax.numpy as jnp
-from flax import struct
-
-from homing_jax.engine.trainer import (
-    PresetInfo,
-    Trainer,
-    TrainHyper,
-    TrainStatic,
-    make_trainer,
-    stacked_obs_spec,
-)
-from homing_jax.experiments.facing.cache import cached_table
-from homing_jax.experiments.facing.collect import sample_set
-from homing_jax.experiments.facing.data import COLLECT_POLICIES, DEFAULT_COLLECT
-from homing_jax.experiments.facing.protocol import evaluate as paper_protocol
-from homing_jax.experiments.facing.table import FacingTableEnv, FacingTableStatic
-from homing_jax.learners import exploration as ex
+from homing_jax.engine.trainer import PresetInfo, Trainer, TrainHyper, make_trainer
 from homing_jax.learners.dsom_q import DSOMQHyper
-from homing_jax.registry import make_learner
-from homing_jax.sim.robot import DriveHyper
 from homing_jax.tasks import facing as fc
 
-Array = jax.Array
 REGIMES = ("fixed", "online")
 NEVER = 1e30  # an n_b no run reaches: 3 actions throughout (finite, as every override must be)
 SIMS = ("table", "mjx")
 
+ALIASES: dict[str, str] = {
+    "learner": "learner.name",
+    "calibration": "task.calibration",
+    "max_moves": "task.max_steps",
+    "stripes": "task.stripes",
+    "table_step_deg": "eval.step_deg",  # and task.step_deg when the table is the simulator
+    "samples": "data.source",
+    "collect": "data.collect",
+    "n_samples": "data.n_samples",
+    "sample_seed": "data.seed",
+    "n_sample_sets": "data.n_sets",
+    "eval_repeats": "eval.repeats",
+    "eval_replicate": "eval.replicate",
+    "n_envs": "train.n_envs",
+    "stack": "train.stack",
+    "replay_size": "train.replay_size",
+    "batch_size": "train.batch_size",
+    "learning_starts": "train.learning_starts",
+    "scan_unroll": "train.scan_unroll",
+    "name": "train.name",
+}
+"""Flat key of a facing preset -> the generic key it stands for (the task factories',
+``experiments/facing/slots.py``'s and :class:`TrainStatic`'s keywords)."""
 
-@struct.dataclass
-class FacingEvalHyper:
-    """Traced evaluation parameters: the turn noise of the test episodes."""
+DERIVED: dict[str, Any] = {
+    "regime": "fixed",
+    "sim": "table",
+    "n_iterations": 20_000,
+    "eval_every": 1000,
+    "n_episodes": 0,
+    "perception": "fixed",
+}
+"""The study's own keys (see the module docstring) and their defaults: each chooses between
+tables rather than standing for one generic key."""
 
-    noise_w: Any = 0.0
+FACING: dict[str, Any] = {
+    "learner": "dsom_q",
+    "calibration": fc.DEFAULT_CALIBRATION,
+    "replay_size": 2000,
+    "learning_starts": 200,
+    "name": "facing",
+}
+"""The facing presets' values (flat keys) where they differ from the components' defaults."""
 
 
-class FacingPaperEval:
-    """The paper's evaluation on the perception table (fits the trainer's evaluator slot).
+def _put(tables: dict[str, Any], path: str, value: Any) -> None:
+    head, *rest = path.split(".")
+    node = tables.setdefault(head, {})
+    for part in rest[:-1]:
+        node = node.setdefault(part, {})
+    node[rest[-1]] = value
 
-    Args:
-        table: the perception table.
-        repeats: noisy episodes per start angle.
-        max_moves: moves per test episode (paper: 12).
-        noise_w: default evaluation turn noise (the calibration's).
-        replicate: also score the same policy on a second, independent set of test episodes
-            (``success_replicate``): the mean ``|success - success_replicate|`` over tests is
-            the test-noise floor that a jitter between consecutive tests must exceed.
+
+def to_tables(**flat: Any) -> dict[str, dict[str, Any] | None]:
+    """The generic preset's ``task`` / ``learner`` / ``train`` / ``data`` / ``eval`` tables of
+    the flat keys (over :data:`FACING` and :data:`DERIVED`; other keys are the learner's own
+    static fields, e.g. DSOM-Q's ``n_units``).
+
+    Raises:
+        ValueError: unknown regime/sim/perception; a data key (``collect``, ``samples``, ...)
+            in the online regime or ``sim`` in the fixed one (it would not act); ``stripes``
+            other than 5 with ``perception="grow"``; ``n_iterations`` not a positive multiple
+            of ``eval_every``.
     """
-
-    # the task hyper fields the protocol reads: its turn noise is eval.noise_w, not task.drive
-    task_reads = ("threshold",)
-
-    def __init__(
-        self,
-        table,
-        repeats: int = 1,
-        max_moves: int = 12,
-        noise_w: float = 0.0,
-        replicate: bool = False,
-    ):
-        self.table, self.repeats, self.max_moves = table, repeats, max_moves
-        self.noise_w = float(noise_w)
-        self.replicate = bool(replicate)
-
-    def eval_hyper(self) -> FacingEvalHyper:
-        """The evaluation's traced parameters at their defaults."""
-        return FacingEvalHyper(noise_w=self.noise_w)
-
-    def evaluate(self, key, policy, hyper, model, eval_hyper: FacingEvalHyper) -> dict:
-        """``success``, ``reward_per_move``, ``success_unique`` of the greedy ``policy``."""
-        del model
-        task = hyper.replace(drive=DriveHyper(noise_w=eval_hyper.noise_w))
-
-        def one(obs):  # the paper's learners read the retina alone: no frame memory
-            action, _ = policy.act(policy.init(obs[None]), obs[None], jnp.ones((1,), bool))
-            return action[0]
-
-        if not self.replicate:
-            out = paper_protocol(key, one, self.table, task, self.repeats, self.max_moves)
-            return {k: v for k, v in out.items() if k != "per_start"}
-        k_test, k_rep = jax.random.split(key)
-        out = paper_protocol(k_test, one, self.table, task, self.repeats, self.max_moves)
-        rep = paper_protocol(k_rep, one, self.table, task, self.repeats, self.max_moves)
-        out = {k: v for k, v in out.items() if k != "per_start"}
-        return {**out, "success_replicate": rep["success"]}
+    kw = {**DERIVED, **FACING, **flat}
+    own = {k: kw.pop(k) for k in DERIVED}
+    regime, sim, perception = own["regime"], own["sim"], own["perception"]
+    n_iterations, eval_every = own["n_iterations"], own["eval_every"]
+    if regime not in REGIMES:
+        raise ValueError(f"regime must be one of {REGIMES}, got {regime!r}")
+    if sim not in SIMS:
+        raise ValueError(f"sim must be one of {SIMS}, got {sim!r}")
+    if perception not in ("fixed", "grow"):
+        raise ValueError(f"perception must be 'fixed' or 'grow', got {perception!r}")
+    if eval_every < 1 or n_iterations < 1 or n_iterations % eval_every:
+        raise ValueError(
+            f"n_iterations ({n_iterations}) must be a positive multiple of eval_every "
+            f"({eval_every} >= 1)"
+        )
+    data_keys = [k for k in flat if ALIASES.get(k, "").startswith("data.")]
+    if regime == "online" and data_keys:
+        raise ValueError(
+            f"{', '.join(data_keys)} does not act: the online regime records no sample set "
+            "(the learner acts itself); leave it unset or use regime='fixed'"
+        )
+    if regime == "fixed" and "sim" in flat:
+        raise ValueError(
+            "sim does not act: the fixed regime trains on a recorded sample set (its source "
+            "is samples=); leave sim unset or use regime='online'"
+        )
+    tables: dict[str, Any] = {
+        "task": {},
+        "learner": {},
+        "train": {"eval_in_chunk": True},
+        "eval": {"name": "facing_paper"},
+    }
+    if regime == "fixed":
+        tables["data"] = {"name": "facing_samples"}
+    for key, value in kw.items():
+        _put(tables, ALIASES.get(key, f"learner.{key}"), value)
+    task, train = tables["task"], tables["train"]
+    online_mjx = regime == "online" and sim == "mjx"
+    task["name"] = "facing" if online_mjx else "facing_table"
+    if perception == "grow":
+        if tables["learner"]["name"] != "dsom_q":
+            raise ValueError(
+                f"perceptual growth needs the dsom_q learner, got {tables['learner']['name']!r}"
+            )
+        if task.get("stripes", 5) != 5:
+            raise ValueError(f"perception='grow' renders 5 stripes; stripes={task['stripes']}")
+        task["stripes"] = 5
+        tables["learner"] = {"dim_growth": fc.OUTER_CLONES, **tables["learner"]}
+    if online_mjx:  # the MJX task takes its retina, the table its stripes and yaw step
+        stripes = task.pop("stripes", 3)
+        task["retina"] = fc.RETINA5 if stripes == 5 else fc.RETINA3
+    elif "table_step_deg" in flat:
+        task["step_deg"] = flat["table_step_deg"]
+    train["steps_per_chunk"] = eval_every
+    train["n_chunks"] = n_iterations // eval_every
+    if own["n_episodes"] > 0:
+        train["exploration"] = {
+            "strategy": "episodic",
+            "n_episodes": own["n_episodes"],
+            "count_only_successes": False,
+        }
+    return tables
 
 
 def scenario_hyper(
@@ -140,42 +198,17 @@ def scenario_hyper(
     return DSOMQHyper(eps_l=eps_l, eps_l_after=after, n_b=nb[scenario])
 
 
-def build_facing(
-    regime: str = "fixed",
-    sim: str = "table",
-    learner: str = "dsom_q",
-    samples: str = "table",
-    collect: str | None = None,
-    n_samples: int = 2000,
-    sample_seed: int = 0,
-    n_sample_sets: int = 1,
-    n_iterations: int = 20_000,
-    eval_every: int = 1000,
-    eval_repeats: int = 1,
-    eval_replicate: bool = False,
-    max_moves: int = 12,
-    calibration: str = fc.DEFAULT_CALIBRATION,
-    table_step_deg: float = 0.25,
-    scan_unroll: int = 1,
-    n_envs: int = 1,
-    stack: int = 0,
-    replay_size: int = 2000,
-    batch_size: int = 32,
-    learning_starts: int = 200,
-    n_episodes: int = 0,
-    stripes: int = 3,
-    perception: str = "fixed",
-    name: str = "facing",
-    **learner_static: Any,
-) -> Trainer:
-    """A facing training program (see the module docstring).
+def build_facing(**flat: Any) -> Trainer:
+    """A facing training program of flat keys (:data:`ALIASES`, :data:`DERIVED`; see the
+    module docstring), built through the generic preset's parts.
 
     Args:
         regime: ``"fixed"`` (a sample set) or ``"online"``.
         sim: online simulator, ``"table"`` or ``"mjx"``.
         learner: registered learner name (``"dsom_q"``, ``"dqn"``, ...).
-        samples: source of the fixed set, ``"mjx"`` or ``"table"``; ``n_samples`` of them,
-            collected with ``sample_seed``.
+        samples: source of the fixed set, ``"mjx"`` or ``"table"``.
+        n_samples: transitions per fixed set.
+        sample_seed: the recording seed of the first fixed set.
         collect: the policy that recorded the fixed set (``experiments/facing/collect.py``:
             ``"uniform"``, ``"rule"`` -- eps-greedy 0.25 around the hand-made 5-action rule,
             ``"learner"`` -- the learner's own eps-greedy 0.25 while it learns online); None:
@@ -206,125 +239,67 @@ def build_facing(
             ...; DQN: ``network``, ``network_kwargs``, ...).
 
     Raises:
-        ValueError: unknown regime/sim/collect, ``collect`` set in the online regime, or
-            ``n_iterations`` not a positive multiple of ``eval_every``. ``trainer.info.validate``
-            (called by the launcher before compiling) raises ValueError for a run whose sample
-            set holds no rewarded transition under its threshold.
+        ValueError: see :func:`to_tables`. ``trainer.info.validate`` (called by the launcher
+            before compiling) raises ValueError for a run whose sample set holds no rewarded
+            transition under its threshold.
     """
-    if regime not in REGIMES:
-        raise ValueError(f"regime must be one of {REGIMES}, got {regime!r}")
-    if sim not in SIMS:
-        raise ValueError(f"sim must be one of {SIMS}, got {sim!r}")
-    if eval_every < 1 or n_iterations < 1 or n_iterations % eval_every:
-        raise ValueError(
-            f"n_iterations ({n_iterations}) must be a positive multiple of eval_every "
-            f"({eval_every} >= 1)"
-        )
-    if regime == "online" and collect is not None:
-        raise ValueError(
-            f"collect={collect!r} does not act: the online regime records no sample set "
-            "(the learner acts itself); leave collect unset or use regime='fixed'"
-        )
-    if collect is not None and collect not in COLLECT_POLICIES:
-        raise ValueError(f"collect must be one of {COLLECT_POLICIES}, got {collect!r}")
-    if perception not in ("fixed", "grow"):
-        raise ValueError(f"perception must be 'fixed' or 'grow', got {perception!r}")
-    if perception == "grow":
-        if learner != "dsom_q":
-            raise ValueError(f"perceptual growth needs the dsom_q learner, got {learner!r}")
-        stripes = 5
-        learner_static = {"dim_growth": fc.OUTER_CLONES, **learner_static}
-    cal = fc.calibration(calibration)
-    table = cached_table(table_step_deg, stripes=stripes, scene=cal.scene)
-    env = FacingTableEnv(table, FacingTableStatic(max_steps=max_moves), cal.scene)
-    retina = fc.RETINA3 if stripes == 3 else fc.RETINA5
-    online_mjx = regime == "online" and sim == "mjx"
-    task = fc.make_facing(cal.scene, max_steps=max_moves, retina=retina) if online_mjx else env
-    agent = make_learner(learner, stacked_obs_spec(task, stack), task.num_actions, **learner_static)
-    explore = ex.ExplorationStatic("episodic", n_episodes, False) if n_episodes > 0 else None
-    static = TrainStatic(
-        n_envs=n_envs,
-        steps_per_chunk=eval_every,
-        n_chunks=n_iterations // eval_every,
-        stack=stack,
-        data="dataset" if regime == "fixed" else "env",
-        replay_size=replay_size,
-        batch_size=batch_size,
-        learning_starts=learning_starts,
-        exploration=explore,
-        eval_in_chunk=True,
-        scan_unroll=scan_unroll,
-        name=name,
-    )
-    dataset = None
-    if regime == "fixed":
-        seeds = range(sample_seed, sample_seed + max(n_sample_sets, 1))
-        # the earlier calibrations share the facing_arena sets (10 % noise); others have sets
-        # recorded by their own robot (scene, threshold, turn noise)
-        own = None if cal.scene == "facing_arena" else calibration
-        if collect is None:
-            collect = "uniform" if own is None else DEFAULT_COLLECT
-        dataset = [
-            sample_set(
-                samples, n_samples, s, stripes=stripes, calibration_name=own, collect=collect
-            )
-            for s in seeds
-        ]
-    evaluator = FacingPaperEval(
-        table, eval_repeats, max_moves, cal.eval_noise_w, replicate=eval_replicate
-    )
-    validate = None
-    if dataset is not None:
-        validate = _rewarded_check(dataset, list(seeds), f"{samples}/{collect}", calibration)
-    # the static keys a preset built on this function takes (`homing-jax show`, overrides)
-    params = inspect.signature(build_facing).parameters
+    from homing_jax.launch.generic_preset import generic_parts, generic_slots, with_data_source
+
+    tables = to_tables(**flat)
+    data, evaluation = tables.get("data"), tables["eval"]
+    train = with_data_source(tables["train"], data)
+    task, agent, static = generic_parts(tables["task"], tables["learner"], train)
+    fixed, evaluator = generic_slots(task, data, evaluation)
     info = PresetInfo(
-        calibration=cal,
-        static_keys=frozenset(params) - {"learner_static"},
-        static_defaults={k: p.default for k, p in params.items() if k != "learner_static"},
+        static_keys=frozenset({*ALIASES, *DERIVED}),
+        static_defaults=_values(tables, flat),
         builder=build_facing,  # its Args: document the keys (`homing-jax show`)
-        validate=validate,
+        validate=None if fixed is None else fixed.validate,
     )
     return make_trainer(
         task,
         agent,
         static,
-        dataset=dataset,
+        dataset=None if fixed is None else list(fixed.sets),
         evaluator=evaluator,
-        primary_metric="eval/success",
+        name=static.name,
         info=info,
     )
 
 
-def _rewarded_check(dataset, seeds, source: str, cal_name: str):
-    """``validate(hyper)``: refuse a run whose sample set has no rewarded transition at its
-    threshold (every TD target would be 0, Q stays 0 and the greedy policy never stops)."""
-    from homing_jax.experiments.facing.data import rewarded_count
+def _values(tables: Mapping[str, Any], flat: Mapping[str, Any]) -> dict[str, Any]:
+    """The flat keys' values a program runs with: each aliased key's entry in ``tables``, else
+    the default of the component that declares it (``homing-jax show``)."""
+    import dataclasses
+    import inspect
 
-    cache: dict[tuple[int, float], int] = {}
+    from homing_jax.engine.trainer_types import TrainStatic
+    from homing_jax.experiments.facing import slots
+    from homing_jax.experiments.facing.table import make_facing_table
 
-    def validate(hyper) -> None:
-        index = 0 if hyper.data is None else int(jnp.clip(hyper.data.index, 0, len(seeds) - 1))
-        thr = float(hyper.task.threshold)
-        if (index, thr) not in cache:
-            cache[(index, thr)] = rewarded_count(dataset[index], thr)
-        if cache[(index, thr)] == 0:
-            raise ValueError(
-                f"sample set {index} (seed {seeds[index]}, {source}, calibration {cal_name!r}, "
-                f"threshold {thr:g}) holds no rewarded transition: every TD target is 0 and "
-                "the learner cannot learn to stop; pick another set (data.index / sample_seed) "
-                "or a recording policy that reaches the rewarded zone (collect)"
-            )
+    def params(fn) -> dict[str, Any]:
+        return {p.name: p.default for p in inspect.signature(fn).parameters.values()}
 
-    return validate
+    declared: dict[str, Mapping[str, Any]] = {
+        "task": params(make_facing_table),
+        "data": params(slots.facing_samples),
+        "eval": params(slots.paper_test),
+        "train": {f.name: f.default for f in dataclasses.fields(TrainStatic)},
+        "learner": {},
+    }
+    task = dict(tables["task"])
+    if "retina" in task:  # the MJX task's retina stands for its stripes
+        task["stripes"] = len(task.pop("retina").positions)
+    out = {**DERIVED, **flat}
+    for key, path in ALIASES.items():
+        head, field = path.split(".", 1)
+        table = task if head == "task" else (tables.get(head) or {})
+        out[key] = table.get(field, declared[head].get(field))
+    return out
 
 
 def facing_hyper(trainer: Trainer, **scenario: Any) -> TrainHyper:
-    """The trainer's defaults with the calibration's threshold and turn noise and a paper
-    scenario."""
+    """The trainer's defaults (the task's are its calibration's threshold and turn noise) with
+    a paper scenario."""
     hyper = trainer.default_hyper()
-    cal = trainer.info.calibration
-    drive = hyper.task.drive.replace(noise_w=cal.train_noise_w)  # the robot's turn noise
-    task = hyper.task.replace(threshold=cal.threshold, drive=drive)
-    learner = scenario_hyper(**scenario) if scenario else hyper.learner
-    return hyper.replace(task=task, learner=learner)
+    return hyper.replace(learner=scenario_hyper(**scenario)) if scenario else hyper

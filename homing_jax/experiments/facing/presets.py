@@ -1,8 +1,10 @@
 """Presets of the facing study: the DSOM paper's settings, and DQN on the facing task.
 
 Built-in entries of the preset registry (``launch/presets.py`` names them; this module
-imports nothing of it). Every preset takes the keywords of
-:func:`~homing_jax.experiments.facing.build.build_facing` as static keys.
+imports nothing of it). Every preset takes the flat keys of
+:func:`~homing_jax.experiments.facing.build.build_facing` as static keys; each is a value of
+the generic preset (``build.to_tables`` gives its tables) plus the hyper overrides of its
+paper setting. The task's calibration sets the threshold and turn noise defaults.
 """
 
 from __future__ import annotations
@@ -25,15 +27,6 @@ PAPER_SETTINGS: dict[str, dict] = {
 }
 
 
-def _calibrated(trainer: Trainer, extra: dict[str, Any]) -> tuple[Trainer, dict[str, Any]]:
-    cal = trainer.info.calibration  # its threshold, and its robot's turn noise (online regimes)
-    return trainer, {
-        "task.threshold": cal.threshold,
-        "task.drive.noise_w": cal.train_noise_w,
-        **extra,
-    }
-
-
 def scenario_overrides(setting: str) -> dict[str, float]:
     """The dotted hyper overrides of a paper setting (``learner.n_b``, ``learner.eps_l``, ...)."""
     h = scenario_hyper(**PAPER_SETTINGS[setting])
@@ -42,7 +35,7 @@ def scenario_overrides(setting: str) -> dict[str, float]:
 
 def facing(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
     """DSOM-Q facing (paper values; developmental 0.1 -> 0.01 at N_B = 5000)."""
-    return _calibrated(build_facing(**kw), {})
+    return build_facing(**kw), {}
 
 
 def dqn_facing(
@@ -62,13 +55,13 @@ def dqn_facing(
     trainer = build_facing(
         learner="dqn", network=network, n_envs=n_envs, n_episodes=n_episodes, **kw
     )
-    return _calibrated(trainer, {"exploration.eps_end": 0.05})
+    return trainer, {"exploration.eps_end": 0.05}
 
 
 def facing_perceptual_growth(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
     """DSOM-Q facing, perceptual growth: 3 -> 5 stripes at n_p 5000, 5 actions throughout."""
     trainer = build_facing(**{"perception": "grow", **kw})
-    return _calibrated(trainer, {**scenario_overrides("5a_eps0.1"), "learner.n_p": 5000.0})
+    return trainer, {**scenario_overrides("5a_eps0.1"), "learner.n_p": 5000.0}
 
 
 # Not the paper's parameters: the two ablation levers that raised the level by 15,000 iterations
@@ -80,12 +73,12 @@ TUNED = {"learner.eps_l": 0.5, "learner.eps_l_after": 0.5, "learner.sigma": 0.05
 
 def facing_tuned(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
     """DSOM-Q facing, 5 actions, eps_L 0.5, sigma 0.05 (tuned for the earlier learner)."""
-    return _calibrated(build_facing(**kw), {**scenario_overrides("5a_eps0.1"), **TUNED})
+    return build_facing(**kw), {**scenario_overrides("5a_eps0.1"), **TUNED}
 
 
 def _setting_preset(setting: str):
     def preset(**kw: Any) -> tuple[Trainer, dict[str, Any]]:
-        return _calibrated(build_facing(**kw), scenario_overrides(setting))
+        return build_facing(**kw), scenario_overrides(setting)
 
     preset.__doc__ = f"DSOM-Q facing, paper setting {setting}."
     return preset

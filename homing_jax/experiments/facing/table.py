@@ -17,6 +17,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from homing_jax.experiments.facing.cache import cached_table
+from homing_jax.tasks import facing as fc
 from homing_jax.tasks.core import Timestep, tree_where
 from homing_jax.tasks.facing import (
     ACTION_NAMES,
@@ -30,6 +31,7 @@ from homing_jax.tasks.facing import (
     reward_of,
     table_move,
     table_retina,
+    task_hyper,
 )
 from homing_jax.types import ObsSpec
 
@@ -47,10 +49,13 @@ class TableState:
 
 @dataclasses.dataclass(frozen=True)
 class FacingTableStatic:
-    """Static config: moves per episode (paper: 12); ``autoreset`` is always ``same_step``."""
+    """Static config: moves per episode (paper: 12); ``autoreset`` is always ``same_step``;
+    ``calibration`` (a name of ``tasks/facing.py::CALIBRATIONS``, or None: the default
+    calibration's threshold and noise) sets the defaults of the traced task parameters."""
 
     max_steps: int = 12
     autoreset: str = "same_step"
+    calibration: str | None = None
 
     def __post_init__(self) -> None:
         if self.max_steps < 1:
@@ -87,11 +92,16 @@ class FacingTableEnv:
         """The MJX facing task this table tabulates: its arena, its stripes, its episode length
         (what an episode video runs and films)."""
         retina = RETINA5 if int(self.obs_spec.shape[-1]) == 5 else RETINA3
-        return make_facing(self.arena, max_steps=self.static.max_steps, retina=retina)
+        st = self.static
+        return make_facing(
+            self.arena, max_steps=st.max_steps, retina=retina, calibration=st.calibration
+        )
 
     def default_hyper(self) -> FacingHyper:
-        """The facing task's traced parameters (turn noise, reward threshold)."""
-        return FacingHyper()
+        """The facing task's traced parameters: the calibration's reward threshold and
+        training turn noise (``static.calibration``; None: :class:`FacingHyper`'s)."""
+        cal = self.static.calibration
+        return FacingHyper() if cal is None else task_hyper(cal)
 
     def inert_hyper(self, hyper: FacingHyper | None = None) -> dict[str, str]:
         """Fields of :class:`FacingHyper` the table never reads (it turns in place, has no
@@ -161,17 +171,33 @@ class FacingTableEnv:
 
 
 def make_facing_table(
-    scene: str = "facing_arena",
+    scene: str | None = None,
     *,
+    calibration: str | None = fc.DEFAULT_CALIBRATION,
     table: PerceptionTable | None = None,
     step_deg: float = 0.25,
     max_steps: int = 12,
     stripes: int = 3,
 ) -> FacingTableEnv:
     """The facing table env of ``scene`` (its cached perception table of ``stripes`` stripes,
-    3 or 5, unless ``table``)."""
+    3 or 5, and yaw step ``step_deg``, unless ``table``).
+
+    Args:
+        scene: the arena; None: the calibration's (``"facing_arena"`` without one).
+        calibration: a name of ``tasks/facing.py::CALIBRATIONS`` (default: the paper's rule):
+            its arena, and its threshold and training turn noise as the task's hyper defaults;
+            None: :class:`FacingHyper`'s values in ``scene`` (no sample sets, no paper test).
+
+    Raises:
+        ValueError: ``scene`` is not the calibration's; ``stripes`` not 3 or 5.
+    """
+    arena = scene or (fc.calibration(calibration).scene if calibration else "facing_arena")
+    static = FacingTableStatic(max_steps=max_steps, calibration=calibration)
+    if calibration is not None and fc.calibration(calibration).scene != arena:
+        raise ValueError(
+            f"calibration {calibration!r} is of scene {fc.calibration(calibration).scene!r}, "
+            f"not {arena!r}; name a calibration of {arena!r} or calibration=None"
+        )
     if table is None:
-        if scene != "facing_arena":
-            raise ValueError("only the facing_arena table is cached; pass table= for others")
-        table = cached_table(step_deg, stripes=stripes)
-    return FacingTableEnv(table, FacingTableStatic(max_steps=max_steps), scene)
+        table = cached_table(step_deg, stripes=stripes, scene=arena)
+    return FacingTableEnv(table, static, arena)
