@@ -8,13 +8,13 @@ import pytest
 from homing_jax.experiments.facing import build as T
 from homing_jax.experiments.facing.cache import cached_table
 from homing_jax.experiments.facing.collect import collector, sample_set
-from homing_jax.experiments.facing.slots import FacingPaperEval
 from homing_jax.experiments.facing.data import (
     COLLECT_POLICIES,
     cached_samples,
     collect_samples_table,
     rewarded_count,
 )
+from homing_jax.experiments.facing.slots import FacingPaperEval
 from homing_jax.tasks import facing as F
 
 
