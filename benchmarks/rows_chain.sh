@@ -13,7 +13,7 @@
 #                                                # pack every finished result into OUT/NAME.tgz
 #   MODEL=FILE ... start: Table 2 from that room8 model (no report-case run); SKIP="NAME ...":
 #   groups not to run.
-#   echo EPOCH > runs/logs_chain/t2_end          # Table 2 is stopped (SIGINT) at EPOCH, then tested
+#   echo EPOCH > runs/logs_chain/t2_end          # Table 2 is stopped (SIGTERM) at EPOCH, then tested
 # Runs in runs/, logs in runs/logs_chain. Archives hold results, curves, logs and the report
 # case's best model (report_model.msgpack), no checkpoints.
 set -u
@@ -49,9 +49,13 @@ open(sys.argv[2], 'wb').write(p(sys.argv[1]))" "runs/$REP" "$L/report_model.msgp
   echo "$(date +%s) start $T2" >> "$L/events"
   "$PY" -m homing_jax.cli sweep train/.gpu/$T2.toml --out runs/$T2 > "$L/$T2.log" 2>&1 &
   local pid=$! killer=
-  while kill -0 $pid 2>/dev/null; do  # stop at the epoch in t2_end (SIGINT, then SIGTERM)
+  # stop at the epoch in t2_end: SIGTERM (the sweep's graceful stop at the next chunk end), a
+  # second one 150 s later. Not SIGINT: a background job of a non-interactive shell starts with
+  # SIGINT ignored, and Python then keeps it ignored (the first GPU call of this script sent
+  # SIGINT and the sweep ran on).
+  while kill -0 $pid 2>/dev/null; do
     if [ -f "$L/t2_end" ] && [ "$(date +%s)" -ge "$(cat "$L/t2_end")" ]; then
-      kill -INT $pid; echo "$(date +%s) SIGINT $T2" >> "$L/events"; rm -f "$L/t2_end"
+      kill -TERM $pid; echo "$(date +%s) SIGTERM $T2" >> "$L/events"; rm -f "$L/t2_end"
       ( sleep 150; kill -TERM $pid 2>/dev/null ) & killer=$!
     fi
     sleep 5
