@@ -158,6 +158,38 @@ def preset_info(trainer: Any) -> PresetInfo:
     return PresetInfo(**{n: getattr(trainer, n) for n in names if hasattr(trainer, n)})
 
 
+@dataclasses.dataclass(frozen=True)
+class ProgramParts:
+    """What the launcher reads of a training program beyond the loop contract's required
+    members (``engine/loop.py``), read in one place (:func:`program_parts`): an engine
+    :class:`~homing_jax.engine.trainer.Trainer`'s own, or the optional members a user's own
+    program declares (None where absent).
+
+    Attributes:
+        static: its static config (a :class:`TrainStatic` for an engine trainer).
+        task, learner: the bound task and learner (``show``, memory estimates, model files).
+        primary_metric: the metric summaries rank by when a spec names none.
+        inert_hyper: ``inert_hyper(hyper) -> {dotted key: reason}`` (the inert-key rule).
+        evaluate: ``evaluate(learner_state, hyper, key)``, the greedy test (``homing-jax eval``).
+        replay_static: its replay ring's static config (None: no replay).
+    """
+
+    static: Any = None
+    task: Any = None
+    learner: Any = None
+    primary_metric: str | None = None
+    inert_hyper: Any = None
+    evaluate: Any = None
+    replay_static: Any = None
+
+
+def program_parts(trainer: Any) -> ProgramParts:
+    """The :class:`ProgramParts` of ``trainer``: the one place the launcher looks for a
+    program's optional members."""
+    names = [f.name for f in dataclasses.fields(ProgramParts)]
+    return ProgramParts(**{n: getattr(trainer, n, None) for n in names})
+
+
 @struct.dataclass
 class TrainHyper:
     """Traced hyper-parameters: the learner's, the exploration schedule's, the task's, the

@@ -10,6 +10,7 @@ from typing import Any
 from homing_jax.engine.inert import inert_static, unreached_hyper
 from homing_jax.engine.loop import Trainer
 from homing_jax.engine.trainer import Trainer as EngineTrainer
+from homing_jax.engine.trainer_types import program_parts
 from homing_jax.errors import UserError
 
 
@@ -30,7 +31,7 @@ def check_acting(
         UserError: ``override 'learner.lr' does not act: learner.lr is set every move by
             adaptive_lr=true; set adaptive_lr=false to sweep it``.
     """
-    declared = getattr(trainer, "inert_hyper", None)
+    declared = program_parts(trainer).inert_hyper
     if not hyper_overrides or not callable(declared):
         return
     if isinstance(trainer, EngineTrainer):  # a growth point the run never reaches, however set

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from homing_jax.engine.trainer_types import program_parts
 from homing_jax.errors import UserError
 from homing_jax.io.checkpoint import atomic_write_bytes
 
@@ -39,7 +40,7 @@ def chunks_done(store, g, b: int) -> int:
 def budget_spent(tr, metrics: dict, n_real: int) -> bool:
     """With the trainer's ``stop_at_budget``, every real run of the batch has counted its
     ``n_episodes`` (``training_done``): its learning is frozen, so more chunks only act."""
-    st = getattr(tr, "static", None)
+    st = program_parts(tr).static
     if not getattr(st, "stop_at_budget", False) or "training_done" not in metrics:
         return False
     return bool(np.min(np.asarray(metrics["training_done"])[:n_real, -1]) >= 1.0)
@@ -73,7 +74,7 @@ def progress_line(
         return np.asarray(m[name])[:n_real, -1] if name in m else None
 
     parts = [f"group {g.index} batch {b}: chunk {k}/{n}"]
-    per_chunk = getattr(g.trainer, "iterations_per_chunk", None)
+    per_chunk = g.trainer.iterations_per_chunk  # the loop contract's
     if per_chunk:
         parts.append(f"iterations {k * per_chunk:,}")
     names = ["env_steps", "counted_episodes", metric if metric in m else "success_rate"]
@@ -93,8 +94,9 @@ def check_learning_starts(trainer: Any) -> None:
     Raises:
         UserError: more than ``min(n_envs x steps_per_chunk x n_chunks, replay_size)``.
     """
-    st = getattr(trainer, "static", None)
-    if getattr(trainer, "replay_static", None) is None or not getattr(st, "updates_per_step", 0):
+    parts = program_parts(trainer)
+    st = parts.static
+    if parts.replay_static is None or not getattr(st, "updates_per_step", 0):
         return
     most = min(st.n_envs * st.steps_per_chunk * trainer.n_chunks, st.replay_size)
     if st.learning_starts > most:

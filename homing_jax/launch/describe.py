@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from homing_jax.engine.loop import hyper_leaves
-from homing_jax.engine.trainer_types import preset_info
+from homing_jax.engine.trainer_types import preset_info, program_parts
 from homing_jax.launch import overrides, presets
 
 _SECTION = re.compile(r"^(Attributes|Args|Arguments):\s*$")
@@ -59,8 +59,8 @@ _AS_IN = re.compile(r"^(?:as in|see|like)\s+``(\w+)(?:\.(\w+))?``\.?$", re.IGNOR
 
 def _part_classes(trainer: Any) -> list[type]:
     # the static dataclasses of the built parts: the classes that document their own fields
-    parts = (trainer, getattr(trainer, "learner", None), getattr(trainer, "task", None))
-    statics = [getattr(p, "static", None) for p in parts]
+    pp = program_parts(trainer)
+    statics = [pp.static, *(getattr(p, "static", None) for p in (pp.learner, pp.task))]
     statics.append(getattr(statics[0], "exploration", None))  # the schedule's own fields
     out = [type(s) for s in statics if dataclasses.is_dataclass(s)]
     # a class's inherited fields read as their declaring class documents them
@@ -126,7 +126,7 @@ def _static_rows(preset: presets.Preset, trainer: Any) -> list[dict[str, str]]:
     # the value the preset runs with: the preset's keyword default, the values its builder
     # declares (DQN homing: resolved; facing: the builder's defaults), the trainer's static field
     info = preset_info(trainer)
-    static = getattr(trainer, "static", None)
+    static = program_parts(trainer).static
     built_defaults = info.static_defaults or {}
     params = inspect.signature(preset.fn).parameters
     helps = field_helps(
@@ -162,12 +162,9 @@ _DERIVED = {"obs_shape", "num_actions", "obs_dtype"}  # a learner's, set from th
 
 def _table_rows(key: str, trainer: Any) -> list[dict[str, str]]:
     # a static table of the generic preset: the fields of the built part's static dataclass
-    part = {
-        "train": trainer,
-        "learner": getattr(trainer, "learner", None),
-        "task": getattr(trainer, "task", None),
-    }.get(key)
-    static = getattr(part, "static", None)
+    pp = program_parts(trainer)
+    part = {"learner": pp.learner, "task": pp.task}.get(key)
+    static = pp.static if key == "train" else getattr(part, "static", None)
     if not dataclasses.is_dataclass(static):
         return []
     helps = docstring_fields(type(static))
@@ -216,7 +213,7 @@ def describe_preset(name: str) -> list[dict[str, str]]:
     preset = presets.get_preset(name)
     trainer, preset_hyper = preset.build()
     hyper = overrides.apply_hyper(trainer.default_hyper(), preset_hyper)
-    declared = getattr(trainer, "inert_hyper", None)
+    declared = program_parts(trainer).inert_hyper
     inert = declared(hyper) if callable(declared) else {}
     return _static_rows(preset, trainer) + _hyper_rows(hyper, inert)
 

@@ -25,6 +25,7 @@ from typing import Any
 
 import jax
 
+from homing_jax.engine.trainer_types import program_parts
 from homing_jax.errors import UserError
 
 PARTS = ("replay", "params", "optimiser", "robots", "rendering")
@@ -77,8 +78,8 @@ class GroupMemory:
 
 
 def _statics(trainer: Any) -> list[Any]:
-    task = getattr(trainer, "task", None)
-    both = (getattr(trainer, "static", None), getattr(task, "static", None))
+    parts = program_parts(trainer)
+    both = (parts.static, getattr(parts.task, "static", None))
     return [s for s in both if s is not None]
 
 

@@ -29,7 +29,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from homing_jax.engine.loop import Trainer, hyper_leaves
-from homing_jax.engine.trainer_types import preset_info
+from homing_jax.engine.trainer_types import preset_info, program_parts
 from homing_jax.errors import UserError
 from homing_jax.launch import presets
 from homing_jax.launch.acting import check_acting, check_static_acting
@@ -64,7 +64,7 @@ def _default_of(key: str, preset: presets.Preset, trainer: Trainer) -> Any:
     info = preset_info(trainer)
     if isinstance(info.static_defaults, dict) and key in info.static_defaults:
         return info.static_defaults[key]  # what a flat preset runs with (DQN homing)
-    static = getattr(trainer, "static", None)
+    static = program_parts(trainer).static
     if dataclasses.is_dataclass(static) and key in {f.name for f in dataclasses.fields(static)}:
         return getattr(static, key)
     return None
@@ -119,8 +119,8 @@ def check_trainer(trainer: Trainer, preset: presets.Preset, static: dict[str, An
         UserError: ``n_chunks`` or ``iterations_per_chunk`` of the built trainer is below 1.
     """
     check_static_acting(trainer, static)
-    for attr in ("n_chunks", "iterations_per_chunk"):
-        n = getattr(trainer, attr, 1)
+    for attr in ("n_chunks", "iterations_per_chunk"):  # the loop contract's members
+        n = trainer.n_chunks if attr == "n_chunks" else trainer.iterations_per_chunk
         if not isinstance(n, int) or n < 1:
             raise UserError(
                 f"preset '{preset.name}' with static overrides {static} gives {attr} = {n!r}; "
@@ -242,7 +242,7 @@ def static_keys(preset: Preset, trainer: Trainer) -> tuple[set[str], bool]:
     keys = {p.name for p in params if p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)}
     var_kw = any(p.kind == p.VAR_KEYWORD for p in params)
     info = preset_info(trainer)
-    static = getattr(trainer, "static", None)
+    static = program_parts(trainer).static
     if var_kw and info.static_keys:
         keys |= set(info.static_keys)
     elif var_kw and dataclasses.is_dataclass(static):

@@ -27,6 +27,7 @@ from flax import serialization
 
 from homing_jax.engine.batching import stack_inputs
 from homing_jax.engine.loop import as_arrays
+from homing_jax.engine.trainer_types import program_parts
 from homing_jax.errors import UserError
 from homing_jax.io import checkpoint, results
 from homing_jax.launch.lapack_batch import safe_runs_per_call
@@ -153,7 +154,7 @@ def with_init_from(trainer: Any, source: str | Path, data: bytes | None = None) 
     Raises:
         UserError: the learner cannot load params, or the saved params do not fit it.
     """
-    if not hasattr(getattr(trainer, "learner", None), "load_params"):
+    if not hasattr(program_parts(trainer).learner, "load_params"):
         raise UserError(f"init_from: {type(trainer).__name__}'s learner cannot load params")
     new = copy.copy(trainer)
     new._init_params = params_bytes(source) if data is None else data
@@ -225,7 +226,7 @@ def eval_plan(
     if overrides:
         spec.overrides = {**spec.overrides, **dict(overrides)}
     groups, _ = plan(spec)
-    if not callable(getattr(groups[0].trainer, "evaluate", None)):
+    if not callable(program_parts(groups[0].trainer).evaluate):
         return None
     batches, total = [], 0
     for g in groups:

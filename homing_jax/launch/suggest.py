@@ -7,18 +7,20 @@ import difflib
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+from homing_jax.engine.trainer_types import program_parts
+
 
 def table_keys(static_known: set[str], trainer: Any) -> set[str]:
     """The entries of the static tables among ``static_known`` (the generic preset's
     ``train``, ``learner``, ``task``): ``train.n_envs``, ``learner.network``, ..."""
-    parts = {
-        "train": trainer,
-        "learner": getattr(trainer, "learner", None),
-        "task": getattr(trainer, "task", None),
+    pp = program_parts(trainer)
+    statics = {
+        "train": pp.static,
+        "learner": getattr(pp.learner, "static", None),
+        "task": getattr(pp.task, "static", None),
     }
     out = set()
-    for head, part in parts.items():
-        static = getattr(part, "static", None)
+    for head, static in statics.items():
         if head in static_known and dataclasses.is_dataclass(static):
             out |= {f"{head}.{f.name}" for f in dataclasses.fields(static)}
     return out

@@ -55,6 +55,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from homing_jax.engine.batching import stack_inputs
 from homing_jax.engine.loop import Trainer
+from homing_jax.engine.trainer_types import program_parts
 from homing_jax.errors import ProcessLostError, UserError
 from homing_jax.io import results
 from homing_jax.io.console import compiling
@@ -145,7 +146,7 @@ def run_sweep(
         for g in groups:
             g.trainer = with_init_from(g.trainer, spec.init_from, data)
     trainer = groups[0].trainer
-    metric = spec.primary_metric or getattr(trainer, "primary_metric", None) or "eval/score"
+    metric = spec.primary_metric or program_parts(trainer).primary_metric or "eval/score"
     devices = list(devices) if devices is not None else jax.devices()
     sharding = NamedSharding(Mesh(np.array(devices), ("runs",)), PartitionSpec("runs"))
     layouts = [_layout(g, spec, len(devices)) for g in groups]
