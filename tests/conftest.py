@@ -12,6 +12,11 @@ def _xla_flags() -> str:
     # abort on it, so it is passed only to the pinned series.
     if version("jaxlib").startswith("0.10."):
         flags.append("--xla_cpu_use_fusion_emitters=false")
+    # Every program of the suite compiles at XLA backend optimisation 0 (what ``jit_quick``
+    # asks for one program): the suite runs tiny programs for a few chunks, so compiling them
+    # is most of its time. Measured on 2 cores with the cache empty, six of the heaviest files
+    # (37 tests): 3:39 at the default level, 3:05 at 0.
+    flags.append("--xla_backend_optimization_level=0")
     return " ".join(flags)
 
 

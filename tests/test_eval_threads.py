@@ -117,7 +117,11 @@ def test_dqn_eval_finishes_under_the_cli_xla_settings(tmp_path):
         assert main(["sweep", {str(tmp_path / "spec.toml")!r}, "--out", run, "--quiet"]) == 0
         sys.exit(main(["eval", run]))
     """)
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}  # the CLI's own settings
+    # the CLI's own device and thread settings (one host device, a pool thread per core); the
+    # suite's compile-speed flags only (the fusion emitters, the optimisation level), which
+    # change no thread count
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "device_count" not in f]
+    env = {**os.environ, "XLA_FLAGS": " ".join(flags)}
     env.update(JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(tmp_path / "cache"),
                PYTHONPATH=str(Path(__file__).parents[1]))  # fmt: skip
     with tempfile.TemporaryFile("w+") as err:
