@@ -157,20 +157,8 @@ def run_sweep(
     store = RunStore(run_dir)
     try:  # the run directory's lock, taken in begin, is released however this ends
         with stop.graceful_stop():  # SIGTERM: stop at the next chunk boundary (launch/stop.py)
-            return _run_all(
-                store,
-                spec,
-                records,
-                resume,
-                groups,
-                layouts,
-                sharding,
-                metric,
-                trainer,
-                quiet,
-                max_chunks,
-                t_start,
-            )
+            run = _Run(store, spec, records, resume, groups, layouts, sharding, metric, quiet)
+            return _run_all(run, trainer, max_chunks, t_start)
     except OSError as e:
         if e.errno not in stop.DISK_FULL:
             raise
@@ -179,27 +167,30 @@ def run_sweep(
         store.close()
 
 
-def _run_all(
-    store,
-    spec,
-    records,
-    resume,
-    groups,
-    layouts,
-    sharding,
-    metric,
-    trainer,
-    quiet,
-    max_chunks,
-    t_start,
-) -> results.SweepResults:
-    _begin(store, spec, records, resume)
+@dataclasses.dataclass
+class _Run:
+    """What every phase of one sweep reads: its run store, spec and plan, and how it runs."""
+
+    store: RunStore
+    spec: SweepSpec
+    records: Any
+    resume: bool
+    groups: list
+    layouts: list
+    sharding: NamedSharding
+    metric: str
+    quiet: bool
+
+
+def _run_all(run: _Run, trainer, max_chunks: int | None, t_start: float) -> results.SweepResults:
+    store, spec, groups, quiet = run.store, run.spec, run.groups, run.quiet
+    _begin(store, spec, run.records, run.resume)
     results.preload_plotting()  # hidden behind the compile; the summary plots at the end
     store.add_phase("setup_s", time.perf_counter() - t_start)
     budget = [max_chunks if max_chunks is not None else math.inf]
     complete = True
-    for g, layout in zip(groups, layouts, strict=True):
-        complete &= _run_group(g, layout, spec, store, sharding, quiet, budget)
+    for g, layout in zip(groups, run.layouts, strict=True):
+        complete &= _run_group(g, layout, spec, store, run.sharding, quiet, budget)
         if not complete:
             break
     if not complete and (signum := stop.requested()) is not None:
@@ -212,10 +203,10 @@ def _run_all(
         )
     t_finish = time.perf_counter()
     if store.writer:
-        res = store.finish(groups, metric, trainer, complete, quiet=quiet)
+        res = store.finish(groups, run.metric, trainer, complete, quiet=quiet)
     _sync("finish")  # the others read the run directory once process 0 has written it
     if not store.writer:
-        res = store.finish(groups, metric, trainer, complete, quiet=True)
+        res = store.finish(groups, run.metric, trainer, complete, quiet=True)
     store.add_phase("finish_s", time.perf_counter() - t_finish)
     store.add_phase("total_s", time.perf_counter() - t_start)
     store.write_timing()

@@ -23,7 +23,8 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import t as t_dist
+
+from homing_jax.io.paired import t_interval
 
 METRICS = ("success_rate", "collision_rate", "timeout_rate", "spl")
 
@@ -70,9 +71,8 @@ def paired(a: np.ndarray, b: np.ndarray) -> dict[str, float]:
     """Paired difference ``a - b`` over seeds: mean, 95 % t interval, sign-flip p-value."""
     n = min(len(a), len(b))
     d = a[:n] - b[:n]
-    half = t_dist.ppf(0.975, n - 1) * d.std(ddof=1) / math.sqrt(n) if n > 1 else float("nan")
-    return {"diff": float(d.mean()), "lo": float(d.mean() - half), "hi": float(d.mean() + half),
-            "p": sign_flip_p(d), "n": n}  # fmt: skip
+    m, lo, hi = t_interval(d) if n > 1 else (float(d.mean()), float("nan"), float("nan"))
+    return {"diff": m, "lo": lo, "hi": hi, "p": sign_flip_p(d), "n": n}
 
 
 def summarise(cases: dict, base: str) -> dict:

@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from homing_jax.io.paired import t_interval, t_test_p
+
 N_STARTS = 42
 ALPHA = 0.05
 # the hand-made optimum (experiments/facing/optimum.py, benchmarks/results/facing_optimum.json) and
@@ -112,12 +114,7 @@ def policy_change(j: float, f: float) -> float:
 
 def interval(per_set):
     """Mean and 95 % t interval over sample sets of ``per_set [sets]``."""
-    per_set = np.asarray(per_set, np.float64)
-    n, m = len(per_set), float(per_set.mean())
-    if n < 2:
-        return m, m, m
-    h = stats.t.ppf(0.975, n - 1) * per_set.std(ddof=1) / np.sqrt(n)
-    return m, m - h, m + h
+    return t_interval(per_set)
 
 
 def paired(a, b):
@@ -125,7 +122,7 @@ def paired(a, b):
     sets -> mean difference, 95 % interval, p (two-sided), sets with a > b."""
     d = (np.asarray(a) - np.asarray(b)).reshape(a.shape[0], -1).mean(1)
     m, lo, hi = interval(d)
-    p = float(stats.ttest_1samp(d, 0.0).pvalue) if len(d) > 1 and d.std() > 0 else 1.0
+    p = t_test_p(d)
     return {"diff": m, "ci": [lo, hi], "p": p, "sets_a_gt_b": int((d > 0).sum()), "sets": len(d)}
 
 

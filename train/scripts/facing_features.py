@@ -24,7 +24,8 @@ import json
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
+
+from homing_jax.io.paired import t_interval, t_test_p
 
 RUNS = {  # run directory -> (Q layer, sample sets)
     "facing_sigma_rule": ("bias", "selection"),
@@ -69,18 +70,13 @@ def _by_set(rows: list[dict], scenario: str, sigma: float) -> dict[int, float]:
     }
 
 
-def _interval(x: np.ndarray) -> tuple[float, float]:
-    h = stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x))
-    return float(x.mean() - h), float(x.mean() + h)
-
-
 def paired(a: dict[int, float], b: dict[int, float]) -> dict:
     """``b - a`` paired over the sets both hold: mean, 95 % t interval, p, sets up."""
     d = np.array([b[s] - a[s] for s in sorted(a) if s in b])
     return {
         "diff": round(float(d.mean()), 4),
-        "ci95": [round(v, 4) for v in _interval(d)],
-        "p": float(stats.ttest_1samp(d, 0.0).pvalue),
+        "ci95": [round(v, 4) for v in t_interval(d)[1:]],
+        "p": t_test_p(d),
         "sets_up": int((d > 0).sum()),
         "sets": len(d),
     }
@@ -104,7 +100,7 @@ def analyse(levels: dict[str, list[dict]], floors: dict[str, float]) -> dict:
                     "scenario": f"{scen} actions",
                     "sigma": sigma,
                     "level": round(float(x.mean()), 4),
-                    "ci95": [round(v, 4) for v in _interval(x)],
+                    "ci95": [round(v, 4) for v in t_interval(x)[1:]],
                     "of_optimum": round(float(x.mean()) / OPTIMUM[scen], 3),
                     "target": TARGET[scen],
                     "noise_floor_one_test": round(floors[run], 4),
