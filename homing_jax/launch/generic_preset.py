@@ -167,6 +167,20 @@ def generic(
     """
     env, agent, static = generic_parts(task, learner, with_data_source(train, data))
     fixed, evaluator = generic_slots(env, data, eval)
+    return bind(env, agent, static, fixed, evaluator)
+
+
+def bind(
+    env: Any,
+    agent: Any,
+    static: TrainStatic,
+    fixed: FixedData | None = None,
+    evaluator: Any = None,
+    info: PresetInfo | None = None,
+) -> Trainer:
+    """``make_trainer`` of the generic parts and slots, named ``static.name``; the data set's
+    ``validate`` becomes ``info.validate``."""
+    validate = None if fixed is None else fixed.validate
     return make_trainer(
         env,
         agent,
@@ -174,5 +188,5 @@ def generic(
         dataset=None if fixed is None else list(fixed.sets),
         evaluator=evaluator,
         name=static.name,
-        info=PresetInfo(validate=None if fixed is None else fixed.validate),
+        info=dataclasses.replace(info or PresetInfo(), validate=validate),
     )

@@ -43,7 +43,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from homing_jax.engine.trainer import PresetInfo, Trainer, TrainHyper, make_trainer
+from homing_jax.engine.trainer import PresetInfo, Trainer, TrainHyper
 from homing_jax.learners.dsom_q import DSOMQHyper
 from homing_jax.tasks import facing as fc
 
@@ -243,7 +243,12 @@ def build_facing(**flat: Any) -> Trainer:
             before compiling) raises ValueError for a run whose sample set holds no rewarded
             transition under its threshold.
     """
-    from homing_jax.launch.generic_preset import generic_parts, generic_slots, with_data_source
+    from homing_jax.launch.generic_preset import (
+        bind,
+        generic_parts,
+        generic_slots,
+        with_data_source,
+    )
 
     tables = to_tables(**flat)
     data, evaluation = tables.get("data"), tables["eval"]
@@ -254,17 +259,8 @@ def build_facing(**flat: Any) -> Trainer:
         static_keys=frozenset({*ALIASES, *DERIVED}),
         static_defaults=_values(tables, flat),
         builder=build_facing,  # its Args: document the keys (`homing-jax show`)
-        validate=None if fixed is None else fixed.validate,
     )
-    return make_trainer(
-        task,
-        agent,
-        static,
-        dataset=None if fixed is None else list(fixed.sets),
-        evaluator=evaluator,
-        name=static.name,
-        info=info,
-    )
+    return bind(task, agent, static, fixed, evaluator, info)
 
 
 def _values(tables: Mapping[str, Any], flat: Mapping[str, Any]) -> dict[str, Any]:
