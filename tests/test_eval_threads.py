@@ -74,6 +74,10 @@ replay_size = 16
 max_steps = 5
 eval_episodes = 300
 adaptive_lr = false
+# the physics (its Cholesky factorisations) is what the split is about: vector observations
+# and a small MLP keep the child's two compiles short
+obs = "state"
+network = "mlp"
 
 [axes.grid]
 "learner.lr" = [1e-3, 3e-3]

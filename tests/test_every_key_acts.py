@@ -34,11 +34,13 @@ from homing_jax.engine.loop import as_arrays, hyper_leaves
 from homing_jax.launch import overrides, presets
 
 # the DQN homing presets differ in settings no declaration depends on (scene, double DQN,
-# clipping, the budget stop, updates per move): made equal, they share one program
+# clipping, the budget stop, updates per move, the random warm-up, the weight init): made
+# equal, they share one program
 DQN_SMALL = dict(obs="state", network="mlp", stack=1, n_envs=2, steps_per_chunk=32, n_chunks=1,
                  max_steps=6, learning_starts=4, batch_size=4, replay_size=64, n_episodes=3,
                  count_only_successes=False, scene="room8", double_dqn=False, max_grad_norm=None,
-                 stop_at_budget=False, updates_per_step=1,
+                 stop_at_budget=False, updates_per_step=1, random_warmup=False,
+                 network_kwargs={"weight_init": "uniform"},
                  # fresh starts after a crash: the report's restart at the same start shows a
                  # 32-move chunk too few states (dqn_fast's in-sight weights then never acted)
                  collision_reset="new")  # fmt: skip
@@ -90,9 +92,10 @@ def _evaluation_acts(trainer, base, key: str) -> bool:
 # acting, which the inert declarations cover: tests/test_contract.py)
 GENERIC_SMALL = dict(
     task={"obs": "state", "max_steps": 6, "scene": "room8", "collision_reset": "new"},
-    learner={"network": "mlp", "double_dqn": False, "max_grad_norm": None},
+    learner={"network": "mlp", "double_dqn": False, "max_grad_norm": None,
+             "network_kwargs": {"weight_init": "uniform"}},
     train=dict(n_envs=2, steps_per_chunk=32, n_chunks=1, learning_starts=4, batch_size=4,
-               replay_size=64, adaptive_lr=True, stack=1,
+               replay_size=64, adaptive_lr=True, stack=1, random_warmup=False,
                exploration={"strategy": "episodic_action", "n_episodes": 3,
                             "count_only_successes": False}),
 )  # fmt: skip

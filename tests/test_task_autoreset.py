@@ -90,7 +90,7 @@ def test_facing_renders(counts, mode, renders):
     env = facing.FacingTask(load_scene("facing_arena"), static)
     at_reset, at_step = _trace(env, counts)
     assert at_reset == {"render": 1}
-    assert at_step == {"render": renders, "drive": 2}  # the turn and the settle
+    assert at_step == {"render": renders, "drive": 1}  # the turn and the settle: one loop
 
 
 def test_facing_defaults_to_same_step():

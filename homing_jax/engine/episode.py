@@ -176,7 +176,11 @@ def record_episodes(
         hyper: a ``TrainHyper`` (default ``trainer.default_hyper()``).
         max_moves: moves at most per episode (default the task's ``max_steps``).
     """
-    hyper = trainer.default_hyper() if hyper is None else hyper
+    from homing_jax.engine.loop import as_arrays
+
+    # float32 / int32 leaves whatever the caller passed (the defaults' Python numbers, a run's
+    # arrays): one program per trainer and episode shape, not one per hyper's dtypes
+    hyper = as_arrays(trainer.default_hyper() if hyper is None else hyper, on_host=True)
     task, _ = episode_task(trainer)
     T = int(max_moves or task.static.max_steps)
     run = _cached_program(trainer, n_episodes, T)

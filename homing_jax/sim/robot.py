@@ -12,6 +12,7 @@ import jax.numpy as jnp
 from flax import struct
 from mujoco import mjx
 
+from homing_jax.sim.carry import batched_like
 from homing_jax.sim.scene import SceneInfo
 
 Array = jax.Array
@@ -101,8 +102,12 @@ def drive(
     info: SceneInfo,
     static: DriveStatic,
     hyper: DriveHyper,
+    settle_substeps: int = 0,
 ) -> tuple[mjx.Data, Array]:
     """Hold the command (v, w) for one control period of ``static.substeps`` physics steps.
+
+    ``settle_substeps`` more steps with the wheels commanded to zero follow in the same loop (the
+    facing task's turn, then rest): one copy of the physics step in the program, not two.
 
     Args:
         key: PRNG key for actuation noise.
@@ -122,14 +127,19 @@ def drive(
     w = w * (1.0 + hyper.noise_w * jax.random.normal(kw))
     wl, wr = wheel_speeds(v, w, info)
     ctrl = data.ctrl.at[info.actuators[0]].set(wl).at[info.actuators[1]].set(wr)
+    rest = data.ctrl.at[info.actuators[0]].set(0.0).at[info.actuators[1]].set(0.0)
     data = data.replace(ctrl=ctrl)
 
-    def physics_substep(carry, _):
+    def physics_substep(carry, i):
         d, hit = carry
+        if settle_substeps:  # the command drops to zero after the control period
+            d = d.replace(ctrl=jnp.where(i < static.substeps, ctrl, rest))
         d = mjx.step(model, d)
         return (d, hit | bumper_contact(model, d, info)), None
 
-    (data, hit), _ = jax.lax.scan(
-        physics_substep, (data, jnp.array(False)), None, length=static.substeps
-    )
+    n = static.substeps + int(settle_substeps)
+    xs = jnp.arange(n) if settle_substeps else None
+    # batched from the start under vmap: one batching pass of the MJX step, not several
+    init = batched_like((data, jnp.array(False)), v)
+    (data, hit), _ = jax.lax.scan(physics_substep, init, xs, length=n)
     return data, hit

@@ -280,10 +280,8 @@ class FacingTask(RobotTask):
         k_drive, _ = jax.random.split(key)
         v, w = self.command(action, hyper)
         st = self.static
-        data, hit = drive(k_drive, model, data, v, w, self.info, st.drive, hyper.drive)
-        settle = DriveStatic(substeps=st.settle_substeps)
-        data, hit2 = drive(k_drive, model, data, 0.0, 0.0, self.info, settle, DriveHyper())
-        return data, hit | hit2
+        return drive(k_drive, model, data, v, w, self.info, st.drive, hyper.drive,
+                     settle_substeps=st.settle_substeps)  # fmt: skip
 
 
 def make_facing(scene: str | None = None, **static_kwargs) -> FacingTask:

@@ -32,6 +32,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from homing_jax.sim import robot
+from homing_jax.sim.carry import batched_like
 from homing_jax.sim.scene import Scene
 from homing_jax.types import EvalPolicy
 
@@ -220,7 +221,8 @@ def greedy_episodes(env: Any, n_episodes: int):
             return out, None
 
         keys = jax.random.split(k_run, env.static.max_steps)
-        final, _ = jax.lax.scan(body, init, keys)
+        # batched from the start when runs are vmapped (sim/carry.py): one pass of the body
+        final, _ = jax.lax.scan(body, batched_like(init, k_run), keys)
         return {
             "success": final["success"],
             "collision": final["collision"],
