@@ -1,20 +1,22 @@
-"""Trace / compile time of vmapped loops, loop carries tied or not (``sim/carry.py``); JSON.
+"""Trace / compile / run time of vmapped loops, their flags tied or not (``sim/carry.py``); JSON.
 
 Under ``jax.vmap``, ``lax.scan`` batches its body once per step of the carry's fixed point, and a
-carry leaf that enters unbatched (a flag, a counter, a field of ``mjx.Data`` that no robot's key
-reached yet) costs another pass over the whole body (an MJX step: thousands of equations).
-``batched_like`` ties every carry leaf to a batched value before the loop, so the first pass is
-the fixed point. This script measures, in one process and alternating, each program with the
+carry leaf that enters unbatched (a flag or counter the loop starts at a constant, a field of a
+freshly reset ``mjx.Data`` that no robot's key reached yet) costs another pass over the whole
+body (an MJX step: thousands of equations). ``batched_like`` ties the flags and counters the
+code's loops create (the drive loop's collision flag, the greedy test's episode flags) to a
+batched value. This script measures, in one process and alternating, each program with the
 ties on (the code as it is) and off (``batched_like`` patched to the identity where it is used):
-``batch_passes`` (calls of JAX's ``batch_jaxpr``), ``trace_s`` (trace + lower) and ``compile_s``.
+``batch_passes`` (calls of JAX's ``batch_jaxpr``), ``trace_s`` (trace + lower), ``compile_s``
+and ``run_s`` (the fastest of 3 calls: a tie must cost no run time).
 
-Programs: ``homing_scan`` (4 robots, a 7-move scan of homing steps: what a vmapped rollout
-does), ``dqn_init_chunk`` (init + one 32-move chunk of a small DQN homing trainer, vmapped over
-2 runs: the one-program pattern of purejaxrl-style loops), ``homing_eval`` (the greedy test of
-16 robots vmapped over 2 runs, as ``launch.sweep`` evaluates). The facing move's one loop
-(turn, then settle, in one ``drive`` call) is measured against its earlier two loops.
+Programs: ``homing_scan`` (``--robots`` robots, a 7-move scan of homing steps from a reset),
+``dqn_init_chunk`` (init + one 32-move chunk of a small DQN homing trainer, vmapped over 2 runs:
+the one-program pattern of purejaxrl-style loops), ``homing_eval`` (the greedy test of 16 robots
+vmapped over 2 runs, as ``launch.sweep`` evaluates). The facing move's one loop (turn, then
+settle, in one ``drive`` call) is measured against its earlier two loops.
 
-    python benchmarks/scan_batching.py [--repeats 2]
+    python benchmarks/scan_batching.py [--repeats 2] [--robots 4] [--programs NAME ...]
 """
 
 from __future__ import annotations
@@ -31,12 +33,12 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 from jax._src.interpreters import batching  # noqa: E402
 
-import homing_jax.engine.trainer as trainer_mod  # noqa: E402
 import homing_jax.sim.robot as robot_mod  # noqa: E402
 import homing_jax.tasks.homing_eval as eval_mod  # noqa: E402
 from homing_jax.sim.carry import batched_like  # noqa: E402
 
-USERS = (robot_mod, trainer_mod, eval_mod)
+USERS = (robot_mod, eval_mod)
+N_ROBOTS = 4  # robots of homing_scan (--robots)
 PASSES = [0]
 _batch_jaxpr = batching.batch_jaxpr
 
@@ -65,7 +67,7 @@ def homing_scan():
 
         return jax.lax.scan(body, state, jax.random.split(key, 7))[0]
 
-    return jax.vmap(run), (jax.random.split(jax.random.key(0), 4),)
+    return jax.vmap(run), (jax.random.split(jax.random.key(0), N_ROBOTS),)
 
 
 def dqn_init_chunk():
@@ -126,15 +128,25 @@ def measure(make) -> dict:
     t0 = time.perf_counter()
     lowered = jax.jit(fn).trace(*args).lower()
     t1 = time.perf_counter()
-    lowered.compile()
+    compiled = lowered.compile()
     t2 = time.perf_counter()
-    return {"batch_passes": PASSES[0], "trace_s": round(t1 - t0, 2), "compile_s": round(t2 - t1, 2)}
+    runs = []
+    for _ in range(3):  # the program's own run time: a tied leaf that never flips costs work
+        t = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        runs.append(time.perf_counter() - t)
+    return {"batch_passes": PASSES[0], "trace_s": round(t1 - t0, 2),
+            "compile_s": round(t2 - t1, 2), "run_s": round(min(runs), 4)}  # fmt: skip
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--robots", type=int, default=4, help="robots of homing_scan")
+    p.add_argument("--programs", nargs="*", default=None, help="a subset (default: all)")
     args = p.parse_args()
+    global N_ROBOTS
+    N_ROBOTS = args.robots
     batching.batch_jaxpr = _counting
     import jax._src.lax.control_flow.loops as loops
 
@@ -142,14 +154,17 @@ def main() -> None:
     rows = []
     programs = {"homing_scan": homing_scan, "dqn_init_chunk": dqn_init_chunk,
                 "homing_eval": homing_eval}  # fmt: skip
+    chosen = args.programs or [*programs, "facing_move"]
     for rep in range(args.repeats):
         for name, make in programs.items():
+            if name not in chosen:
+                continue
             for on in (True, False) if rep % 2 == 0 else (False, True):
                 _ties(on)
                 rows.append({"program": name, "ties": on, "repeat": rep, **measure(make)})
                 print(json.dumps(rows[-1]), flush=True)
         _ties(True)
-        for loops_n in (1, 2) if rep % 2 == 0 else (2, 1):
+        for loops_n in () if "facing_move" not in chosen else (1, 2) if rep % 2 == 0 else (2, 1):
             r = measure(lambda n=loops_n: facing_move(n))
             rows.append({"program": "facing_move", "loops": loops_n, "repeat": rep, **r})
             print(json.dumps(rows[-1]), flush=True)

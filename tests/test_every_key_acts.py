@@ -32,6 +32,7 @@ import pytest
 
 from homing_jax.engine.loop import as_arrays, hyper_leaves
 from homing_jax.launch import overrides, presets
+from homing_jax.sim.carry import batched_like
 
 # the DQN homing presets differ in settings no declaration depends on (scene, double DQN,
 # clipping, the budget stop, updates per move, the random warm-up, the weight init): made
@@ -175,7 +176,9 @@ def test_every_traced_key_acts_or_is_declared_inert(group):
     stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *[as_arrays(h, on_host=True) for h in hypers])
 
     def first_chunk(h):
-        carry = trainer.init(jax.random.PRNGKey(0), h)
+        # every carry leaf batched from the start (sim/carry.py): one batching pass of the
+        # chunk's loop body under this vmap (the run time of this test does not matter)
+        carry = batched_like(trainer.init(jax.random.PRNGKey(0), h), jax.tree.leaves(h)[0])
         carry, metrics = trainer.run_chunk(carry, h)
         return metrics, trainer.learner_state(carry)
 

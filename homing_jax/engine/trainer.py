@@ -55,7 +55,6 @@ from homing_jax.learners import exploration as ex
 from homing_jax.learners import replay as rp
 from homing_jax.learners.base import UPDATE_MODES
 from homing_jax.learners.framestack import framestack_init, framestack_push
-from homing_jax.sim.carry import batched_like
 from homing_jax.types import EvalPolicy, Transition
 
 Array = jax.Array
@@ -371,8 +370,7 @@ class Trainer:
 
         body = lambda c, _: step(c, hyper)
         n, unroll = self.static.steps_per_chunk, self.static.scan_unroll
-        # batched from the start where init and chunk are vmapped together (sim/carry.py)
-        carry, sm = jax.lax.scan(body, batched_like(carry, carry.key), None, n, unroll=unroll)
+        carry, sm = jax.lax.scan(body, carry, None, n, unroll=unroll)
         out = tm.chunk_metrics(self.static, carry, sm)
         if self.static.eval_in_chunk:
             key, k_eval = jax.random.split(carry.key)

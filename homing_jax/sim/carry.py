@@ -1,14 +1,15 @@
-"""Loop carries batched from the start: one batching pass of a ``lax.scan`` body under ``vmap``.
+"""Loop flags batched from the start: fewer batching passes of a ``lax.scan`` body under ``vmap``.
 
 Under ``jax.vmap``, ``lax.scan``'s batching rule looks for the carry's fixed point: it batches
-the whole loop body, and whenever a carry leaf that entered unbatched leaves batched (a counter,
-a flag, a field of ``mjx.Data`` that does not depend on the robot yet) it batches the body again
-with that leaf batched. Nested loops multiply the passes: a vmapped scan of homing steps batched
-the MJX substep body 7 times (tracing a 7-move scan of 4 robots: 38 batching passes, 8 s on
-2 cores). :func:`batched_like` makes every leaf of a carry depend on a batched value before the
-loop, so the first pass is the fixed point. Values are unchanged: each leaf has an exact zero
-subtracted (``x - 0`` keeps the sign of a float zero and every NaN), and outside ``vmap`` it
-is an elementwise no-op on the loop's inputs.
+the whole loop body, and whenever a carry leaf that entered unbatched leaves batched (a flag or
+a counter the loop starts at a constant) it batches the body again with that leaf batched.
+Nested loops multiply the passes. :func:`batched_like` ties such leaves to a batched value
+before the loop, so they cost no extra pass. Values are unchanged: each leaf has an exact zero
+subtracted (``x - 0`` keeps the sign of a float zero and every NaN), and XLA folds the tie away.
+
+Tie the leaves a loop creates (flags, counters, sums), not a state that comes in: a leaf that
+no step would make batched (a field of ``mjx.Data`` the physics never writes) would then be
+computed per robot for nothing (``benchmarks/scan_batching.py`` measures both).
 """
 
 from __future__ import annotations

@@ -139,7 +139,9 @@ def drive(
 
     n = static.substeps + int(settle_substeps)
     xs = jnp.arange(n) if settle_substeps else None
-    # batched from the start under vmap: one batching pass of the MJX step, not several
+    # batched from the start under vmap (sim/carry.py): one batching pass of the MJX step, not
+    # one per carry leaf that a step turns batched (the flag; the fields of a data fresh from
+    # a reset)
     init = batched_like((data, jnp.array(False)), v)
     (data, hit), _ = jax.lax.scan(physics_substep, init, xs, length=n)
     return data, hit

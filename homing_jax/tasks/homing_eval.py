@@ -221,8 +221,11 @@ def greedy_episodes(env: Any, n_episodes: int):
             return out, None
 
         keys = jax.random.split(k_run, env.static.max_steps)
-        # batched from the start when runs are vmapped (sim/carry.py): one pass of the body
-        final, _ = jax.lax.scan(body, batched_like(init, k_run), keys)
+        # the episode flags and counters batched from the start when runs are vmapped
+        # (sim/carry.py): no extra batching pass of the body for them
+        flags = ("first", "alive", "success", "collision", "steps", "path_m")
+        init.update(batched_like({k: init[k] for k in flags}, k_run))
+        final, _ = jax.lax.scan(body, init, keys)
         return {
             "success": final["success"],
             "collision": final["collision"],
