@@ -30,9 +30,10 @@ _REPORT_NET = {"weight_init": "uniform", "input_scale": "report"}
 
 
 def _report(batch_size: int, kw: dict[str, Any]) -> dict[str, Any]:
-    """The report's network and loop settings for a run of ``batch_size``; a preset moved to
-    another network (``network=mlp`` on a vector obs) keeps the report's init, and the input
-    scale, which decodes the camera frame, only stays with the CNN."""
+    """The report's network and loop settings for a run of ``batch_size`` (plain DQN, no
+    clipping, stopped at its episode budget); a preset moved to another network
+    (``network=mlp`` on a vector obs) keeps the report's init, and the input scale, which
+    decodes the camera frame, only stays with the CNN."""
     net = dict(_REPORT_NET)
     if kw.get("network", _REPORT_CNN["network"]) != "nature_cnn":
         net.pop("input_scale")
@@ -42,6 +43,9 @@ def _report(batch_size: int, kw: dict[str, Any]) -> dict[str, Any]:
         "batch_size": batch_size,
         "learning_starts": batch_size,
         "random_warmup": False,
+        "stop_at_budget": True,  # the budget of counted episodes ends the run
+        "double_dqn": False,  # the report's plain DQN target, no gradient clipping
+        "max_grad_norm": None,
     }
 
 
@@ -81,9 +85,6 @@ def table1(n_envs: int = 1, n_episodes: int = 50, **kw):
         "replay_size": 10_000,
         "steps_per_chunk": 500,
         "n_chunks": 40,
-        "stop_at_budget": True,
-        "double_dqn": False,
-        "max_grad_norm": None,
         **kw,
     }
     hyper = {"learner.gamma": 0.975, "exploration.eps_start": 0.5, "exploration.eps_end": 0.05}
@@ -101,9 +102,6 @@ def table2(n_envs: int = 1, n_episodes: int = 200, **kw):
         "replay_size": 100_000,
         "steps_per_chunk": 1000,
         "n_chunks": 60,
-        "stop_at_budget": True,
-        "double_dqn": False,
-        "max_grad_norm": None,
         **kw,
     }
     hyper = {"learner.gamma": 0.99, "exploration.eps_start": 0.1, "exploration.eps_end": 0.01}
@@ -122,9 +120,6 @@ def batch_table(batch_size: int = 32, n_envs: int = 1, n_episodes: int = 100, **
         "steps_per_chunk": 500,
         "n_chunks": 40,
         "count_only_successes": False,
-        "stop_at_budget": True,
-        "double_dqn": False,
-        "max_grad_norm": None,
         **kw,
     }
     hyper = {"learner.gamma": 0.99, "exploration.eps_start": 1.0, "exploration.eps_end": 0.05}
