@@ -50,20 +50,3 @@ def homing_env():
     from homing_jax.tasks.homing import make_homing
 
     return make_homing("room8", obs="state", reward="simple")
-
-
-# The heaviest test files (measured on 2 cores from an empty cache: most of their time compiles
-# MJX programs) start first, so that the workers' last files are short ones: the longest-first
-# order of a schedule over the workers (pytest-xdist hands out whole files in this order).
-HEAVY_FIRST = (
-    "test_readme_commands.py", "test_smoke_envs.py", "test_every_key_acts.py",
-    "test_layout_resample.py", "test_crash_safety.py", "test_layouts.py", "test_dqn_homing.py",
-    "test_eval_threads.py", "test_report_inputs.py", "test_env_core.py", "test_facing_collect.py",
-    "test_episode_video.py", "test_facing.py", "test_camera.py", "test_trainer.py",
-    "test_multihost.py", "test_models.py",
-)  # fmt: skip
-
-
-def pytest_collection_modifyitems(items):
-    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files keep order

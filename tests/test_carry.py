@@ -59,10 +59,9 @@ def _batch_passes(tie: bool) -> int:
 
     batching.batch_jaxpr = counting
     try:
-        out = jax.make_jaxpr(jax.vmap(run))(jnp.arange(4.0))
+        jax.make_jaxpr(jax.vmap(run))(jnp.arange(4.0))
     finally:
         batching.batch_jaxpr = real
-    assert out is not None
     return calls[0]
 
 
