@@ -1,7 +1,8 @@
 """Crash safety of the run directory: a kill at every write point of a chunk, damaged files.
 
-The fault-injection test runs a tiny sweep in child processes that ``os._exit`` at one named
-write point each (a real hard kill: no ``finally``, no flush), the next child resuming where
+The fault-injection test runs a tiny sweep in child processes (forked from one helper that has
+done the imports) that ``os._exit`` at one named write point each (a real hard kill: no
+``finally``, no flush), the next child resuming where
 the previous one died, and checks that the resumed sweep equals an uninterrupted one bit for
 bit, with the complete file set. The trainer is the toy bandit of ``test_sweep`` with a replay
 ring in its carry (checkpointed every chunk), so the replay's restore is part of the check.
@@ -9,7 +10,10 @@ ring in its carry (checkpointed every chunk), so the replay's restore is part of
 
 from __future__ import annotations
 
+import json
 import os
+import select
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -81,15 +85,19 @@ presets.register_preset("toy_replay", replay_toy_preset, replace=True)
 SPEC = {"preset": "toy_replay", "seeds": 2, "replay_checkpoint_every": 1,
         "axes": {"grid": {"lr": [0.1, 0.4]}}}  # fmt: skip
 
-# The child: wraps the run directory's three file operations; FAULT_LOG lists every write
-# point reached, FAULT_AT names the one to die at. A point is "<context>:<op>:<file>:<mode>":
-# the context is the chunk whose unit is being written (from the learner/replay file names)
-# or "finish"; mode "before" dies before the operation, "torn" leaves a half-written temporary
-# file of an atomic write behind (what a kill inside it leaves).
+# The children: each wraps the run directory's three file operations; FAULT_LOG lists every
+# write point reached, FAULT_AT names the one to die at. A point is
+# "<context>:<op>:<file>:<mode>": the context is the chunk whose unit is being written (from the
+# learner/replay file names) or "finish"; mode "before" dies before the operation, "torn" leaves
+# a half-written temporary file of an atomic write behind (what a kill inside it leaves).
+#
+# The children are forked from one helper process that has imported JAX, the launcher and
+# matplotlib but not started JAX's backend (no XLA client, no thread: a fork is safe there), so
+# each child starts where a fresh process would be after its imports: its own XLA client,
+# in-memory caches empty, the compiled programs read from the persistent cache as a new process
+# would. That saves the ~2 s of imports per child (25 children).
 CHILD = """
-import os, re, sys
-sys.path.insert(0, {tests!r})
-import test_crash_safety
+import os, re
 from homing_jax.io import checkpoint
 from homing_jax.launch.sweep import run_sweep
 
@@ -98,7 +106,7 @@ FINISH = ("metrics", "summary.csv", "summary.json", "curves.png", "timing.json")
 
 def point(op, path, mode):
     path = os.fspath(path)
-    m = re.search(r"_c(\\d{{4}})\\.msgpack$", path)
+    m = re.search(r"_c(\\d{4})\\.msgpack$", path)
     if op == "write" and m:
         ctx[0] = "c" + str(int(m.group(1)))
     elif op == "write" and any(f in path for f in FINISH):
@@ -112,13 +120,13 @@ def point(op, path, mode):
 
 def wrap(name):
     real = getattr(checkpoint, name)
-    op = {{"atomic_write_bytes": "write", "replace_file": "replace", "remove_file": "remove"}}[name]
+    op = {"atomic_write_bytes": "write", "replace_file": "replace", "remove_file": "remove"}[name]
     def fn(path, *args):
         if point(op, path, "before"):
             os._exit(9)
         if op == "write" and point(op, path, "torn"):
             p = os.fspath(path)
-            name = "." + os.path.basename(p) + f".tmp{{os.getpid()}}"
+            name = "." + os.path.basename(p) + f".tmp{os.getpid()}"
             tmp = os.path.join(os.path.dirname(p), name)
             os.makedirs(os.path.dirname(p), exist_ok=True)
             with open(tmp, "wb") as f:
@@ -129,19 +137,82 @@ def wrap(name):
 
 for name in ("atomic_write_bytes", "replace_file", "remove_file"):
     wrap(name)
-run_sweep({spec!r}, {out!r}, quiet=True, resume=os.path.exists(os.path.join({out!r}, "spec.toml")))
+run_sweep(SPEC, OUT, quiet=True, resume=os.path.exists(os.path.join(OUT, "spec.toml")))
+"""
+
+# The helper: one JSON job per stdin line ({"out", "env", "log"}), answered with the child's
+# exit code once it has ended. A child's stdout and stderr go to the job's log file.
+FORKER = """
+import json, os, sys, traceback
+sys.path.insert(0, {tests!r})
+import test_crash_safety  # registers the preset
+import homing_jax.launch.sweep, matplotlib.backends.backend_agg, matplotlib.figure  # noqa
+from jax._src import xla_bridge
+assert not xla_bridge._backends, "the helper started JAX's backend: forking it is unsafe"
+for line in sys.stdin:
+    job = json.loads(line)
+    pid = os.fork()
+    if pid == 0:
+        os.environ.update(job["env"])
+        fd = os.open(job["log"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        try:
+            exec(test_crash_safety.CHILD, {{"SPEC": test_crash_safety.SPEC, "OUT": job["out"]}})
+        except BaseException:
+            traceback.print_exc()
+            sys.stderr.flush()
+            os._exit(1)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
+    _, status = os.waitpid(pid, 0)
+    print(json.dumps({{"rc": os.waitstatus_to_exitcode(status)}}), flush=True)
 """
 
 
-def _child(out: Path, tmp: Path, **env) -> subprocess.CompletedProcess:
-    code = CHILD.format(tests=str(Path(__file__).parent), spec=SPEC, out=str(out))
-    cache = {"JAX_COMPILATION_CACHE_DIR": str(tmp / "jax_cache"),
-             "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-             "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"}  # fmt: skip
-    return subprocess.run(
-        [sys.executable, "-c", code], env={**os.environ, **cache, **env},
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+TIMEOUT_S = 120  # per child
+
+
+class Forker:
+    """The helper process: ``run(out, **env)`` forks one child and returns its exit code and
+    output."""
+
+    def __init__(self, tmp: Path):
+        cache = {"JAX_COMPILATION_CACHE_DIR": str(tmp / "jax_cache"),
+                 "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+                 "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES": "0"}  # fmt: skip
+        code = FORKER.format(tests=str(Path(__file__).parent))
+        self.tmp, self.n = tmp, 0
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", code], env={**os.environ, **cache}, text=True,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True,
+        )  # fmt: skip
+
+    def run(self, out: Path, **env) -> tuple[int, str]:
+        self.n += 1
+        log = self.tmp / f"child{self.n}.log"
+        job = {"out": str(out), "env": env, "log": str(log)}
+        self.proc.stdin.write(json.dumps(job) + "\n")
+        self.proc.stdin.flush()
+        if not select.select([self.proc.stdout], [], [], TIMEOUT_S)[0]:  # a hung child
+            os.killpg(self.proc.pid, signal.SIGKILL)  # the helper and its child
+            raise AssertionError(f"child {self.n} still running after {TIMEOUT_S} s")
+        line = self.proc.stdout.readline()
+        if not line:
+            raise AssertionError(f"the fork helper died (rc {self.proc.wait()})")
+        return json.loads(line)["rc"], log.read_text() if log.exists() else ""
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait(timeout=60)
+
+
+@pytest.fixture
+def forker(tmp_path):
+    f = Forker(tmp_path)
+    yield f
+    f.close()
 
 
 def _points(log: Path) -> list[str]:
@@ -167,11 +238,11 @@ def _files(run: Path) -> dict[str, bytes]:
             if p.is_file() and p.name not in skip}  # fmt: skip
 
 
-def test_kill_at_every_write_point_resumes_identically(tmp_path):
+def test_kill_at_every_write_point_resumes_identically(tmp_path, forker):
     full = tmp_path / "full"
     log = tmp_path / "points.log"
-    r = _child(full, tmp_path, FAULT_LOG=str(log))
-    assert r.returncode == 0, r.stderr
+    rc, err = forker.run(full, FAULT_LOG=str(log))
+    assert rc == 0, err
     points = _points(log)
     kinds = {k.split(":")[1] for k in points}
     assert kinds == {"write", "replace", "remove"} and len(points) >= 20, points
@@ -181,10 +252,10 @@ def test_kill_at_every_write_point_resumes_identically(tmp_path):
             assert f"c{c}:{op}:before" in points, op
     run = tmp_path / "killed"
     for key in points:  # each child resumes where the previous died, then dies at `key`
-        r = _child(run, tmp_path, FAULT_AT=key)
-        assert r.returncode == 9, f"{key} not reached: {r.stderr[-2000:]}"
-    r = _child(run, tmp_path)  # the last resume
-    assert r.returncode == 0, r.stderr
+        rc, err = forker.run(run, FAULT_AT=key)
+        assert rc == 9, f"{key} not reached: {err[-2000:]}"
+    rc, err = forker.run(run)  # the last resume
+    assert rc == 0, err
     assert not list(run.rglob(".*.tmp*")), "stale temporary files left"
     for name in ("summary.csv", "summary.json", "curves.png", "timing.json"):
         assert (run / name).is_file(), name
