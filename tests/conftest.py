@@ -50,3 +50,44 @@ def homing_env():
     from homing_jax.tasks.homing import make_homing
 
     return make_homing("room8", obs="state", reward="simple")
+
+
+# HOMING_JAX_SUITE_PROFILE=<folder>: each worker writes one JSON line per test with the seconds
+# it spent tracing, lowering and compiling (XLA) and its persistent-cache hits and misses, so
+# ``benchmarks/suite_profile.py`` can tell where the suite's time goes. Off by default.
+_PROFILE_DIR = os.environ.get("HOMING_JAX_SUITE_PROFILE")
+if _PROFILE_DIR:
+    import json
+    import time
+
+    from jax._src import monitoring
+
+    _acc: dict = {}
+    _EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace_s",
+               "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
+               "/jax/core/compile/backend_compile_duration": "compile_s"}  # fmt: skip
+
+    def _on_duration(event, duration, **_):
+        if event in _EVENTS:
+            _acc[_EVENTS[event]] = _acc.get(_EVENTS[event], 0.0) + duration
+            if event.endswith("backend_compile_duration"):
+                _acc["compiles"] = _acc.get("compiles", 0) + 1
+
+    def _on_event(event, **_):
+        for name in ("cache_hits", "cache_misses"):
+            if event.endswith(name):
+                _acc[name] = _acc.get(name, 0) + 1
+
+    monitoring.register_event_duration_secs_listener(_on_duration)
+    monitoring.register_event_listener(_on_event)
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        _acc.clear()
+        t0 = time.perf_counter()
+        yield
+        row = {"test": item.nodeid, "wall_s": time.perf_counter() - t0, **_acc}
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        os.makedirs(_PROFILE_DIR, exist_ok=True)
+        with open(os.path.join(_PROFILE_DIR, f"{worker}.jsonl"), "a") as f:
+            f.write(json.dumps(row) + "\n")
