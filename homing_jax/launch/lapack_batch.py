@@ -82,6 +82,24 @@ def lapack_calls(jaxpr: Any) -> list[tuple[str, int, int]]:
     return out
 
 
+def safe_runs_for_jaxpr(jaxpr: Any) -> int | None:
+    """Runs per call that keep LAPACK on one thread, from the jaxpr of *one* run's program.
+
+    Args:
+        jaxpr: the program of one run (unbatched, or vmapped over a batch of one run).
+
+    Returns:
+        As :func:`safe_runs_per_call`.
+    """
+    if jax.default_backend() != "cpu":
+        return None
+    calls = lapack_calls(jaxpr)
+    if not calls:
+        return None
+    per_run = max(batch * flop for _, batch, flop in calls)
+    return max(1, (SERIAL_FLOP - 1) // max(per_run, 1))
+
+
 def safe_runs_per_call(batched_fn: Callable, *one_run: Any) -> int | None:
     """Runs per call of ``batched_fn`` (vmapped over runs) that keep LAPACK on one thread.
 
@@ -96,8 +114,4 @@ def safe_runs_per_call(batched_fn: Callable, *one_run: Any) -> int | None:
     """
     if jax.default_backend() != "cpu":
         return None
-    calls = lapack_calls(jax.make_jaxpr(batched_fn)(*one_run).jaxpr)
-    if not calls:
-        return None
-    per_run = max(batch * flop for _, batch, flop in calls)
-    return max(1, (SERIAL_FLOP - 1) // max(per_run, 1))
+    return safe_runs_for_jaxpr(jax.make_jaxpr(batched_fn)(*one_run).jaxpr)

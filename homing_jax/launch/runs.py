@@ -27,10 +27,11 @@ from flax import serialization
 
 from homing_jax.engine.batching import stack_inputs
 from homing_jax.engine.loop import as_arrays
+from homing_jax.engine.tracing import traced_once
 from homing_jax.engine.trainer_types import program_parts
 from homing_jax.errors import UserError
 from homing_jax.io import checkpoint, results
-from homing_jax.launch.lapack_batch import safe_runs_per_call
+from homing_jax.launch.lapack_batch import safe_runs_for_jaxpr
 from homing_jax.launch.sweep_plan import plan
 from homing_jax.launch.sweep_spec import parse_spec
 
@@ -271,7 +272,7 @@ def evaluate_sweep(
     """Re-run ``trainer.evaluate(learner_state, hyper, key)`` on each run's final learner.
 
     Runs are tested in vmapped calls of at most :func:`~homing_jax.launch.lapack_batch.
-    safe_runs_per_call` runs on CPU (the simulator's batched LAPACK calls would otherwise
+    safe_runs_for_jaxpr` runs on CPU (the simulator's batched LAPACK calls would otherwise
     deadlock XLA's thread pool on small hosts); every call's runs are padded to that size, so
     one program serves them all.
 
@@ -306,10 +307,13 @@ def evaluate_sweep(
             [np.asarray(jax.random.fold_in(base, c * spec.seeds + s)) for c, s in runs]
         )
         if g.index not in programs:
-            fn = jax.vmap(g.trainer.evaluate)
-            one = jax.tree.map(lambda x: x[:1], (state, hyper, ekeys))
-            size = min(runs_per_call or safe_runs_per_call(fn, *one) or len(runs), len(runs))
-            programs[g.index] = (jax.jit(fn), size)
+            # evaluate's Python is traced once, for one run: its jaxpr gives the safe run
+            # count, and the vmapped program replays it (engine/tracing.py)
+            one = jax.tree.map(lambda x: np.asarray(x)[0], (state, hyper, ekeys))
+            closed, replay = traced_once(g.trainer.evaluate, *one)
+            safe = None if runs_per_call else safe_runs_for_jaxpr(closed.jaxpr)
+            size = min(runs_per_call or safe or len(runs), len(runs))
+            programs[g.index] = (jax.jit(jax.vmap(replay)), size)
         fn, size = programs[g.index]
         for lo in range(0, len(runs), size):
             idx = np.minimum(np.arange(lo, lo + size), len(runs) - 1)  # pad with the last run
