@@ -26,7 +26,10 @@ def test_partitions_pose_model_reaches_90_percent():
     assert trainer.task.static.max_steps == 100
     hyper = as_arrays(hyper)
     learner = jax.jit(trainer.init_learner)(jax.random.PRNGKey(0), hyper)  # the loaded model
-    r = jax.jit(trainer.evaluate)(learner, hyper, jax.random.PRNGKey(10_000))
+    # 10,000 moves of 100 robots run here: XLA backend level 1, not the suite's 0 (which
+    # compiles faster but runs about 3x slower): 22 s against 33 s on 2 cores
+    ev = jax.jit(trainer.evaluate, compiler_options={"xla_backend_optimization_level": 1})
+    r = ev(learner, hyper, jax.random.PRNGKey(10_000))
     r = {k: float(v) for k, v in r.items()}
     assert r["episodes"] == 100
     assert r["success_rate"] >= 0.9, r

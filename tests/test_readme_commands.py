@@ -52,8 +52,15 @@ def workdir(tmp_path_factory):
     return d
 
 
-def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
+def _env(cmd: str = "") -> dict[str, str]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
+    if cmd.startswith("homing-jax rollout"):
+        # the rollout runs its program twice (64 robots x 60 moves): XLA backend level 1, not
+        # the suite's 0, which compiles it faster but runs it about 3x slower (22 s against
+        # 29 s on 2 cores)
+        flags = env.get("XLA_FLAGS", "").replace("optimization_level=0", "optimization_level=1")
+        env["XLA_FLAGS"] = flags
+    return env
 
 
 def test_the_block_has_the_commands_the_readme_describes():
@@ -64,7 +71,7 @@ def test_the_block_has_the_commands_the_readme_describes():
 
 @pytest.mark.parametrize("cmd", [c for c in COMMANDS if c.startswith(QUICK)])
 def test_quick_command_runs_to_the_end(cmd, workdir):
-    p = subprocess.run(_argv(cmd), cwd=workdir, env=_env(), capture_output=True, text=True,
+    p = subprocess.run(_argv(cmd), cwd=workdir, env=_env(cmd), capture_output=True, text=True,
                        timeout=600)  # fmt: skip
     assert p.returncode == 0, p.stderr[-2000:]
     assert "Traceback" not in p.stderr
