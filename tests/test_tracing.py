@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from homing_jax.engine.tracing import traced_once
 from homing_jax.launch.lapack_batch import safe_runs_for_jaxpr, safe_runs_per_call
+from homing_jax.sim.tracing import traced_once
 
 CALLS = []
 

@@ -27,13 +27,13 @@ from flax import serialization
 
 from homing_jax.engine.batching import stack_inputs
 from homing_jax.engine.loop import as_arrays
-from homing_jax.engine.tracing import traced_once
 from homing_jax.engine.trainer_types import program_parts
 from homing_jax.errors import UserError
 from homing_jax.io import checkpoint, results
 from homing_jax.launch.lapack_batch import safe_runs_for_jaxpr
 from homing_jax.launch.sweep_plan import plan
 from homing_jax.launch.sweep_spec import parse_spec
+from homing_jax.sim.tracing import traced_once
 
 
 def final_learners(run_dir: Path, group: int) -> dict[tuple[int, int], Path]:
@@ -308,7 +308,7 @@ def evaluate_sweep(
         )
         if g.index not in programs:
             # evaluate's Python is traced once, for one run: its jaxpr gives the safe run
-            # count, and the vmapped program replays it (engine/tracing.py)
+            # count, and the vmapped program replays it (sim/tracing.py)
             one = jax.tree.map(lambda x: np.asarray(x)[0], (state, hyper, ekeys))
             closed, replay = traced_once(g.trainer.evaluate, *one)
             safe = None if runs_per_call else safe_runs_for_jaxpr(closed.jaxpr)

@@ -14,6 +14,12 @@ from mujoco import mjx
 
 from homing_jax.sim.carry import batched_like
 from homing_jax.sim.scene import SceneInfo
+from homing_jax.sim.tracing import replayed
+
+# MJX's physics step and forward kinematics, each traced once per process for a model structure
+# and data shapes and replayed in every later program (sim/tracing.py): the same equations
+physics_step = replayed(mjx.step)
+kinematics = replayed(mjx.kinematics)
 
 Array = jax.Array
 
@@ -134,7 +140,7 @@ def drive(
         d, hit = carry
         if settle_substeps:  # the command drops to zero after the control period
             d = d.replace(ctrl=jnp.where(i < static.substeps, ctrl, rest))
-        d = mjx.step(model, d)
+        d = physics_step(model, d)
         return (d, hit | bumper_contact(model, d, info)), None
 
     n = static.substeps + int(settle_substeps)

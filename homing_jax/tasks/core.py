@@ -41,7 +41,7 @@ import jax.numpy as jnp
 from flax import struct
 from mujoco import mjx
 
-from homing_jax.sim.robot import DriveStatic, drive
+from homing_jax.sim.robot import DriveStatic, drive, kinematics
 from homing_jax.sim.scene import Scene
 from homing_jax.types import ObsSpec
 
@@ -226,7 +226,7 @@ class RobotTask:
 
     def _fresh(self, key: Array, hyper: Any, model: mjx.Model) -> tuple[mjx.Data, Any]:
         data, task = self.spawn(key, hyper, model, self._data0)
-        return mjx.kinematics(model, data), task
+        return kinematics(model, data), task
 
     def next_spawn(self, key: Array, hyper: Any, model: mjx.Model, ended: Any):
         """``(data, task_state)`` of the episode that follows one whose last task state was

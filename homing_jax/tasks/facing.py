@@ -38,7 +38,7 @@ from homing_jax.contract import ReferenceLevel
 from homing_jax.sensors.camera import CameraStatic, make_camera, render
 from homing_jax.sensors.retina import RetinaStatic, retina
 from homing_jax.sim import robot
-from homing_jax.sim.robot import DriveHyper, DriveStatic, drive
+from homing_jax.sim.robot import DriveHyper, DriveStatic, drive, kinematics
 from homing_jax.sim.scene import Scene, load_scene
 from homing_jax.tasks.core import RobotTask, RobotTaskStatic, Sensed
 from homing_jax.types import ObsSpec
@@ -303,7 +303,7 @@ def posed_data(task: FacingTask, model: mjx.Model, yaw_rad: Array) -> mjx.Data:
     """Data with the robot at the spawn site and ``yaw_rad``, kinematics done."""
     xy = task.spawn_xy
     data = robot.set_pose(task._data0, task.info, xy[0], xy[1], yaw_rad, jnp.float32(REST_Z_M))
-    return mjx.kinematics(model, data)
+    return kinematics(model, data)
 
 
 # --------------------------------------------------------------------------- perception table

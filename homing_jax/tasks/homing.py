@@ -55,7 +55,7 @@ from homing_jax.sensors.camera import CameraStatic
 from homing_jax.sensors.lidar import make_lidar
 from homing_jax.sensors.observation import DqnObsStatic, make_dqn_observer
 from homing_jax.sim import robot
-from homing_jax.sim.robot import DriveHyper
+from homing_jax.sim.robot import DriveHyper, kinematics
 from homing_jax.sim.scene import Scene, load_scene
 from homing_jax.tasks import layouts as lay
 from homing_jax.tasks.actions import action_names, get_action_set
@@ -271,7 +271,7 @@ class HomingTask(RobotTask):
         again, task1 = self.place(self._data0, ended.start_pose, ended.target_xy)
         retry = ended.collided
         data = tree_where(retry, again, fresh)
-        return mjx.kinematics(model, data), tree_where(retry, task1, task0)
+        return kinematics(model, data), tree_where(retry, task1, task0)
 
     def sense(self, key, model, data, task_state, hyper) -> Sensed:
         """The observation of ``data`` and its :class:`HomingReadings`, one render each."""
