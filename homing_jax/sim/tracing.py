@@ -14,9 +14,9 @@ program and the same numbers, without that Python. Two tools:
 * :func:`replayed` -- ``fn`` with a process-wide cache of its jaxprs, keyed by its arguments'
   pytree structure, shapes and dtypes: the physics step and kinematics of ``sim/robot.py`` and
   the tasks, so the second program of a process that steps the same scene reuses the first's
-  trace (about 0.5-1 s of 2-4 s to trace and lower a homing program on 2 CPU cores,
-  ``benchmarks/trace_cache.py``). Bit for bit the same results: the replay binds the recorded
-  primitives where the Python would have bound them (unlike a nested ``jax.jit``, whose
+  trace (tracing and lowering a homing program take 0.59-0.69x as long, 1.2-1.9 s less on 2
+  CPU cores: ``benchmarks/trace_cache.py``). Bit for bit the same results: the replay binds
+  the recorded primitives where the Python would have bound them (unlike a nested ``jax.jit``, whose
   batching under ``vmap`` moves batch axes and changes float rounding).
 """
 
