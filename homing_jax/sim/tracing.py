@@ -33,7 +33,7 @@ from jax.extend import core
 
 # distinct (function, argument structure, shapes) a process keeps: a few scenes and batch
 # shapes each; the oldest is dropped beyond this
-CACHE_SIZE = 64
+CACHE_SIZE = 32
 
 
 def traced_once(fn: Callable, *example: Any) -> tuple[core.ClosedJaxpr, Callable]:
