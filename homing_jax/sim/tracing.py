@@ -78,8 +78,11 @@ def replayed(fn: Callable) -> Callable:
     Called with no tracer among its arguments (eagerly) or under ``jax.disable_jit``, it is
     ``fn`` itself. Inside a trace it binds the cached jaxpr of ``fn`` at the arguments' abstract
     values (tracing it on the first such call): the same equations as calling ``fn``. ``fn``
-    must be a pure function of its arguments' values (no Python branch on a global that may
-    change between calls).
+    must be a pure function of its arguments alone: the cache key is ``fn`` and its arguments'
+    pytree structure (static fields included), shapes and dtypes, so a closure over arrays or
+    settings that differ between calls, or a Python branch on a global, would replay a stale
+    trace. ``mujoco.mjx.step`` and ``mujoco.mjx.kinematics`` qualify: everything they read is
+    in the model and data.
     """
 
     @functools.wraps(fn)
