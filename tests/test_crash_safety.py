@@ -2,10 +2,10 @@
 
 The fault-injection test runs a tiny sweep in child processes (forked from one helper that has
 done the imports) that ``os._exit`` at one named write point each (a real hard kill: no
-``finally``, no flush), the next child resuming where
-the previous one died, and checks that the resumed sweep equals an uninterrupted one bit for
-bit, with the complete file set. The trainer is the toy bandit of ``test_sweep`` with a replay
-ring in its carry (checkpointed every chunk), so the replay's restore is part of the check.
+``finally``, no flush), the next child resuming where the previous one died, and checks that
+the resumed sweep equals an uninterrupted one bit for bit, with the complete file set. The
+trainer is the toy bandit of ``test_sweep`` with a replay ring in its carry (checkpointed every
+chunk), so the replay's restore is part of the check.
 """
 
 from __future__ import annotations

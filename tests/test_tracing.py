@@ -1,4 +1,5 @@
-"""``traced_once``: one trace of the Python, replayed under vmap and jit with the same results."""
+"""``traced_once`` and ``replayed``: one trace of the Python, replayed under vmap and jit, bit
+for bit."""
 
 import chex
 import jax

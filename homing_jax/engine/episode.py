@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from homing_jax.engine.loop import as_arrays
 from homing_jax.sim.robot import pose as robot_pose
 
 
@@ -176,8 +177,6 @@ def record_episodes(
         hyper: a ``TrainHyper`` (default ``trainer.default_hyper()``).
         max_moves: moves at most per episode (default the task's ``max_steps``).
     """
-    from homing_jax.engine.loop import as_arrays
-
     # float32 / int32 leaves whatever the caller passed (the defaults' Python numbers, a run's
     # arrays): one program per trainer and episode shape, not one per hyper's dtypes
     hyper = as_arrays(trainer.default_hyper() if hyper is None else hyper, on_host=True)

@@ -133,8 +133,9 @@ def drive(
     w = w * (1.0 + hyper.noise_w * jax.random.normal(kw))
     wl, wr = wheel_speeds(v, w, info)
     ctrl = data.ctrl.at[info.actuators[0]].set(wl).at[info.actuators[1]].set(wr)
-    rest = data.ctrl.at[info.actuators[0]].set(0.0).at[info.actuators[1]].set(0.0)
     data = data.replace(ctrl=ctrl)
+    if settle_substeps:
+        rest = ctrl.at[info.actuators[0]].set(0.0).at[info.actuators[1]].set(0.0)
 
     def physics_substep(carry, i):
         d, hit = carry

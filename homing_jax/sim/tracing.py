@@ -9,15 +9,15 @@ program and the same numbers, without that Python. Two tools:
 * :func:`traced_once` -- trace ``fn`` once at an example's shapes and get the jaxpr (to read it)
   and a replay (to vmap or jit it). ``homing-jax eval`` reads a test's LAPACK batch sizes off
   the jaxpr of one run and vmaps the replay over the call's runs, instead of two vmapped traces
-  (the greedy test of a DQN homing learner on 2 CPU cores: 2.5 s to trace, 2.8 s to replay at 3
-  runs and lower, against 6-7 s for each vmapped trace).
+  (the CLI-threads eval test alone: 63 s before, 50 s after on 2 CPU cores;
+  ``benchmarks/RESULTS.md``).
 * :func:`replayed` -- ``fn`` with a process-wide cache of its jaxprs, keyed by its arguments'
   pytree structure, shapes and dtypes: the physics step and kinematics of ``sim/robot.py`` and
   the tasks, so the second program of a process that steps the same scene reuses the first's
   trace (tracing and lowering a homing program take 0.59-0.69x as long, 1.2-1.9 s less on 2
   CPU cores: ``benchmarks/trace_cache.py``). Bit for bit the same results: the replay binds
-  the recorded primitives where the Python would have bound them (unlike a nested ``jax.jit``, whose
-  batching under ``vmap`` moves batch axes and changes float rounding).
+  the recorded primitives where the Python would have bound them (unlike a nested
+  ``jax.jit``, whose batching under ``vmap`` moves batch axes and changes float rounding).
 """
 
 from __future__ import annotations
@@ -101,13 +101,8 @@ def replayed(fn: Callable) -> Callable:
             if hit is not None:
                 _cache.move_to_end(key)
         if hit is None:
-            abstract = [
-                jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type) for a in avals
-            ]
-            closed, shape = jax.make_jaxpr(fn, return_shape=True)(
-                *jax.tree.unflatten(tree, abstract)
-            )
-            hit = (core.jaxpr_as_fun(closed), jax.tree.structure(shape))
+            spec = [jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type) for a in avals]
+            _, hit = traced_once(fn, *jax.tree.unflatten(tree, spec))
             with _lock:
                 _cache[key] = hit
                 while len(_cache) > CACHE_SIZE:
@@ -115,8 +110,7 @@ def replayed(fn: Callable) -> Callable:
                 stats["misses"] += 1
         else:
             stats["hits"] += 1
-        run, out_tree = hit
-        return jax.tree.unflatten(out_tree, run(*leaves))
+        return hit(*args)
 
     return wrapped
 
